@@ -1,0 +1,1 @@
+"""Multi-view RGB-D capture with a UR5 (not built yet)."""

@@ -1,0 +1,202 @@
+"""Polygon geometry in pixel coordinates (origin top-left, x right, y down).
+
+A label's polygon is a list of *parts* (one instance may be split by an occluder), each part a list of
+``[x, y]`` points. Angles are in degrees, measured from the image horizontal, counter-clockwise *as seen on
+screen* (a brand name rising to the right has a positive angle), wrapped to [-90, 90).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from shapely import make_valid
+from shapely.geometry import Polygon as ShapelyPolygon
+from shapely.ops import unary_union
+
+Point = tuple[float, float]
+Part = list[Point]
+Parts = list[Part]
+
+NEAR_SQUARE_RATIO = 1.2
+"""Below this long/short side ratio a rectangle has no reliable long side (DESIGN.md pitfalls)."""
+
+MIN_AREA_PX = 1e-6
+
+
+class GeometryError(ValueError):
+    """Invalid geometry; ``field`` names where (e.g. ``polygon[1][3]``)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.message = message
+
+
+def _number(value: Any, field: str) -> float:
+    # bool is an int subclass; "true" is not a coordinate.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise GeometryError(field, f"coordinate must be a number, got {type(value).__name__}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise GeometryError(field, f"coordinate must be finite, got {number}")
+    return number
+
+
+def validate_polygon(raw: Any, width: int, height: int, field: str = "polygon") -> Parts:
+    """Check and normalise a multi-part polygon against an image of ``width`` × ``height`` px.
+
+    Each part needs at least 3 points of finite numbers inside [0, width] × [0, height], must not
+    intersect itself and must enclose a positive area. Raises :class:`GeometryError` naming the field.
+    """
+    if not isinstance(raw, list) or not raw:
+        raise GeometryError(field, "must be a non-empty list of parts, each a list of [x, y] points")
+    parts: Parts = []
+    for p, raw_part in enumerate(raw):
+        part_field = f"{field}[{p}]"
+        if not isinstance(raw_part, list):
+            raise GeometryError(part_field, "must be a list of [x, y] points")
+        if len(raw_part) < 3:
+            raise GeometryError(part_field, f"has {len(raw_part)} points; a polygon needs at least 3")
+        part: Part = []
+        for i, raw_point in enumerate(raw_part):
+            point_field = f"{part_field}[{i}]"
+            if not isinstance(raw_point, list | tuple) or len(raw_point) != 2:
+                raise GeometryError(point_field, "must be a pair [x, y]")
+            x = _number(raw_point[0], point_field)
+            y = _number(raw_point[1], point_field)
+            if not (0.0 <= x <= width and 0.0 <= y <= height):
+                raise GeometryError(point_field, f"point ({x:g}, {y:g}) lies outside the {width} × {height} image")
+            part.append((x, y))
+        shape = ShapelyPolygon(part)
+        if abs(shape.area) < MIN_AREA_PX:
+            raise GeometryError(part_field, "has zero area")
+        if not shape.is_valid:
+            raise GeometryError(part_field, "intersects itself")
+        parts.append(part)
+    return parts
+
+
+def part_area(part: Sequence[Point]) -> float:
+    """Unsigned shoelace area of one part, px²."""
+    xy = np.asarray(part, dtype=np.float64)
+    x, y = xy[:, 0], xy[:, 1]
+    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+
+
+def polygon_area(parts: Sequence[Sequence[Point]]) -> float:
+    """Area of the union of the parts, px² (overlapping parts are counted once)."""
+    if len(parts) == 1:
+        return part_area(parts[0])
+    union = unary_union([make_valid(ShapelyPolygon(p)) for p in parts])
+    return float(union.area)
+
+
+def polygon_bbox(parts: Sequence[Sequence[Point]]) -> list[float]:
+    """Axis-aligned box ``[x, y, w, h]`` in px (COCO order)."""
+    xy = np.concatenate([np.asarray(p, dtype=np.float64) for p in parts])
+    x0, y0 = xy.min(axis=0)
+    x1, y1 = xy.max(axis=0)
+    return [float(x0), float(y0), float(x1 - x0), float(y1 - y0)]
+
+
+@dataclass(frozen=True)
+class RotatedRect:
+    """A rotated rectangle: centre (px), long side ``width`` and short side ``height`` (px), long-side angle."""
+
+    cx: float
+    cy: float
+    width: float
+    height: float
+    angle_deg: float
+    near_square: bool
+
+    def corners(self) -> list[Point]:
+        """The four corners in pixel coordinates, counter-clockwise on screen from the long side's right end."""
+        theta = math.radians(self.angle_deg)
+        ux, uy = math.cos(theta), -math.sin(theta)  # long-side direction in image axes (y down)
+        vx, vy = -uy, ux
+        hw, hh = self.width / 2.0, self.height / 2.0
+        return [
+            (self.cx + sx * hw * ux + sy * hh * vx, self.cy + sx * hw * uy + sy * hh * vy)
+            for sx, sy in ((1, -1), (1, 1), (-1, 1), (-1, -1))
+        ]
+
+
+def wrap_angle(angle_deg: float) -> float:
+    """Wrap an undirected line angle to [-90, 90) degrees."""
+    return float((angle_deg + 90.0) % 180.0 - 90.0)
+
+
+def delta_theta(a_deg: float, b_deg: float) -> float:
+    """Smallest difference between two undirected line angles, degrees in [0, 90]."""
+    d = abs(a_deg - b_deg) % 180.0
+    return float(min(d, 180.0 - d))
+
+
+def _convex_hull(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Andrew's monotone chain; returns hull vertices without repetition."""
+    pts = np.unique(xy, axis=0)
+    if len(pts) < 3:
+        return pts
+
+    def cross(o: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    lower: list[NDArray[np.float64]] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[NDArray[np.float64]] = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def min_area_rect(points: Sequence[Point] | NDArray[np.float64]) -> RotatedRect:
+    """Minimum-area rotated rectangle of a point set (rotating calipers over the convex hull).
+
+    Our own code rather than ``cv2.minAreaRect``, whose angle range and width/height assignment changed
+    across OpenCV versions; the long side is reported as ``width`` and its angle wrapped to [-90, 90).
+    """
+    xy = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    hull = _convex_hull(xy)
+    if len(hull) < 3:
+        # Degenerate (points on a line): a zero-height rectangle along the segment.
+        p0, p1 = xy.min(axis=0), xy.max(axis=0)
+        d = p1 - p0
+        length = float(math.hypot(*d))
+        angle = wrap_angle(math.degrees(math.atan2(-d[1], d[0]))) if length > 0 else 0.0
+        c = (p0 + p1) / 2.0
+        return RotatedRect(float(c[0]), float(c[1]), length, 0.0, angle, True)
+    edges = np.roll(hull, -1, axis=0) - hull
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    keep = lengths > 0
+    u = edges[keep] / lengths[keep, None]
+    v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    proj_u = hull @ u.T  # (n_points, n_edges)
+    proj_v = hull @ v.T
+    extent_u = proj_u.max(axis=0) - proj_u.min(axis=0)
+    extent_v = proj_v.max(axis=0) - proj_v.min(axis=0)
+    best = int(np.argmin(extent_u * extent_v))
+    eu, ev = float(extent_u[best]), float(extent_v[best])
+    mid_u = (proj_u[:, best].max() + proj_u[:, best].min()) / 2.0
+    mid_v = (proj_v[:, best].max() + proj_v[:, best].min()) / 2.0
+    centre = mid_u * u[best] + mid_v * v[best]
+    long_dir = u[best] if eu >= ev else v[best]
+    long_side, short_side = max(eu, ev), min(eu, ev)
+    angle = wrap_angle(math.degrees(math.atan2(-long_dir[1], long_dir[0])))
+    near_square = short_side <= 0 or long_side / short_side < NEAR_SQUARE_RATIO
+    return RotatedRect(float(centre[0]), float(centre[1]), long_side, short_side, angle, near_square)
+
+
+def polygon_rotated_rect(parts: Sequence[Sequence[Point]]) -> RotatedRect:
+    """Rotated rectangle enclosing every part of a polygon."""
+    return min_area_rect(np.concatenate([np.asarray(p, dtype=np.float64) for p in parts]))

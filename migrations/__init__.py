@@ -1,0 +1,1 @@
+"""Alembic migrations of the textpnp schema (``textpnp db upgrade``)."""

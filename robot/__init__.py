@@ -1,0 +1,1 @@
+"""Placement trials of the benchmark (not built yet)."""

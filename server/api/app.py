@@ -1,0 +1,59 @@
+"""The FastAPI application: mounts the routers, the web pages and the error handlers; nothing else."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import APIRouter, FastAPI
+from fastapi.staticfiles import StaticFiles
+
+import web
+from server.api import errors, pages
+from server.api.limits import BodySizeLimit
+from server.api.routes import datasets, jobs, labels, products, scenes, users, views
+from server.blobs import BlobStore
+from server.db.engine import Database
+from server.services.jobs import fail_interrupted_jobs
+from server.settings import Settings, get_settings
+
+log = logging.getLogger(__name__)
+API_PREFIX = "/api/v1"
+
+
+def create_app(settings: Settings | None = None, db: Database | None = None) -> FastAPI:
+    """Build the app for ``settings``; the database must already be migrated (``textpnp db upgrade``)."""
+    settings = settings or get_settings()
+    database = db or Database(settings.resolved_database_url)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        with database.write_session() as session:
+            interrupted = fail_interrupted_jobs(session)
+        if interrupted:
+            log.warning("marked %d job(s) failed: interrupted by a server restart", interrupted)
+        yield
+        if db is None:
+            database.dispose()
+
+    app = FastAPI(
+        title="textpnp",
+        version="0.1.0",
+        summary="Datasets and labels for pick-and-place with semantic labels (brand names, barcodes).",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.db = database
+    app.state.blobs = BlobStore(settings.resolved_blob_dir)
+
+    api = APIRouter(prefix=API_PREFIX)
+    for module in (users, products, datasets, scenes, views, labels, jobs):
+        api.include_router(module.router)
+    app.include_router(api)
+    app.include_router(pages.router)
+    app.mount("/static", StaticFiles(directory=Path(web.__file__).parent / "static"), name="static")
+    errors.install(app)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    return app

@@ -1,0 +1,109 @@
+"""FastAPI dependencies: the request's session, the authenticated user, the blob store, settings."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Query, Request
+from sqlalchemy.orm import Session
+
+from server.blobs import BlobStore
+from server.db.engine import Database
+from server.db.enums import Role
+from server.db.models import User
+from server.services.queries import MAX_PAGE
+from server.services.users import require_role, user_for_token
+from server.settings import Settings
+
+SESSION_COOKIE = "textpnp_session"
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+
+def get_database(request: Request) -> Database:
+    db: Database = request.app.state.db
+    return db
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    """A read session for safe methods, a write session (SQLite: BEGIN IMMEDIATE) otherwise."""
+    session = get_database(request).session(write=request.method not in SAFE_METHODS)
+    try:
+        yield session
+    finally:
+        session.rollback()
+        session.close()
+
+
+def get_blobs(request: Request) -> BlobStore:
+    blobs: BlobStore = request.app.state.blobs
+    return blobs
+
+
+def get_app_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+BlobsDep = Annotated[BlobStore, Depends(get_blobs)]
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]
+
+
+def credentials(request: Request) -> str | None:
+    header = request.headers.get("authorization")
+    if header:
+        scheme, _, token = header.partition(" ")
+        if scheme.lower() != "bearer" or not token.strip():
+            raise HTTPException(401, "Authorization: expected 'Bearer <token>'")
+        return token.strip()
+    return request.cookies.get(SESSION_COOKIE)
+
+
+def optional_user(request: Request, session: SessionDep) -> User | None:
+    token = credentials(request)
+    if token is None:
+        return None
+    user = user_for_token(session, token)
+    if user is None:
+        raise HTTPException(401, "Authorization: unknown, revoked or expired token", {"WWW-Authenticate": "Bearer"})
+    return user
+
+
+def current_user(user: Annotated[User | None, Depends(optional_user)]) -> User:
+    if user is None:
+        raise HTTPException(
+            401,
+            "authentication required: send 'Authorization: Bearer <token>' or log in",
+            {"WWW-Authenticate": "Bearer"},
+        )
+    return user
+
+
+def reader(user: Annotated[User | None, Depends(optional_user)], settings: SettingsDep) -> User | None:
+    """Who reads: anyone when ``TEXTPNP_PUBLIC_READ=1``, else an authenticated user."""
+    if user is None and not settings.public_read:
+        raise HTTPException(
+            401,
+            "authentication required: send 'Authorization: Bearer <token>' or log in",
+            {"WWW-Authenticate": "Bearer"},
+        )
+    return user
+
+
+def admin_user(user: Annotated[User, Depends(current_user)]) -> User:
+    require_role(user, Role.admin, "this action")
+    return user
+
+
+def reviewer_user(user: Annotated[User, Depends(current_user)]) -> User:
+    require_role(user, Role.reviewer, "this action")
+    return user
+
+
+CurrentUser = Annotated[User, Depends(current_user)]
+AdminUser = Annotated[User, Depends(admin_user)]
+Reader = Annotated[User | None, Depends(reader)]
+
+Offset = Annotated[int, Query(ge=0, description="Items to skip.")]
+Limit = Annotated[int, Query(ge=1, le=MAX_PAGE, description="Items per page.")]

@@ -1,0 +1,83 @@
+"""Map service errors and request validation failures to HTTP answers that name the field and the problem."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import ValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from server.services.errors import (
+    Conflict,
+    InvalidInput,
+    NotFound,
+    PermissionDenied,
+    ServiceError,
+    Unauthenticated,
+)
+
+STATUS = {InvalidInput: 422, NotFound: 404, Conflict: 409, PermissionDenied: 403, Unauthenticated: 401}
+
+
+def field_path(loc: tuple[Any, ...] | list[Any]) -> str:
+    """``("body", "polygon", 0, 1)`` → ``polygon[0][1]``; query and path parameters keep their name."""
+    parts = list(loc)
+    if parts and parts[0] in ("body", "query", "path", "form", "header", "cookie"):
+        parts = parts[1:]
+    out = ""
+    for part in parts:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "body"
+
+
+def error_list(errors: list[Any]) -> list[dict[str, str]]:
+    out = []
+    for err in errors:
+        if err.get("type") == "json_invalid":
+            message = f"malformed JSON ({err.get('ctx', {}).get('error', 'cannot be parsed')})"
+            out.append({"field": "body", "message": message})
+            continue
+        out.append({"field": field_path(err.get("loc", ())), "message": err.get("msg", "invalid")})
+    return out
+
+
+def body(message: str, errors: list[dict[str, str]] | None = None, **extra: Any) -> dict[str, Any]:
+    return {"detail": message, "errors": errors or [], **extra}
+
+
+def validation_response(errors: list[dict[str, str]]) -> JSONResponse:
+    detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors)
+    status = 400 if any(e["field"] == "body" and e["message"].startswith("malformed JSON") for e in errors) else 422
+    return JSONResponse(body(detail, errors), status_code=status)
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(ServiceError)
+    async def _service_error(_request: Request, exc: ServiceError) -> JSONResponse:
+        status = next((code for cls, code in STATUS.items() if isinstance(exc, cls)), 400)
+        errors: list[dict[str, str]] = []
+        extra: dict[str, Any] = {}
+        if isinstance(exc, InvalidInput):
+            errors = [{"field": exc.field, "message": exc.field_message}]
+        if isinstance(exc, Conflict):
+            if exc.field:
+                errors = [{"field": exc.field, "message": exc.message}]
+            extra["current"] = jsonable_encoder(exc.current)
+        headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
+        return JSONResponse(body(exc.message, errors, **extra), status_code=status, headers=headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _request_invalid(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        return validation_response(error_list(list(exc.errors())))
+
+    @app.exception_handler(ValidationError)
+    async def _model_invalid(_request: Request, exc: ValidationError) -> JSONResponse:
+        return validation_response(error_list(list(exc.errors())))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http_error(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        return JSONResponse(body(str(exc.detail)), status_code=exc.status_code, headers=exc.headers)

@@ -1,0 +1,34 @@
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep
+from server.db.enums import JobStatus
+from server.schemas.common import Page
+from server.schemas.jobs import JobOut
+from server.services import jobs as svc
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+
+@router.get("", response_model=Page[JobOut])
+def list_jobs(
+    session: SessionDep,
+    _: Reader,
+    offset: Offset = 0,
+    limit: Limit = 100,
+    status: JobStatus | None = None,
+    kind: str | None = None,
+) -> Page[JobOut]:
+    rows, count = svc.list_jobs(session, offset, limit, status, kind)
+    return Page(data=[JobOut.model_validate(j) for j in rows], count=count)
+
+
+@router.get("/{job_id}", response_model=JobOut)
+def get_job(job_id: int, session: SessionDep, _: Reader) -> JobOut:
+    return JobOut.model_validate(svc.get_job(session, job_id))
+
+
+@router.post("/{job_id}/cancel", response_model=JobOut)
+def cancel_job(job_id: int, session: SessionDep, _: CurrentUser) -> JobOut:
+    return JobOut.model_validate(svc.request_cancel(session, job_id))

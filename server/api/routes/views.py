@@ -1,0 +1,146 @@
+from __future__ import annotations
+
+import json
+from typing import Annotated, Any
+
+from fastapi import APIRouter, File, Form, Response, UploadFile
+from pydantic import ValidationError
+
+from server.api.deps import AdminUser, BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SettingsDep
+from server.db.enums import Environment, ReviewStatus, Subset, ViewStatus
+from server.schemas.common import Page
+from server.schemas.labels import LabelSetOut, LabelSetReplace
+from server.schemas.views import ReviewIn, ViewMeta, ViewOut, ViewUpdate
+from server.services import labels as label_svc
+from server.services import views as svc
+from server.services.errors import InvalidInput
+from server.services.review import review_view
+
+router = APIRouter(prefix="/views", tags=["views"])
+IMMUTABLE = {"Cache-Control": "private, max-age=31536000, immutable"}
+
+
+def _json_field(name: str, raw: str | None) -> Any:
+    if raw is None or raw == "":
+        return None
+    try:
+        return json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(name, f"malformed JSON ({exc.msg} at position {exc.pos})") from None
+
+
+@router.get("", response_model=Page[ViewOut])
+def list_views(
+    session: SessionDep,
+    _: Reader,
+    offset: Offset = 0,
+    limit: Limit = 100,
+    dataset_id: int | None = None,
+    scene_id: int | None = None,
+    subset: Subset | None = None,
+    environment: Environment | None = None,
+    label_status: str | None = None,
+    review_status: ReviewStatus | None = None,
+) -> Page[ViewOut]:
+    rows, count = svc.list_views(
+        session,
+        offset,
+        limit,
+        dataset_id=dataset_id,
+        scene_id=scene_id,
+        subset=subset,
+        environment=environment,
+        label_status=label_status,
+        review_status=review_status,
+    )
+    return Page(data=svc.views_out(session, rows), count=count)
+
+
+@router.post("", response_model=ViewOut, status_code=201)
+def create_view(
+    session: SessionDep,
+    blobs: BlobsDep,
+    _: CurrentUser,
+    scene_id: Annotated[int, Form()],
+    index: Annotated[int, Form()],
+    intrinsics: Annotated[str, Form(description='JSON: {"fx", "fy", "cx", "cy", "width"?, "height"?} in px')],
+    T_world_cam: Annotated[str | None, Form(description="JSON 4 × 4 row-major, mm")] = None,
+    status: Annotated[ViewStatus, Form()] = ViewStatus.ok,
+    augmentation: Annotated[str | None, Form()] = None,
+    parent_view_id: Annotated[int | None, Form()] = None,
+    colour: Annotated[UploadFile | None, File(description="PNG or JPEG")] = None,
+    depth: Annotated[UploadFile | None, File(description="16-bit PNG, mm")] = None,
+) -> ViewOut:
+    """Upload a view as multipart form data: the colour image, optional depth, intrinsics and camera pose."""
+    raw = {
+        "scene_id": scene_id,
+        "index": index,
+        "intrinsics": _json_field("intrinsics", intrinsics),
+        "T_world_cam": _json_field("T_world_cam", T_world_cam),
+        "status": status,
+        "augmentation": augmentation or None,
+        "parent_view_id": parent_view_id,
+    }
+    try:
+        meta = ViewMeta.model_validate(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = ".".join(str(p) for p in first["loc"])
+        raise InvalidInput(field, first["msg"]) from None
+    colour_bytes = colour.file.read() if colour is not None else None
+    depth_bytes = depth.file.read() if depth is not None else None
+    view = svc.create_view(session, blobs, meta, colour_bytes, depth_bytes)
+    return svc.views_out(session, [view])[0]
+
+
+@router.get("/{view_id}", response_model=ViewOut)
+def get_view(view_id: int, session: SessionDep, _: Reader) -> ViewOut:
+    return svc.views_out(session, [svc.get_view(session, view_id)])[0]
+
+
+@router.patch("/{view_id}", response_model=ViewOut)
+def update_view(view_id: int, data: ViewUpdate, session: SessionDep, _: CurrentUser) -> ViewOut:
+    return svc.views_out(session, [svc.update_view(session, view_id, data)])[0]
+
+
+@router.delete("/{view_id}", status_code=204)
+def delete_view(view_id: int, session: SessionDep, _: AdminUser) -> None:
+    svc.delete_view(session, view_id)
+
+
+@router.get(
+    "/{view_id}/colour",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}, "image/jpeg": {}}}},
+)
+def view_colour(view_id: int, session: SessionDep, blobs: BlobsDep, _: Reader) -> Response:
+    data, media = svc.view_image(session, blobs, view_id, "colour")
+    return Response(data, media_type=media, headers=IMMUTABLE)
+
+
+@router.get("/{view_id}/depth", response_class=Response, responses={200: {"content": {"image/png": {}}}})
+def view_depth(view_id: int, session: SessionDep, blobs: BlobsDep, _: Reader) -> Response:
+    data, media = svc.view_image(session, blobs, view_id, "depth")
+    return Response(data, media_type=media, headers=IMMUTABLE)
+
+
+@router.get("/{view_id}/thumbnail", response_class=Response, responses={200: {"content": {"image/jpeg": {}}}})
+def view_thumbnail(view_id: int, session: SessionDep, blobs: BlobsDep, settings: SettingsDep, _: Reader) -> Response:
+    data = svc.view_thumbnail(session, blobs, view_id, settings.thumbnail_px)
+    return Response(data, media_type="image/jpeg", headers=IMMUTABLE)
+
+
+@router.post("/{view_id}/review", response_model=ViewOut)
+def review(view_id: int, data: ReviewIn, session: SessionDep, user: CurrentUser) -> ViewOut:
+    return svc.views_out(session, [review_view(session, view_id, user, data)])[0]
+
+
+@router.get("/{view_id}/labels", response_model=LabelSetOut)
+def get_label_set(view_id: int, session: SessionDep, _: Reader) -> LabelSetOut:
+    return label_svc.label_set(session, view_id)
+
+
+@router.put("/{view_id}/labels", response_model=LabelSetOut)
+def replace_label_set(view_id: int, data: LabelSetReplace, session: SessionDep, user: CurrentUser) -> LabelSetOut:
+    """Replace the view's whole label set, made against ``labels_revision`` (409 with the current set if stale)."""
+    return label_svc.replace_label_set(session, view_id, data, user)

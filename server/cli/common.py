@@ -1,0 +1,57 @@
+"""What the CLI's subcommands share: settings, database, blob store, error reporting, serving."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import TypeVar
+
+import typer
+
+from server.blobs import BlobStore
+from server.db import migrate
+from server.db.engine import Database
+from server.services.errors import ServiceError
+from server.settings import Settings, get_settings
+
+T = TypeVar("T")
+log = logging.getLogger("textpnp")
+
+
+def settings() -> Settings:
+    return get_settings()
+
+
+def database(s: Settings) -> Database:
+    return Database(s.resolved_database_url)
+
+
+def blobs(s: Settings) -> BlobStore:
+    return BlobStore(s.resolved_blob_dir)
+
+
+def fail(message: str) -> typer.Exit:
+    typer.echo(f"error: {message}", err=True)
+    return typer.Exit(1)
+
+
+def run(fn: Callable[..., T], *args: object, **kwargs: object) -> T:
+    """Call a library function; a service error becomes a one-line message and exit status 1."""
+    try:
+        return fn(*args, **kwargs)
+    except ServiceError as exc:
+        raise fail(exc.message) from None
+
+
+def upgrade(s: Settings) -> None:
+    migrate.upgrade(s.resolved_database_url)
+    log.info("database at revision %s", migrate.current(s.resolved_database_url))
+
+
+def serve(s: Settings, host: str, port: int) -> None:
+    import uvicorn
+
+    from server.api.app import create_app
+
+    log.info("serving on http://%s:%d/", host, port)
+    uvicorn.run(create_app(s), host=host, port=port, log_level="info")

@@ -1,0 +1,65 @@
+"""The ``textpnp`` command: subcommands parse their arguments and call library functions."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated
+
+import typer
+
+from server.cli import common
+from server.cli.db import app as db_app
+from server.cli.users import app as users_app
+from server.cli.views import app as views_app
+
+app = typer.Typer(
+    help="textpnp: datasets and labels for robot pick-and-place with semantic labels.", no_args_is_help=True
+)
+app.add_typer(db_app, name="db")
+app.add_typer(users_app, name="users")
+app.add_typer(views_app, name="views")
+
+
+@app.callback()
+def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Debug logging.")] = False) -> None:
+    logging.getLogger("alembic").setLevel(logging.WARNING)
+    logging.basicConfig(
+        level=logging.DEBUG if verbose else logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+
+
+@app.command()
+def serve(
+    host: Annotated[str | None, typer.Option(help="Interface to listen on.")] = None,
+    port: Annotated[int | None, typer.Option(help="TCP port.")] = None,
+) -> None:
+    """Migrate the database, then serve the API and the web UI."""
+    settings = common.settings()
+    common.run(common.upgrade, settings)
+    common.serve(settings, host or settings.host, port or settings.port)
+
+
+@app.command()
+def demo(
+    host: Annotated[str, typer.Option(help="Interface to listen on.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
+    no_serve: Annotated[bool, typer.Option("--no-serve", help="Build the demo dataset and stop.")] = False,
+) -> None:
+    """Migrate a database, load a demo dataset, create a local admin, print the credentials and serve."""
+    from server.demo import build_demo, ensure_admin
+
+    settings = common.settings()
+    common.run(common.upgrade, settings)
+    db = common.database(settings)
+    with db.write_session() as session:
+        password, token = common.run(ensure_admin, session)
+        report = common.run(build_demo, session, common.blobs(settings), settings.data_dir / "demo-images")
+    db.dispose()
+    typer.echo(f"demo dataset: {report.views_created} views added, {report.views_skipped} already there")
+    typer.echo(f"URL:       http://{host}:{port}/")
+    typer.echo("user:      admin")
+    typer.echo(f"password:  {password}")
+    typer.echo(f"API token: {token}")
+    if not no_serve:
+        common.serve(settings, host, port)

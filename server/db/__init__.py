@@ -1,0 +1,1 @@
+"""Database: SQLAlchemy 2 typed models, engines and sessions, Alembic migrations."""

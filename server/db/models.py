@@ -1,0 +1,220 @@
+"""SQLAlchemy 2 typed models for every noun of the data model (DESIGN.md).
+
+Geometry is stored in pixels (labels) and millimetres (products, poses); 4 × 4 transforms are row-major nested
+lists, ``T_a_b`` mapping points in frame b to frame a.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import JSON, Boolean, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint
+from sqlalchemy.orm import Mapped, mapped_column, relationship
+
+from server.db.base import Base, str_enum, utcnow
+from server.db.enums import (
+    BrandFacing,
+    DatasetKind,
+    Environment,
+    HistoryAction,
+    JobStatus,
+    LabelKind,
+    LabelSource,
+    LabelStatus,
+    ProductShape,
+    ReviewStatus,
+    Role,
+    Subset,
+    TokenKind,
+    ViewStatus,
+)
+
+
+class User(Base):
+    __tablename__ = "users"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), unique=True)
+    role: Mapped[Role] = mapped_column(str_enum(Role, "role"))
+    password_hash: Mapped[str] = mapped_column(String(255))
+    active: Mapped[bool] = mapped_column(Boolean, default=True)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class AuthToken(Base):
+    """An API token or a browser session; only the sha256 of the secret is stored."""
+
+    __tablename__ = "auth_tokens"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[TokenKind] = mapped_column(str_enum(TokenKind, "token_kind"))
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    label: Mapped[str] = mapped_column(String(128), default="")
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    expires_at: Mapped[datetime | None] = mapped_column(default=None)
+
+    user: Mapped[User] = relationship(lazy="joined")
+
+
+class Product(Base):
+    """A product of the catalog. Sizes in mm; regions are rectangles in a face's texture coordinates [0, 1]."""
+
+    __tablename__ = "products"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    slug: Mapped[str] = mapped_column(String(64), unique=True)
+    brand_text: Mapped[str] = mapped_column(String(128))
+    shape: Mapped[ProductShape] = mapped_column(str_enum(ProductShape, "product_shape"))
+    size_mm: Mapped[dict[str, float]] = mapped_column(JSON)
+    textures: Mapped[dict[str, str]] = mapped_column(JSON, default=dict)
+    brand_region: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    barcode_region: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    barcode: Mapped[str | None] = mapped_column(String(32), default=None)
+    T_brand_grasp: Mapped[list[list[float]] | None] = mapped_column(JSON, default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Dataset(Base):
+    __tablename__ = "datasets"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(128), unique=True)
+    kind: Mapped[DatasetKind] = mapped_column(str_enum(DatasetKind, "dataset_kind"))
+    description: Mapped[str] = mapped_column(Text, default="")
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Scene(Base):
+    __tablename__ = "scenes"
+    __table_args__ = (UniqueConstraint("dataset_id", "name"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    dataset_id: Mapped[int] = mapped_column(ForeignKey("datasets.id", ondelete="CASCADE"), index=True)
+    name: Mapped[str] = mapped_column(String(128))
+    environment: Mapped[Environment] = mapped_column(str_enum(Environment, "environment"))
+    subset: Mapped[Subset | None] = mapped_column(str_enum(Subset, "subset"), default=None, index=True)
+    seed: Mapped[int | None] = mapped_column(Integer, default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    objects: Mapped[list[SceneObject]] = relationship(
+        back_populates="scene",
+        cascade="all, delete-orphan",
+        order_by="SceneObject.instance",
+        lazy="selectin",
+    )
+
+
+class SceneObject(Base):
+    """One object placed in a scene; ``T_world_obj`` in mm."""
+
+    __tablename__ = "scene_objects"
+    __table_args__ = (UniqueConstraint("scene_id", "instance"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    scene_id: Mapped[int] = mapped_column(ForeignKey("scenes.id", ondelete="CASCADE"), index=True)
+    product_id: Mapped[int] = mapped_column(ForeignKey("products.id", ondelete="RESTRICT"), index=True)
+    instance: Mapped[int] = mapped_column(Integer)
+    T_world_obj: Mapped[list[list[float]] | None] = mapped_column(JSON, default=None)
+    brand_facing: Mapped[BrandFacing | None] = mapped_column(str_enum(BrandFacing, "brand_facing"), default=None)
+
+    scene: Mapped[Scene] = relationship(back_populates="objects")
+
+
+class View(Base):
+    """One camera view of a scene: image blobs, pinhole intrinsics (px) and ``T_world_cam`` (mm)."""
+
+    __tablename__ = "views"
+    __table_args__ = (UniqueConstraint("scene_id", "index"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    scene_id: Mapped[int] = mapped_column(ForeignKey("scenes.id", ondelete="CASCADE"), index=True)
+    index: Mapped[int] = mapped_column(Integer)
+    status: Mapped[ViewStatus] = mapped_column(str_enum(ViewStatus, "view_status"), default=ViewStatus.ok)
+    width: Mapped[int] = mapped_column(Integer)
+    height: Mapped[int] = mapped_column(Integer)
+    fx: Mapped[float] = mapped_column(Float)
+    fy: Mapped[float] = mapped_column(Float)
+    cx: Mapped[float] = mapped_column(Float)
+    cy: Mapped[float] = mapped_column(Float)
+    T_world_cam: Mapped[list[list[float]] | None] = mapped_column(JSON, default=None)
+    colour_blob: Mapped[str | None] = mapped_column(String(64), default=None)
+    colour_format: Mapped[str | None] = mapped_column(String(8), default=None)
+    depth_blob: Mapped[str | None] = mapped_column(String(64), default=None)
+    augmentation: Mapped[str | None] = mapped_column(String(32), default=None)
+    parent_view_id: Mapped[int | None] = mapped_column(
+        ForeignKey("views.id", ondelete="CASCADE"), default=None, index=True
+    )
+    labels_revision: Mapped[int] = mapped_column(Integer, default=1)
+    review_status: Mapped[ReviewStatus] = mapped_column(
+        str_enum(ReviewStatus, "review_status"), default=ReviewStatus.unreviewed, index=True
+    )
+    review_comment: Mapped[str] = mapped_column(Text, default="")
+    reviewed_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Label(Base):
+    """A polygon label in pixel coordinates (origin top-left) with its computed geometry."""
+
+    __tablename__ = "labels"
+    __table_args__ = (Index("ix_labels_view_kind", "view_id", "kind"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    view_id: Mapped[int] = mapped_column(ForeignKey("views.id", ondelete="CASCADE"))
+    kind: Mapped[LabelKind] = mapped_column(str_enum(LabelKind, "label_kind"))
+    product_id: Mapped[int | None] = mapped_column(
+        ForeignKey("products.id", ondelete="RESTRICT"), default=None, index=True
+    )
+    instance: Mapped[int] = mapped_column(Integer, default=0)
+    polygon: Mapped[list[list[list[float]]]] = mapped_column(JSON)
+    source: Mapped[LabelSource] = mapped_column(str_enum(LabelSource, "label_source"))
+    status: Mapped[LabelStatus] = mapped_column(str_enum(LabelStatus, "label_status"), index=True)
+    area_px: Mapped[float] = mapped_column(Float)
+    bbox: Mapped[list[float]] = mapped_column(JSON)
+    angle_deg: Mapped[float] = mapped_column(Float)
+    near_square: Mapped[bool] = mapped_column(Boolean)
+    visible_fraction: Mapped[float | None] = mapped_column(Float, default=None)
+    meets_criterion: Mapped[bool] = mapped_column(Boolean)
+    score: Mapped[float | None] = mapped_column(Float, default=None)
+    author_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
+    revision: Mapped[int] = mapped_column(Integer, default=1)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class LabelRevision(Base):
+    """One entry of a label's history. Kept after the label is deleted, hence no foreign key to labels."""
+
+    __tablename__ = "label_revisions"
+    __table_args__ = (Index("ix_label_revisions_label", "label_id", "revision"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    label_id: Mapped[int] = mapped_column(Integer)
+    view_id: Mapped[int] = mapped_column(Integer, index=True)
+    revision: Mapped[int] = mapped_column(Integer)
+    action: Mapped[HistoryAction] = mapped_column(str_enum(HistoryAction, "history_action"))
+    author_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
+    changed: Mapped[list[str]] = mapped_column(JSON, default=list)
+    data: Mapped[dict[str, Any]] = mapped_column(JSON)
+    at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Job(Base):
+    """Long work (export, synthesis, training) with its progress in [0, 1]."""
+
+    __tablename__ = "jobs"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    kind: Mapped[str] = mapped_column(String(64))
+    status: Mapped[JobStatus] = mapped_column(str_enum(JobStatus, "job_status"), default=JobStatus.queued)
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    message: Mapped[str] = mapped_column(Text, default="")
+    params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
+    created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+    finished_at: Mapped[datetime | None] = mapped_column(default=None)

@@ -1,0 +1,80 @@
+"""Decoding and checking uploaded images; thumbnails."""
+
+from __future__ import annotations
+
+import io
+import warnings
+from dataclasses import dataclass
+
+from PIL import Image, UnidentifiedImageError
+
+COLOUR_FORMATS = {"PNG": "png", "JPEG": "jpeg"}
+MEDIA_TYPES = {"png": "image/png", "jpeg": "image/jpeg"}
+DEPTH_MODES = {"I;16", "I;16B", "I;16L"}
+MAX_IMAGE_PIXELS = 100_000_000
+
+
+class ImageError(ValueError):
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.message = message
+
+
+@dataclass(frozen=True)
+class DecodedImage:
+    width: int
+    height: int
+    format: str
+    mode: str
+
+
+def _open(data: bytes, field: str) -> Image.Image:
+    if not data:
+        raise ImageError(field, "is empty")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            image = Image.open(io.BytesIO(data))
+            image.load()
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Image.DecompressionBombWarning) as exc:
+        raise ImageError(field, f"is not a decodable image ({exc.__class__.__name__}: {exc})") from None
+    except Image.DecompressionBombError:
+        raise ImageError(field, f"has more than {MAX_IMAGE_PIXELS} pixels") from None
+    return image
+
+
+def decode_colour(data: bytes, field: str = "colour") -> DecodedImage:
+    """Check a colour upload: a decodable PNG or JPEG."""
+    image = _open(data, field)
+    if image.format not in COLOUR_FORMATS:
+        raise ImageError(field, f"must be PNG or JPEG, got {image.format}")
+    return DecodedImage(image.width, image.height, COLOUR_FORMATS[image.format], image.mode)
+
+
+def decode_depth(data: bytes, width: int, height: int, field: str = "depth") -> DecodedImage:
+    """Check a depth upload: a single-channel 16-bit PNG (millimetres) of the colour image's size."""
+    image = _open(data, field)
+    if image.format != "PNG":
+        raise ImageError(field, f"must be a 16-bit PNG, got {image.format}")
+    if image.mode not in DEPTH_MODES:
+        raise ImageError(field, f"must be a single-channel 16-bit PNG (depth in mm), got mode {image.mode}")
+    if (image.width, image.height) != (width, height):
+        raise ImageError(
+            field, f"size {image.width} × {image.height} differs from the colour image's {width} × {height}"
+        )
+    return DecodedImage(image.width, image.height, "png", image.mode)
+
+
+def make_thumbnail(data: bytes, max_side_px: int) -> bytes:
+    """A JPEG whose longest side is at most ``max_side_px``."""
+    source = Image.open(io.BytesIO(data))
+    source.draft("RGB", (max_side_px, max_side_px))
+    image = source.convert("RGB")
+    image.thumbnail((max_side_px, max_side_px), Image.Resampling.BILINEAR)
+    out = io.BytesIO()
+    image.save(out, format="JPEG", quality=85)
+    return out.getvalue()
+
+
+Image.MAX_IMAGE_PIXELS = MAX_IMAGE_PIXELS

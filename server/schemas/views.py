@@ -1,0 +1,66 @@
+"""View schemas: pinhole intrinsics in px, ``T_world_cam`` in mm."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from pydantic import BaseModel, Field
+
+from server.db.enums import ReviewStatus, ViewStatus
+
+
+class Intrinsics(BaseModel):
+    """Pinhole intrinsics in px; ``width``/``height`` must match the image when given."""
+
+    fx: float = Field(gt=0, allow_inf_nan=False)
+    fy: float = Field(gt=0, allow_inf_nan=False)
+    cx: float = Field(allow_inf_nan=False)
+    cy: float = Field(allow_inf_nan=False)
+    width: int | None = Field(default=None, gt=0)
+    height: int | None = Field(default=None, gt=0)
+
+
+class ViewMeta(BaseModel):
+    """The non-image fields of a view upload (sent as form fields beside the files)."""
+
+    scene_id: int
+    index: int = Field(ge=0)
+    intrinsics: Intrinsics
+    T_world_cam: list[list[float]] | None = None
+    status: ViewStatus = ViewStatus.ok
+    augmentation: str | None = Field(default=None, max_length=32)
+    parent_view_id: int | None = None
+
+
+class ViewUpdate(BaseModel):
+    index: int | None = Field(default=None, ge=0)
+    intrinsics: Intrinsics | None = None
+    T_world_cam: list[list[float]] | None = None
+    augmentation: str | None = Field(default=None, max_length=32)
+
+
+class ReviewIn(BaseModel):
+    status: ReviewStatus
+    comment: str = Field(default="", max_length=4000)
+
+
+class ViewOut(BaseModel):
+    id: int
+    scene_id: int
+    dataset_id: int
+    index: int
+    status: ViewStatus
+    width: int
+    height: int
+    intrinsics: Intrinsics
+    T_world_cam: list[list[float]] | None
+    has_colour: bool
+    has_depth: bool
+    augmentation: str | None
+    parent_view_id: int | None
+    labels_revision: int
+    review_status: ReviewStatus
+    review_comment: str
+    reviewed_by: str | None
+    label_counts: dict[str, int]
+    created_at: datetime

@@ -1,0 +1,248 @@
+"""Views: image uploads, intrinsics and camera pose, listing with filters, thumbnails and review."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+
+from sqlalchemy import Select, exists, func, select
+from sqlalchemy.orm import Session
+
+from server.blobs import BlobStore
+from server.db.enums import Environment, LabelStatus, ReviewStatus, Subset, ViewStatus
+from server.db.models import Label, Scene, User, View
+from server.images import ImageError, decode_colour, decode_depth, make_thumbnail
+from server.schemas.views import Intrinsics, ViewMeta, ViewOut, ViewUpdate
+from server.services.errors import Conflict, InvalidInput, NotFound
+from server.services.queries import get_or_404, paginate
+from server.services.validation import checked_transform, image_error
+
+NO_LABELS = "none"
+
+
+def _check_intrinsics(intrinsics: Intrinsics, width: int, height: int, field: str = "intrinsics") -> None:
+    if intrinsics.width is not None and intrinsics.width != width:
+        raise InvalidInput(f"{field}.width", f"is {intrinsics.width} but the image is {width} px wide")
+    if intrinsics.height is not None and intrinsics.height != height:
+        raise InvalidInput(f"{field}.height", f"is {intrinsics.height} but the image is {height} px high")
+    if not 0 <= intrinsics.cx <= width:
+        raise InvalidInput(f"{field}.cx", f"principal point x {intrinsics.cx} lies outside [0, {width}]")
+    if not 0 <= intrinsics.cy <= height:
+        raise InvalidInput(f"{field}.cy", f"principal point y {intrinsics.cy} lies outside [0, {height}]")
+
+
+def create_view(
+    session: Session,
+    blobs: BlobStore,
+    meta: ViewMeta,
+    colour: bytes | None,
+    depth: bytes | None = None,
+    *,
+    commit: bool = True,
+) -> View:
+    """Create a view from its images: colour PNG/JPEG, optional 16-bit depth PNG in mm.
+
+    A ``missing`` view (a capture the hardware lost) has no images; its size comes from the intrinsics.
+    """
+    scene = session.get(Scene, meta.scene_id)
+    if scene is None:
+        raise InvalidInput("scene_id", f"scene {meta.scene_id} does not exist")
+    try:
+        if meta.status is ViewStatus.missing:
+            if colour is not None or depth is not None:
+                raise InvalidInput("colour", "a view with status 'missing' has no images")
+            if meta.intrinsics.width is None or meta.intrinsics.height is None:
+                raise InvalidInput("intrinsics.width", "a missing view needs intrinsics.width and .height")
+            width, height, colour_format = meta.intrinsics.width, meta.intrinsics.height, None
+        else:
+            if colour is None:
+                raise InvalidInput("colour", "is required (a PNG or JPEG image)")
+            decoded = decode_colour(colour)
+            width, height, colour_format = decoded.width, decoded.height, decoded.format
+            if depth is not None:
+                decode_depth(depth, width, height)
+    except ImageError as exc:
+        raise image_error(exc) from None
+    _check_intrinsics(meta.intrinsics, width, height)
+    T_world_cam = checked_transform(meta.T_world_cam, "T_world_cam")
+    if meta.parent_view_id is not None:
+        parent = session.get(View, meta.parent_view_id)
+        if parent is None or parent.scene_id != meta.scene_id:
+            raise InvalidInput("parent_view_id", f"view {meta.parent_view_id} is not a view of this scene")
+    if session.scalar(select(View.id).where(View.scene_id == meta.scene_id, View.index == meta.index)):
+        raise Conflict(f"scene {meta.scene_id} already has a view with index {meta.index}", field="index")
+    view = View(
+        scene_id=meta.scene_id,
+        index=meta.index,
+        status=meta.status,
+        width=width,
+        height=height,
+        fx=meta.intrinsics.fx,
+        fy=meta.intrinsics.fy,
+        cx=meta.intrinsics.cx,
+        cy=meta.intrinsics.cy,
+        T_world_cam=T_world_cam,
+        colour_blob=blobs.put(colour) if colour is not None else None,
+        colour_format=colour_format,
+        depth_blob=blobs.put(depth) if depth is not None else None,
+        augmentation=meta.augmentation,
+        parent_view_id=meta.parent_view_id,
+    )
+    session.add(view)
+    if commit:
+        session.commit()
+    else:
+        session.flush()
+    return view
+
+
+def get_view(session: Session, view_id: int) -> View:
+    return get_or_404(session, View, view_id, "view")
+
+
+def update_view(session: Session, view_id: int, data: ViewUpdate) -> View:
+    view = get_view(session, view_id)
+    fields = data.model_fields_set
+    if data.index is not None and data.index != view.index:
+        taken = select(View.id).where(View.scene_id == view.scene_id, View.index == data.index)
+        if session.scalar(taken) is not None:
+            raise Conflict(f"scene {view.scene_id} already has a view with index {data.index}", field="index")
+        view.index = data.index
+    if data.intrinsics is not None:
+        _check_intrinsics(data.intrinsics, view.width, view.height)
+        view.fx, view.fy, view.cx, view.cy = (
+            data.intrinsics.fx,
+            data.intrinsics.fy,
+            data.intrinsics.cx,
+            data.intrinsics.cy,
+        )
+    if "T_world_cam" in fields:
+        view.T_world_cam = checked_transform(data.T_world_cam, "T_world_cam")
+    if "augmentation" in fields:
+        view.augmentation = data.augmentation
+    session.commit()
+    return view
+
+
+def delete_view(session: Session, view_id: int) -> None:
+    """Delete a view, its labels and its augmented children (their history is kept)."""
+    session.delete(get_view(session, view_id))
+    session.commit()
+
+
+def _filtered(
+    dataset_id: int | None,
+    scene_id: int | None,
+    subset: Subset | None,
+    environment: Environment | None,
+    label_status: str | None,
+    review_status: ReviewStatus | None,
+) -> Select[View]:
+    stmt = select(View).order_by(View.id)
+    if dataset_id is not None or subset is not None or environment is not None:
+        scenes = select(Scene.id)
+        if dataset_id is not None:
+            scenes = scenes.where(Scene.dataset_id == dataset_id)
+        if subset is not None:
+            scenes = scenes.where(Scene.subset == subset)
+        if environment is not None:
+            scenes = scenes.where(Scene.environment == environment)
+        stmt = stmt.where(View.scene_id.in_(scenes))
+    if scene_id is not None:
+        stmt = stmt.where(View.scene_id == scene_id)
+    if review_status is not None:
+        stmt = stmt.where(View.review_status == review_status)
+    if label_status == NO_LABELS:
+        stmt = stmt.where(~exists().where(Label.view_id == View.id))
+    elif label_status is not None:
+        try:
+            status = LabelStatus(label_status)
+        except ValueError:
+            choices = ", ".join([*(s.value for s in LabelStatus), NO_LABELS])
+            raise InvalidInput("label_status", f"must be one of {choices}") from None
+        stmt = stmt.where(exists().where(Label.view_id == View.id, Label.status == status))
+    return stmt
+
+
+def list_views(
+    session: Session,
+    offset: int,
+    limit: int,
+    *,
+    dataset_id: int | None = None,
+    scene_id: int | None = None,
+    subset: Subset | None = None,
+    environment: Environment | None = None,
+    label_status: str | None = None,
+    review_status: ReviewStatus | None = None,
+) -> tuple[list[View], int]:
+    """Views matching every given filter, by id. ``label_status`` 'none' selects views without labels;
+    a label status selects views having at least one label in it."""
+    stmt = _filtered(dataset_id, scene_id, subset, environment, label_status, review_status)
+    return paginate(session, stmt, offset, limit)
+
+
+def views_out(session: Session, views: Sequence[View]) -> list[ViewOut]:
+    """Shape views for the API with their dataset, label counts per kind and reviewer, in three queries."""
+    if not views:
+        return []
+    ids = [v.id for v in views]
+    dataset_of = dict(
+        session.execute(select(Scene.id, Scene.dataset_id).where(Scene.id.in_({v.scene_id for v in views}))).tuples()
+    )
+    counts: dict[int, dict[str, int]] = defaultdict(dict)
+    for view_id, kind, count in session.execute(
+        select(Label.view_id, Label.kind, func.count())
+        .where(Label.view_id.in_(ids))
+        .group_by(Label.view_id, Label.kind)
+    ).tuples():
+        counts[view_id][kind.value] = count
+    reviewer_ids = {v.reviewed_by_id for v in views if v.reviewed_by_id is not None}
+    reviewers = (
+        dict(session.execute(select(User.id, User.name).where(User.id.in_(reviewer_ids))).tuples())
+        if reviewer_ids
+        else {}
+    )
+    return [
+        ViewOut(
+            id=v.id,
+            scene_id=v.scene_id,
+            dataset_id=dataset_of[v.scene_id],
+            index=v.index,
+            status=v.status,
+            width=v.width,
+            height=v.height,
+            intrinsics=Intrinsics(fx=v.fx, fy=v.fy, cx=v.cx, cy=v.cy, width=v.width, height=v.height),
+            T_world_cam=v.T_world_cam,
+            has_colour=v.colour_blob is not None,
+            has_depth=v.depth_blob is not None,
+            augmentation=v.augmentation,
+            parent_view_id=v.parent_view_id,
+            labels_revision=v.labels_revision,
+            review_status=v.review_status,
+            review_comment=v.review_comment,
+            reviewed_by=reviewers.get(v.reviewed_by_id) if v.reviewed_by_id is not None else None,
+            label_counts=counts.get(v.id, {}),
+            created_at=v.created_at,
+        )
+        for v in views
+    ]
+
+
+def view_image(session: Session, blobs: BlobStore, view_id: int, which: str) -> tuple[bytes, str]:
+    """The bytes and media type of a view's ``colour`` or ``depth`` image."""
+    view = get_view(session, view_id)
+    digest = view.colour_blob if which == "colour" else view.depth_blob
+    if digest is None:
+        raise NotFound(f"{which} image of view", view_id)
+    media = f"image/{view.colour_format}" if which == "colour" else "image/png"
+    return blobs.get(digest), media
+
+
+def view_thumbnail(session: Session, blobs: BlobStore, view_id: int, max_side_px: int) -> bytes:
+    """A JPEG thumbnail of the colour image, made once per image and size and then served from disk."""
+    view = get_view(session, view_id)
+    digest = view.colour_blob
+    if digest is None:
+        raise NotFound("colour image of view", view_id)
+    return blobs.derived(digest, f"thumb{max_side_px}.jpg", lambda: make_thumbnail(blobs.get(digest), max_side_px))

@@ -1,0 +1,49 @@
+"""The one settings object of the service; every value can be set by a ``TEXTPNP_`` environment variable."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Service configuration. Paths are relative to the working directory unless absolute."""
+
+    model_config = SettingsConfigDict(env_prefix="TEXTPNP_", extra="ignore")
+
+    data_dir: Path = Field(default=Path("data"), description="Folder for the SQLite file and blobs.")
+    database_url: str | None = Field(
+        default=None,
+        description="SQLAlchemy URL; defaults to a SQLite file <data_dir>/textpnp.db.",
+    )
+    blob_dir: Path | None = Field(default=None, description="Blob store root; defaults to <data_dir>/blobs.")
+    public_read: bool = Field(default=False, description="Allow reads without authentication.")
+    max_upload_mb: float = Field(default=64.0, gt=0, description="Largest accepted request body, MiB.")
+    session_days: float = Field(default=14.0, gt=0, description="Lifetime of a browser login session, days.")
+    thumbnail_px: int = Field(default=256, ge=32, le=1024, description="Longest side of a thumbnail, px.")
+    secure_cookies: bool = Field(default=False, description="Mark the session cookie Secure (behind HTTPS).")
+    host: str = "127.0.0.1"
+    port: int = 8000
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'textpnp.db').as_posix()}"
+
+    @property
+    def resolved_blob_dir(self) -> Path:
+        return self.blob_dir if self.blob_dir is not None else self.data_dir / "blobs"
+
+    @property
+    def max_upload_bytes(self) -> int:
+        return int(self.max_upload_mb * 1024 * 1024)
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The process-wide settings, read once from the environment."""
+    return Settings()
