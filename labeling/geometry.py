@@ -72,11 +72,14 @@ def validate_polygon(raw: Any, width: int, height: int, field: str = "polygon") 
             if not (0.0 <= x <= width and 0.0 <= y <= height):
                 raise GeometryError(point_field, f"point ({x:g}, {y:g}) lies outside the {width} × {height} image")
             part.append((x, y))
+        xy = np.asarray(part)
+        if np.linalg.matrix_rank(xy - xy.mean(axis=0), tol=1e-9) < 2:
+            raise GeometryError(part_field, "has zero area (all points on one line)")
         shape = ShapelyPolygon(part)
-        if abs(shape.area) < MIN_AREA_PX:
-            raise GeometryError(part_field, "has zero area")
         if not shape.is_valid:
             raise GeometryError(part_field, "intersects itself")
+        if shape.area < MIN_AREA_PX:
+            raise GeometryError(part_field, "has zero area")
         parts.append(part)
     return parts
 

@@ -171,7 +171,7 @@ def build_demo(
         select(View.id, View.index, Scene.name)
         .join(Scene, Scene.id == View.scene_id)
         .where(Scene.dataset_id == report.dataset_id)
-    ).tuples()
+    ).all()
     for view_id, index, scene_name in rows:
         if session.scalar(select(Label.id).where(Label.view_id == view_id).limit(1)) is not None:
             continue

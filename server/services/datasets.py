@@ -70,7 +70,7 @@ def dataset_stats(session: Session, dataset_id: int) -> DatasetStats:
     view_counts = dict(
         session.execute(
             select(View.review_status, func.count()).where(View.scene_id.in_(scene_ids)).group_by(View.review_status)
-        ).tuples()
+        ).all()
     )
     views = sum(view_counts.values())
     reviewed = views - view_counts.get(ReviewStatus.unreviewed, 0)
@@ -79,7 +79,7 @@ def dataset_stats(session: Session, dataset_id: int) -> DatasetStats:
         .join(View, View.id == Label.view_id)
         .where(View.scene_id.in_(scene_ids))
         .group_by(Label.kind)
-    ).tuples()
+    ).all()
     return DatasetStats(
         dataset_id=dataset_id,
         scenes=scenes,

@@ -188,18 +188,18 @@ def views_out(session: Session, views: Sequence[View]) -> list[ViewOut]:
         return []
     ids = [v.id for v in views]
     dataset_of = dict(
-        session.execute(select(Scene.id, Scene.dataset_id).where(Scene.id.in_({v.scene_id for v in views}))).tuples()
+        session.execute(select(Scene.id, Scene.dataset_id).where(Scene.id.in_({v.scene_id for v in views}))).all()
     )
     counts: dict[int, dict[str, int]] = defaultdict(dict)
     for view_id, kind, count in session.execute(
         select(Label.view_id, Label.kind, func.count())
         .where(Label.view_id.in_(ids))
         .group_by(Label.view_id, Label.kind)
-    ).tuples():
+    ).all():
         counts[view_id][kind.value] = count
     reviewer_ids = {v.reviewed_by_id for v in views if v.reviewed_by_id is not None}
     reviewers = (
-        dict(session.execute(select(User.id, User.name).where(User.id.in_(reviewer_ids))).tuples())
+        dict(session.execute(select(User.id, User.name).where(User.id.in_(reviewer_ids))).all())
         if reviewer_ids
         else {}
     )
