@@ -163,7 +163,7 @@ def _convex_hull(xy: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.array(lower[:-1] + upper[:-1])
 
 
-def min_area_rect(points: Sequence[Point] | NDArray[np.float64]) -> RotatedRect:
+def min_area_rect(points: Sequence[Point] | NDArray[np.floating[Any]]) -> RotatedRect:
     """Minimum-area rotated rectangle of a point set (rotating calipers over the convex hull).
 
     Our own code rather than ``cv2.minAreaRect``, whose angle range and width/height assignment changed

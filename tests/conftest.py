@@ -63,7 +63,12 @@ def _seed_users(url: str) -> Tokens:
     db = Database(url)
     made = {}
     with db.write_session() as session:
-        for name, role in (("admin", Role.admin), ("rita", Role.reviewer), ("anna", Role.annotator), ("otto", Role.annotator)):
+        for name, role in (
+            ("admin", Role.admin),
+            ("rita", Role.reviewer),
+            ("anna", Role.annotator),
+            ("otto", Role.annotator),
+        ):
             made[name] = create_user(session, UserCreate(name=name, role=role, password=f"{name}-password")).token
     db.dispose()
     return Tokens(made["admin"], made["rita"], made["anna"], made["otto"])
@@ -232,7 +237,12 @@ def catalog(admin: Api) -> Catalog:
     """One product, dataset, scene and 64 × 48 view, made through the API."""
     product = admin.post(
         "/api/v1/products",
-        json={"slug": "aurora", "shape": "box", "brand_text": "AURORA", "size_mm": {"width": 140, "depth": 80, "height": 60}},
+        json={
+            "slug": "aurora",
+            "shape": "box",
+            "brand_text": "AURORA",
+            "size_mm": {"width": 140, "depth": 80, "height": 60},
+        },
     )
     assert product.status_code == 201, product.text
     dataset = admin.post("/api/v1/datasets", json={"name": "train", "kind": "real_train"})
@@ -255,3 +265,35 @@ def catalog(admin: Api) -> Catalog:
     )
     assert view.status_code == 201, view.text
     return Catalog(product.json()["id"], dataset.json()["id"], scene.json()["id"], view.json()["id"])
+
+
+@dataclass
+class LiveServer:
+    url: str
+
+
+@pytest.fixture
+def live_server(settings: Settings, database: Database) -> Iterator[LiveServer]:
+    """The app served by a real uvicorn on a free loopback port, in a background thread."""
+    import socket
+    import threading
+    import time
+
+    import uvicorn
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(settings, database), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError("uvicorn did not start")
+        time.sleep(0.02)
+    yield LiveServer(f"http://127.0.0.1:{port}")
+    server.should_exit = True
+    thread.join(timeout=10)

@@ -199,9 +199,7 @@ def views_out(session: Session, views: Sequence[View]) -> list[ViewOut]:
         counts[view_id][kind.value] = count
     reviewer_ids = {v.reviewed_by_id for v in views if v.reviewed_by_id is not None}
     reviewers = (
-        dict(session.execute(select(User.id, User.name).where(User.id.in_(reviewer_ids))).all())
-        if reviewer_ids
-        else {}
+        dict(session.execute(select(User.id, User.name).where(User.id.in_(reviewer_ids))).all()) if reviewer_ids else {}
     )
     return [
         ViewOut(

@@ -50,7 +50,9 @@ def test_bad_polygons(annotator: Api, catalog: Catalog, polygon: object, field: 
 
 
 def test_bad_polygon_on_update_changes_nothing(annotator: Api, catalog: Catalog) -> None:
-    label = annotator.post("/api/v1/labels", json={"view_id": catalog.view_id, "kind": "object", "polygon": RECT}).json()
+    label = annotator.post(
+        "/api/v1/labels", json={"view_id": catalog.view_id, "kind": "object", "polygon": RECT}
+    ).json()
     answer = annotator.patch(f"/api/v1/labels/{label['id']}", json={"revision": 1, "polygon": [[[1, 1], [2, 2]]]})
     assert answer.status_code == 422
     after = annotator.get(f"/api/v1/labels/{label['id']}").json()
@@ -74,14 +76,26 @@ def test_unknown_kind_product_and_view(annotator: Api, catalog: Catalog) -> None
 
 def test_malformed_json(annotator: Api) -> None:
     answer = annotator.client.post(
-        "/api/v1/labels", content=b'{"view_id": 1, "kind": ', headers={**annotator.headers, "content-type": "application/json"}
+        "/api/v1/labels",
+        content=b'{"view_id": 1, "kind": ',
+        headers={**annotator.headers, "content-type": "application/json"},
     )
     assert answer.status_code == 400
     assert answer.json()["errors"][0]["field"] == "body"
     assert "malformed JSON" in answer.json()["detail"]
 
 
-@pytest.mark.parametrize("path", ["/api/v1/views/999", "/api/v1/labels/999", "/api/v1/scenes/999", "/api/v1/products/999", "/api/v1/datasets/999", "/api/v1/jobs/999"])
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/api/v1/views/999",
+        "/api/v1/labels/999",
+        "/api/v1/scenes/999",
+        "/api/v1/products/999",
+        "/api/v1/datasets/999",
+        "/api/v1/jobs/999",
+    ],
+)
 def test_ids_that_do_not_exist(admin: Api, path: str) -> None:
     answer = admin.get(path)
     assert answer.status_code == 404
@@ -114,12 +128,28 @@ def eight_bit_png(width: int = 64, height: int = 48) -> bytes:
         ({"colour": png_bytes(), "depth": depth_bytes(32, 24)}, "depth", "differs from the colour image"),
         ({"colour": png_bytes(), "depth": b"garbage"}, "depth", "not a decodable image"),
         ({"colour": png_bytes(), "intrinsics": intrinsics_json(640, 480)}, "intrinsics.width", "64 px wide"),
-        ({"colour": png_bytes(), "intrinsics": '{"fx": 60, "fy": 60, "cx": 500, "cy": 24}'}, "intrinsics.cx", "outside"),
-        ({"colour": png_bytes(), "intrinsics": '{"fx": -1, "fy": 60, "cx": 30, "cy": 24}'}, "intrinsics.fx", "greater than 0"),
+        (
+            {"colour": png_bytes(), "intrinsics": '{"fx": 60, "fy": 60, "cx": 500, "cy": 24}'},
+            "intrinsics.cx",
+            "outside",
+        ),
+        (
+            {"colour": png_bytes(), "intrinsics": '{"fx": -1, "fy": 60, "cx": 30, "cy": 24}'},
+            "intrinsics.fx",
+            "greater than 0",
+        ),
         ({"colour": png_bytes(), "intrinsics": '{"fx": 60'}, "intrinsics", "malformed JSON"),
-        ({"colour": png_bytes(), "T_world_cam": "[[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"}, "T_world_cam", "orthonormal"),
+        (
+            {"colour": png_bytes(), "T_world_cam": "[[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"},
+            "T_world_cam",
+            "orthonormal",
+        ),
         ({"colour": png_bytes(), "T_world_cam": "[[1,0,0,0],[0,1,0,0],[0,0,1,0]]"}, "T_world_cam", "4 × 4"),
-        ({"colour": png_bytes(), "T_world_cam": "[[-1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"}, "T_world_cam", "reflection"),
+        (
+            {"colour": png_bytes(), "T_world_cam": "[[-1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]"},
+            "T_world_cam",
+            "reflection",
+        ),
         ({"colour": png_bytes(), "scene_id": 999}, "scene_id", "does not exist"),
     ],
 )
@@ -145,10 +175,13 @@ def test_oversized_upload_is_refused(admin: Api, catalog: Catalog) -> None:
 
 
 def test_bad_product_fields(admin: Api) -> None:
-    size = admin.post("/api/v1/products", json={"slug": "x", "shape": "box", "brand_text": "X", "size_mm": {"radius": 3, "height": 4}})
+    size = admin.post(
+        "/api/v1/products", json={"slug": "x", "shape": "box", "brand_text": "X", "size_mm": {"radius": 3, "height": 4}}
+    )
     assert size.status_code == 422 and size.json()["errors"][0]["field"] == "size_mm"
     neg = admin.post(
-        "/api/v1/products", json={"slug": "x", "shape": "box", "brand_text": "X", "size_mm": {"width": 1, "depth": -2, "height": 4}}
+        "/api/v1/products",
+        json={"slug": "x", "shape": "box", "brand_text": "X", "size_mm": {"width": 1, "depth": -2, "height": 4}},
     )
     assert neg.json()["errors"][0]["field"] == "size_mm.depth"
     face = admin.post(
@@ -170,7 +203,12 @@ def test_bad_product_fields(admin: Api) -> None:
 def test_bad_scene_object_references(admin: Api, catalog: Catalog) -> None:
     answer = admin.post(
         "/api/v1/scenes",
-        json={"dataset_id": catalog.dataset_id, "name": "s2", "environment": "real", "objects": [{"product_id": 77, "instance": 1}]},
+        json={
+            "dataset_id": catalog.dataset_id,
+            "name": "s2",
+            "environment": "real",
+            "objects": [{"product_id": 77, "instance": 1}],
+        },
     )
     assert answer.status_code == 422 and answer.json()["errors"][0]["field"] == "objects[0].product_id"
     pose = admin.post(
@@ -179,7 +217,13 @@ def test_bad_scene_object_references(admin: Api, catalog: Catalog) -> None:
             "dataset_id": catalog.dataset_id,
             "name": "s2",
             "environment": "real",
-            "objects": [{"product_id": catalog.product_id, "instance": 1, "T_world_obj": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]]}],
+            "objects": [
+                {
+                    "product_id": catalog.product_id,
+                    "instance": 1,
+                    "T_world_obj": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]],
+                }
+            ],
         },
     )
     assert pose.json()["errors"][0]["field"] == "objects[0].T_world_obj[3]"

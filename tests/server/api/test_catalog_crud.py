@@ -77,7 +77,12 @@ def test_scene_objects_are_replaced_as_a_set(admin: Api, catalog: Catalog) -> No
     assert scene["objects"][0]["T_world_obj"][0][3] == 10
     dup = admin.patch(
         f"/api/v1/scenes/{catalog.scene_id}",
-        json={"objects": [{"product_id": catalog.product_id, "instance": 1}, {"product_id": catalog.product_id, "instance": 1}]},
+        json={
+            "objects": [
+                {"product_id": catalog.product_id, "instance": 1},
+                {"product_id": catalog.product_id, "instance": 1},
+            ]
+        },
     )
     assert dup.status_code == 422
     assert dup.json()["errors"][0]["field"] == "objects[1].instance"
@@ -130,7 +135,9 @@ def test_identical_uploads_are_stored_once(admin: Api, catalog: Catalog, blobs) 
 
 def test_view_update_delete_and_missing_views(admin: Api, catalog: Catalog) -> None:
     pose = [[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 500], [0, 0, 0, 1]]
-    patched = admin.patch(f"/api/v1/views/{catalog.view_id}", json={"T_world_cam": pose, "augmentation": "motion_blur_1"})
+    patched = admin.patch(
+        f"/api/v1/views/{catalog.view_id}", json={"T_world_cam": pose, "augmentation": "motion_blur_1"}
+    )
     assert patched.status_code == 200, patched.text
     assert patched.json()["T_world_cam"][2][3] == 500
     missing = admin.post(

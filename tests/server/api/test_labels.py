@@ -150,7 +150,10 @@ def test_bulk_replace_with_stale_revision_keeps_both_writers_data(
     # merging on the current revision keeps both
     merged = {
         "labels_revision": current["labels_revision"],
-        "labels": [{"id": theirs["id"], "kind": "object", "polygon": theirs["polygon"]}, {"kind": "barcode", "polygon": RECT}],
+        "labels": [
+            {"id": theirs["id"], "kind": "object", "polygon": theirs["polygon"]},
+            {"kind": "barcode", "polygon": RECT},
+        ],
     }
     assert annotator.put(f"/api/v1/views/{catalog.view_id}/labels", json=merged).status_code == 200
     assert sorted(x["kind"] for x in annotator.get(f"/api/v1/views/{catalog.view_id}/labels").json()["data"]) == [
@@ -178,7 +181,9 @@ def test_bulk_replace_rejects_foreign_label_ids(annotator: Api, admin: Api, cata
         data={"scene_id": catalog.scene_id, "index": 1, "intrinsics": '{"fx": 60, "fy": 60, "cx": 32, "cy": 24}'},
         files={"colour": ("c.png", png_bytes(seed=3), "image/png")},
     ).json()
-    foreign = annotator.post("/api/v1/labels", json={"view_id": other_view["id"], "kind": "object", "polygon": RECT}).json()
+    foreign = annotator.post(
+        "/api/v1/labels", json={"view_id": other_view["id"], "kind": "object", "polygon": RECT}
+    ).json()
     rev = annotator.get(f"/api/v1/views/{catalog.view_id}/labels").json()["labels_revision"]
     body = {"labels_revision": rev, "labels": [{"id": foreign["id"], "kind": "object", "polygon": RECT}]}
     answer = annotator.put(f"/api/v1/views/{catalog.view_id}/labels", json=body)
@@ -190,7 +195,9 @@ def test_review_accepts_drafts_and_keeps_comment(annotator: Api, reviewer: Api, 
     make(annotator, catalog)
     denied = annotator.post(f"/api/v1/views/{catalog.view_id}/review", json={"status": "accepted"})
     assert denied.status_code == 403
-    rejected = reviewer.post(f"/api/v1/views/{catalog.view_id}/review", json={"status": "rejected", "comment": "brand cut"})
+    rejected = reviewer.post(
+        f"/api/v1/views/{catalog.view_id}/review", json={"status": "rejected", "comment": "brand cut"}
+    )
     assert rejected.status_code == 200
     seen = annotator.get(f"/api/v1/views/{catalog.view_id}").json()
     assert (seen["review_status"], seen["review_comment"], seen["reviewed_by"]) == ("rejected", "brand cut", "rita")

@@ -1,0 +1,46 @@
+"""Jobs: status, progress, result and cancellation through the API; restart marks running jobs failed."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+from server.api.app import create_app
+from server.db.engine import Database
+from server.db.enums import JobStatus
+from server.services import jobs
+from server.settings import Settings
+from tests.conftest import Api
+
+
+def test_job_progress_and_result(admin: Api, database: Database) -> None:
+    with database.write_session() as session:
+        job = jobs.create_job(session, "export", {"format": "coco"}, None)
+        assert jobs.report_progress(session, job.id, 0.25, "views 250/1000")
+    seen = admin.get(f"/api/v1/jobs/{job.id}").json()
+    assert (seen["status"], seen["progress"], seen["message"]) == ("running", 0.25, "views 250/1000")
+    with database.write_session() as session:
+        jobs.finish_job(session, job.id, JobStatus.succeeded, "done", {"images": 1000})
+    done = admin.get(f"/api/v1/jobs/{job.id}").json()
+    assert (done["status"], done["progress"], done["result"]) == ("succeeded", 1.0, {"images": 1000})
+    assert done["finished_at"] is not None
+    assert admin.get("/api/v1/jobs", params={"status": "succeeded"}).json()["count"] == 1
+
+
+def test_cancel_is_seen_by_the_worker(admin: Api, database: Database) -> None:
+    with database.write_session() as session:
+        job = jobs.create_job(session, "train", {}, None)
+    assert admin.post(f"/api/v1/jobs/{job.id}/cancel").json()["cancel_requested"] is True
+    with database.write_session() as session:
+        assert jobs.report_progress(session, job.id, 0.5) is False
+        jobs.finish_job(session, job.id, JobStatus.cancelled, "cancelled by user")
+    assert admin.post(f"/api/v1/jobs/{job.id}/cancel").status_code == 409
+
+
+def test_restart_marks_interrupted_jobs_failed(settings: Settings, database: Database, tokens) -> None:  # type: ignore[no-untyped-def]
+    with database.write_session() as session:
+        job = jobs.create_job(session, "train", {}, None)
+        jobs.report_progress(session, job.id, 0.4)
+    with TestClient(create_app(settings, database)) as client:
+        seen = client.get(f"/api/v1/jobs/{job.id}", headers={"Authorization": f"Bearer {tokens.admin}"}).json()
+    assert seen["status"] == "failed"
+    assert seen["message"] == jobs.INTERRUPTED
