@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sqlite3
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,7 +16,7 @@ from sqlalchemy.orm import Session, sessionmaker
 SQLITE_BUSY_TIMEOUT_MS = 10_000
 
 
-def _sqlite_engine(url: str, begin: str) -> Engine:
+def _sqlite_engine(url: str, begin: str, lock: threading.Lock | None = None) -> Engine:
     engine = create_engine(
         url,
         connect_args={"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT_MS / 1000},
@@ -36,10 +37,26 @@ def _sqlite_engine(url: str, begin: str) -> Engine:
 
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:
-        # A write transaction takes the lock up front: a deferred one that reads then writes can fail with
-        # SQLITE_BUSY at once (lock upgrade deadlock) instead of waiting for the busy timeout.
-        connection.exec_driver_sql(begin)
+        # Writers of this process queue on a lock (FIFO-ish, no sleeping): SQLite's own busy handler polls with
+        # growing sleeps, which turns 20 concurrent writers into second-long tails. The busy timeout stays as
+        # the fallback against other processes.
+        if lock is not None:
+            lock.acquire()
+            connection.info["holds_write_lock"] = True
+        # A write transaction takes SQLite's lock up front: a deferred one that reads then writes can fail
+        # with SQLITE_BUSY at once (lock upgrade deadlock) instead of waiting for the busy timeout.
+        try:
+            connection.exec_driver_sql(begin)
+        except BaseException:
+            _release(connection)
+            raise
 
+    def _release(connection: Any) -> None:
+        if lock is not None and connection.info.pop("holds_write_lock", False):
+            lock.release()
+
+    event.listen(engine, "commit", _release)
+    event.listen(engine, "rollback", _release)
     return engine
 
 
@@ -58,7 +75,7 @@ class Database:
             if parsed.database and parsed.database != ":memory:":
                 Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
             self.read_engine = _sqlite_engine(url, "BEGIN")
-            self.write_engine = _sqlite_engine(url, "BEGIN IMMEDIATE")
+            self.write_engine = _sqlite_engine(url, "BEGIN IMMEDIATE", threading.Lock())
         else:
             self.read_engine = create_engine(url, pool_size=10, max_overflow=30, pool_pre_ping=True)
             self.write_engine = self.read_engine

@@ -1,0 +1,242 @@
+"""Catalog API at the size of the paper's real training set, over real HTTP to uvicorn (SQLite by default).
+
+Seeds 920 scenes × 31 views = 28,520 views with 28,498 object, 8,576 brand-name and 5,686 barcode labels through
+the service layer, starts ``textpnp serve`` in its own process, then measures listing a page of 100 views and
+saving a label (PATCH with its revision) with 1 and 20 concurrent clients, and counts lost writes.
+Targets on a 2-core machine: label save p99 ≤ 25 ms single client, view page p99 ≤ 50 ms, 0 lost writes.
+
+    python bench/api_bench.py [--scenes 920] [--database-url URL]
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import logging
+import os
+import random
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import httpx
+import numpy as np
+from PIL import Image
+
+from server.blobs import BlobStore
+from server.db import migrate
+from server.db.engine import Database
+from server.db.enums import DatasetKind, Environment, LabelKind, Role
+from server.schemas.datasets import DatasetCreate
+from server.schemas.labels import LabelCreate
+from server.schemas.scenes import SceneCreate
+from server.schemas.users import UserCreate
+from server.schemas.views import Intrinsics, ViewMeta
+from server.services.datasets import create_dataset
+from server.services.labels import _bump_view, _new_label
+from server.services.scenes import create_scene
+from server.services.users import create_user
+from server.services.views import create_view
+
+VIEWS_PER_SCENE = 31
+PAPER = {"scenes": 920, "object": 28_498, "brandname": 8_576, "barcode": 5_686, "views": 28_520}
+
+
+def _percentile(samples: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(samples), q))
+
+
+def _colour_png() -> bytes:
+    out = io.BytesIO()
+    Image.new("RGB", (640, 480), (150, 130, 105)).save(out, format="PNG")
+    return out.getvalue()
+
+
+def _box(rng: random.Random) -> list[list[list[float]]]:
+    x, y = rng.uniform(20, 400), rng.uniform(20, 300)
+    w, h = rng.uniform(60, 200), rng.uniform(30, 150)
+    return [[[x, y], [x + w, y + 5], [x + w - 5, y + h], [x - 3, y + h - 4]]]
+
+
+def seed(db: Database, blobs: BlobStore, scenes: int) -> tuple[str, list[int]]:
+    """Seed the catalog; returns the admin token and the ids of the brand-name labels."""
+    scale = scenes / PAPER["scenes"]
+    counts = {k: round(PAPER[k] * scale) for k in ("object", "brandname", "barcode")}
+    total_views = scenes * VIEWS_PER_SCENE
+    rng = random.Random(0)
+    colour = _colour_png()
+    intrinsics = Intrinsics(fx=615, fy=615, cx=320, cy=240)
+    with db.write_session() as session:
+        admin = create_user(session, UserCreate(name="bench", role=Role.admin, password="bench-password"))
+        user = admin.user
+        dataset = create_dataset(session, DatasetCreate(name="real-train", kind=DatasetKind.real_train))
+        # Which views get labels: the first `object` views one each (22 views are "missing" in the paper).
+        kinds_for_view: list[list[LabelKind]] = [[] for _ in range(total_views)]
+        for kind in (LabelKind.object, LabelKind.brandname, LabelKind.barcode):
+            for i in rng.sample(range(total_views), counts[kind.value]) if kind is not LabelKind.object else range(counts["object"]):
+                kinds_for_view[i].append(kind)
+        brand_ids: list[int] = []
+        for s in range(scenes):
+            scene = create_scene(
+                session, SceneCreate(dataset_id=dataset.id, name=f"scene-{s:04d}", environment=Environment.real), commit=False
+            )
+            for v in range(VIEWS_PER_SCENE):
+                view = create_view(
+                    session, blobs, ViewMeta(scene_id=scene.id, index=v, intrinsics=intrinsics), colour, commit=False
+                )
+                for kind in kinds_for_view[s * VIEWS_PER_SCENE + v]:
+                    label = _new_label(session, view, LabelCreate(view_id=view.id, kind=kind, polygon=_box(rng)), user, "")
+                    if kind is LabelKind.brandname:
+                        brand_ids.append(label.id)
+                if kinds_for_view[s * VIEWS_PER_SCENE + v]:
+                    _bump_view(session, view.id)
+            session.commit()
+            if s % 100 == 0:
+                logging.info("seeded %d/%d scenes", s, scenes)
+    return admin.token, brand_ids
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def _serve(env: dict[str, str], port: int) -> subprocess.Popen[bytes]:
+    textpnp = Path(sys.executable).with_name("textpnp")
+    proc = subprocess.Popen(
+        [str(textpnp), "serve", "--port", str(port)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            httpx.get(f"http://127.0.0.1:{port}/openapi.json", timeout=1)
+            return proc
+        except httpx.HTTPError:
+            time.sleep(0.2)
+    proc.kill()
+    raise RuntimeError("server did not start")
+
+
+def _timed(fn: object) -> float:
+    start = time.perf_counter()
+    fn()  # type: ignore[operator]
+    return (time.perf_counter() - start) * 1000
+
+
+def bench_pages(http: httpx.Client, base: str, views: int, n: int) -> list[float]:
+    rng = random.Random(1)
+    out = []
+    for _ in range(n):
+        offset = rng.randrange(0, max(views - 100, 1))
+        ms = _timed(lambda o=offset: http.get(f"{base}/api/v1/views", params={"dataset_id": 1, "offset": o, "limit": 100}).raise_for_status())
+        out.append(ms)
+    return out
+
+
+def _save_loop(base: str, token: str, label_ids: list[int], n: int, latencies: list[float], lost: list[int]) -> None:
+    """Move polygons of our own labels n times; afterwards every label must hold our last write."""
+    rng = random.Random(label_ids[0])
+    last: dict[int, list[list[list[float]]]] = {}
+    with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=60) as http:
+        revisions = {i: http.get(f"{base}/api/v1/labels/{i}").json()["revision"] for i in label_ids}
+        for k in range(n):
+            label_id = label_ids[k % len(label_ids)]
+            polygon = _box(rng)
+            start = time.perf_counter()
+            answer = http.patch(f"{base}/api/v1/labels/{label_id}", json={"revision": revisions[label_id], "polygon": polygon})
+            latencies.append((time.perf_counter() - start) * 1000)
+            answer.raise_for_status()
+            revisions[label_id] = answer.json()["revision"]
+            last[label_id] = answer.json()["polygon"]
+        for label_id, polygon in last.items():
+            if http.get(f"{base}/api/v1/labels/{label_id}").json()["polygon"] != polygon:
+                lost.append(label_id)
+
+
+def bench_contended(base: str, token: str, label_id: int, clients: int, each: int) -> int:
+    """Clients increment one label's instance with read-modify-write and retry on 409; returns lost increments."""
+
+    def worker(_: int) -> None:
+        with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=60) as http:
+            for _ in range(each):
+                while True:
+                    seen = http.get(f"{base}/api/v1/labels/{label_id}").json()
+                    answer = http.patch(f"{base}/api/v1/labels/{label_id}", json={"revision": seen["revision"], "instance": seen["instance"] + 1})
+                    if answer.status_code == 200:
+                        break
+                    if answer.status_code != 409:
+                        answer.raise_for_status()
+
+    with httpx.Client(headers={"Authorization": f"Bearer {token}"}) as http:
+        start = http.get(f"{base}/api/v1/labels/{label_id}").json()["instance"]
+        with ThreadPoolExecutor(clients) as pool:
+            list(pool.map(worker, range(clients)))
+        end = http.get(f"{base}/api/v1/labels/{label_id}").json()["instance"]
+    return clients * each - (end - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenes", type=int, default=PAPER["scenes"])
+    parser.add_argument("--database-url", default=None, help="default: a SQLite file in a temporary folder")
+    parser.add_argument("--saves", type=int, default=400)
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING, format="%(message)s")
+    print(f"cores: {os.cpu_count()}")
+    with tempfile.TemporaryDirectory() as tmp:
+        url = args.database_url or f"sqlite:///{tmp}/bench.db"
+        migrate.upgrade(url)
+        db = Database(url)
+        blobs = BlobStore(Path(tmp) / "blobs")
+        start = time.perf_counter()
+        token, brand_ids = seed(db, blobs, args.scenes)
+        db.dispose()
+        views = args.scenes * VIEWS_PER_SCENE
+        print(f"seeded views: {views} views")
+        print(f"seeded labels: {sum(round(PAPER[k] * args.scenes / PAPER['scenes']) for k in ('object', 'brandname', 'barcode'))} labels")
+        print(f"seeding time: {time.perf_counter() - start:.1f} s")
+        port = _free_port()
+        env = {**os.environ, "TEXTPNP_DATA_DIR": tmp, "TEXTPNP_DATABASE_URL": url, "TEXTPNP_BLOB_DIR": str(Path(tmp) / "blobs")}
+        proc = _serve(env, port)
+        base = f"http://127.0.0.1:{port}"
+        try:
+            with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=60) as http:
+                bench_pages(http, base, views, 20)  # warm-up
+                pages = bench_pages(http, base, views, 300)
+            print(f"view page p50: {_percentile(pages, 50):.1f} ms")
+            print(f"view page p99: {_percentile(pages, 99):.1f} ms")
+            single: list[float] = []
+            lost: list[int] = []
+            _save_loop(base, token, brand_ids[:50], 30, [], [])  # warm-up
+            _save_loop(base, token, brand_ids[50:100], args.saves, single, lost)
+            print(f"label save p50 single client: {_percentile(single, 50):.1f} ms")
+            print(f"label save p99 single client: {_percentile(single, 99):.1f} ms")
+            concurrent: list[float] = []
+            threads = [
+                threading.Thread(target=_save_loop, args=(base, token, brand_ids[200 + 10 * c : 210 + 10 * c], args.saves // 4, concurrent, lost))
+                for c in range(20)
+            ]
+            start = time.perf_counter()
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            elapsed = time.perf_counter() - start
+            print(f"label save p50 20 clients: {_percentile(concurrent, 50):.1f} ms")
+            print(f"label save p99 20 clients: {_percentile(concurrent, 99):.1f} ms")
+            print(f"label saves/s 20 clients: {len(concurrent) / elapsed:.0f} saves/s")
+            lost_increments = bench_contended(base, token, brand_ids[0], 20, 10)
+            print(f"lost writes: {len(lost) + lost_increments} writes")
+        finally:
+            proc.terminate()
+            proc.wait(timeout=20)
+
+
+if __name__ == "__main__":
+    main()
