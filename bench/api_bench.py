@@ -78,19 +78,27 @@ def seed(db: Database, blobs: BlobStore, scenes: int) -> tuple[str, list[int]]:
         # Which views get labels: the first `object` views one each (22 views are "missing" in the paper).
         kinds_for_view: list[list[LabelKind]] = [[] for _ in range(total_views)]
         for kind in (LabelKind.object, LabelKind.brandname, LabelKind.barcode):
-            for i in rng.sample(range(total_views), counts[kind.value]) if kind is not LabelKind.object else range(counts["object"]):
+            for i in (
+                rng.sample(range(total_views), counts[kind.value])
+                if kind is not LabelKind.object
+                else range(counts["object"])
+            ):
                 kinds_for_view[i].append(kind)
         brand_ids: list[int] = []
         for s in range(scenes):
             scene = create_scene(
-                session, SceneCreate(dataset_id=dataset.id, name=f"scene-{s:04d}", environment=Environment.real), commit=False
+                session,
+                SceneCreate(dataset_id=dataset.id, name=f"scene-{s:04d}", environment=Environment.real),
+                commit=False,
             )
             for v in range(VIEWS_PER_SCENE):
                 view = create_view(
                     session, blobs, ViewMeta(scene_id=scene.id, index=v, intrinsics=intrinsics), colour, commit=False
                 )
                 for kind in kinds_for_view[s * VIEWS_PER_SCENE + v]:
-                    label = _new_label(session, view, LabelCreate(view_id=view.id, kind=kind, polygon=_box(rng)), user, "")
+                    label = _new_label(
+                        session, view, LabelCreate(view_id=view.id, kind=kind, polygon=_box(rng)), user, ""
+                    )
                     if kind is LabelKind.brandname:
                         brand_ids.append(label.id)
                 if kinds_for_view[s * VIEWS_PER_SCENE + v]:
@@ -134,7 +142,11 @@ def bench_pages(http: httpx.Client, base: str, views: int, n: int) -> list[float
     out = []
     for _ in range(n):
         offset = rng.randrange(0, max(views - 100, 1))
-        ms = _timed(lambda o=offset: http.get(f"{base}/api/v1/views", params={"dataset_id": 1, "offset": o, "limit": 100}).raise_for_status())
+        ms = _timed(
+            lambda o=offset: http.get(
+                f"{base}/api/v1/views", params={"dataset_id": 1, "offset": o, "limit": 100}
+            ).raise_for_status()
+        )
         out.append(ms)
     return out
 
@@ -149,7 +161,9 @@ def _save_loop(base: str, token: str, label_ids: list[int], n: int, latencies: l
             label_id = label_ids[k % len(label_ids)]
             polygon = _box(rng)
             start = time.perf_counter()
-            answer = http.patch(f"{base}/api/v1/labels/{label_id}", json={"revision": revisions[label_id], "polygon": polygon})
+            answer = http.patch(
+                f"{base}/api/v1/labels/{label_id}", json={"revision": revisions[label_id], "polygon": polygon}
+            )
             latencies.append((time.perf_counter() - start) * 1000)
             answer.raise_for_status()
             revisions[label_id] = answer.json()["revision"]
@@ -167,7 +181,10 @@ def bench_contended(base: str, token: str, label_id: int, clients: int, each: in
             for _ in range(each):
                 while True:
                     seen = http.get(f"{base}/api/v1/labels/{label_id}").json()
-                    answer = http.patch(f"{base}/api/v1/labels/{label_id}", json={"revision": seen["revision"], "instance": seen["instance"] + 1})
+                    answer = http.patch(
+                        f"{base}/api/v1/labels/{label_id}",
+                        json={"revision": seen["revision"], "instance": seen["instance"] + 1},
+                    )
                     if answer.status_code == 200:
                         break
                     if answer.status_code != 409:
@@ -199,10 +216,17 @@ def main() -> None:
         db.dispose()
         views = args.scenes * VIEWS_PER_SCENE
         print(f"seeded views: {views} views")
-        print(f"seeded labels: {sum(round(PAPER[k] * args.scenes / PAPER['scenes']) for k in ('object', 'brandname', 'barcode'))} labels")
+        print(
+            f"seeded labels: {sum(round(PAPER[k] * args.scenes / PAPER['scenes']) for k in ('object', 'brandname', 'barcode'))} labels"
+        )
         print(f"seeding time: {time.perf_counter() - start:.1f} s")
         port = _free_port()
-        env = {**os.environ, "TEXTPNP_DATA_DIR": tmp, "TEXTPNP_DATABASE_URL": url, "TEXTPNP_BLOB_DIR": str(Path(tmp) / "blobs")}
+        env = {
+            **os.environ,
+            "TEXTPNP_DATA_DIR": tmp,
+            "TEXTPNP_DATABASE_URL": url,
+            "TEXTPNP_BLOB_DIR": str(Path(tmp) / "blobs"),
+        }
         proc = _serve(env, port)
         base = f"http://127.0.0.1:{port}"
         try:
@@ -219,7 +243,10 @@ def main() -> None:
             print(f"label save p99 single client: {_percentile(single, 99):.1f} ms")
             concurrent: list[float] = []
             threads = [
-                threading.Thread(target=_save_loop, args=(base, token, brand_ids[200 + 10 * c : 210 + 10 * c], args.saves // 4, concurrent, lost))
+                threading.Thread(
+                    target=_save_loop,
+                    args=(base, token, brand_ids[200 + 10 * c : 210 + 10 * c], args.saves // 4, concurrent, lost),
+                )
                 for c in range(20)
             ]
             start = time.perf_counter()

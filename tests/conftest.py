@@ -166,8 +166,8 @@ class Api:
         self.client = client
         self.headers = Tokens.header(token) if token else {}
 
-    def get(self, url: str, **kw: object):  # type: ignore[no-untyped-def]
-        return self.client.get(url, headers=self.headers, **kw)  # type: ignore[arg-type]
+    def get(self, url: str, headers: dict[str, str] | None = None, **kw: object):  # type: ignore[no-untyped-def]
+        return self.client.get(url, headers=headers or self.headers, **kw)  # type: ignore[arg-type]
 
     def post(self, url: str, **kw: object):  # type: ignore[no-untyped-def]
         return self.client.post(url, headers=self.headers, **kw)  # type: ignore[arg-type]

@@ -48,7 +48,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
     app.state.db = database
     app.state.blobs = BlobStore(settings.resolved_blob_dir)
 
-    api = APIRouter(prefix=API_PREFIX)
+    api = APIRouter(prefix=API_PREFIX, responses=errors.DOCUMENTED)
     for module in (users, products, datasets, scenes, views, labels, jobs):
         api.include_router(module.router)
     app.include_router(api)

@@ -11,6 +11,7 @@ from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from server.schemas.common import ConflictBody, ErrorBody
 from server.services.errors import (
     Conflict,
     InvalidInput,
@@ -21,6 +22,16 @@ from server.services.errors import (
 )
 
 STATUS = {InvalidInput: 422, NotFound: 404, Conflict: 409, PermissionDenied: 403, Unauthenticated: 401}
+
+DOCUMENTED: dict[int | str, dict[str, Any]] = {
+    400: {"model": ErrorBody, "description": "Malformed JSON"},
+    401: {"model": ErrorBody, "description": "Not authenticated"},
+    403: {"model": ErrorBody, "description": "The user's role does not allow this"},
+    404: {"model": ErrorBody, "description": "An id in the path does not exist"},
+    409: {"model": ConflictBody, "description": "Stale revision or taken name; `current` holds the winning state"},
+    413: {"model": ErrorBody, "description": "Request body over TEXTPNP_MAX_UPLOAD_MB"},
+    422: {"model": ErrorBody, "description": "Invalid input; `errors` names each field and problem"},
+}
 
 
 def field_path(loc: tuple[Any, ...] | list[Any]) -> str:

@@ -11,7 +11,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 import web
-from server.api.deps import SESSION_COOKIE, SessionDep, SettingsDep, optional_user
+from server.api.deps import SESSION_COOKIE, SessionDep, SettingsDep
 from server.api.routes.users import set_session_cookie
 from server.services import datasets as dataset_svc
 from server.services import users as user_svc
@@ -64,7 +64,8 @@ def logout(request: Request, session: SessionDep) -> Response:
 
 @router.get("/", response_class=HTMLResponse)
 def index(request: Request, session: SessionDep, settings: SettingsDep) -> Response:
-    user = optional_user(request, session) if request.cookies.get(SESSION_COOKIE) else None
+    token = request.cookies.get(SESSION_COOKIE)
+    user = user_svc.user_for_token(session, token) if token else None
     if user is None and not settings.public_read:
         return RedirectResponse("/login?next=/", status_code=303)
     datasets, _ = dataset_svc.list_datasets(session, 0, 1000)

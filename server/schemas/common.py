@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from pydantic import BaseModel, ConfigDict
 
@@ -22,8 +22,14 @@ class FieldError(BaseModel):
 
 
 class ErrorBody(BaseModel):
+    """Every error answer: ``detail`` for people, ``errors`` naming each field and its problem."""
+
     detail: str
     errors: list[FieldError] = []
+
+
+class ConflictBody(ErrorBody):
+    current: Any = None
 
 
 class OrmModel(BaseModel):

@@ -13,11 +13,15 @@ from pydantic import BaseModel, Field
 from server.db.enums import HistoryAction, LabelKind, LabelSource, LabelStatus
 
 
+POLYGON_DOC = "Parts, each a list of [x, y] points in pixels (origin top-left); at least 3 points a part."
+POLYGON_EXAMPLE = [[[100.0, 100.0], [300.0, 110.0], [298.0, 160.0], [98.0, 150.0]]]
+
+
 class LabelFields(BaseModel):
     kind: LabelKind
     product_id: int | None = None
-    instance: int = Field(default=0, ge=0)
-    polygon: list[Any]
+    instance: int = Field(default=0, ge=0, description="Groups labels of one object instance in the view.")
+    polygon: list[Any] = Field(description=POLYGON_DOC, examples=[POLYGON_EXAMPLE])
     source: LabelSource = LabelSource.manual
     status: LabelStatus = LabelStatus.draft
     visible_fraction: float | None = Field(default=None, ge=0, le=1)
@@ -35,7 +39,7 @@ class LabelUpdate(BaseModel):
     kind: LabelKind | None = None
     product_id: int | None = None
     instance: int | None = Field(default=None, ge=0)
-    polygon: list[Any] | None = None
+    polygon: list[Any] | None = Field(default=None, description=POLYGON_DOC, examples=[POLYGON_EXAMPLE])
     status: LabelStatus | None = None
     visible_fraction: float | None = Field(default=None, ge=0, le=1)
     score: float | None = Field(default=None, ge=0, le=1)

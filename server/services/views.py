@@ -227,20 +227,21 @@ def views_out(session: Session, views: Sequence[View]) -> list[ViewOut]:
     ]
 
 
-def view_image(session: Session, blobs: BlobStore, view_id: int, which: str) -> tuple[bytes, str]:
-    """The bytes and media type of a view's ``colour`` or ``depth`` image."""
+def view_image(session: Session, blobs: BlobStore, view_id: int, which: str) -> tuple[bytes, str, str]:
+    """The bytes, media type and sha256 digest of a view's ``colour`` or ``depth`` image."""
     view = get_view(session, view_id)
     digest = view.colour_blob if which == "colour" else view.depth_blob
     if digest is None:
         raise NotFound(f"{which} image of view", view_id)
     media = f"image/{view.colour_format}" if which == "colour" else "image/png"
-    return blobs.get(digest), media
+    return blobs.get(digest), media, digest
 
 
-def view_thumbnail(session: Session, blobs: BlobStore, view_id: int, max_side_px: int) -> bytes:
-    """A JPEG thumbnail of the colour image, made once per image and size and then served from disk."""
+def view_thumbnail(session: Session, blobs: BlobStore, view_id: int, max_side_px: int) -> tuple[bytes, str]:
+    """A JPEG thumbnail of the colour image (made once per image and size) and the colour image's digest."""
     view = get_view(session, view_id)
     digest = view.colour_blob
     if digest is None:
         raise NotFound("colour image of view", view_id)
-    return blobs.derived(digest, f"thumb{max_side_px}.jpg", lambda: make_thumbnail(blobs.get(digest), max_side_px))
+    data = blobs.derived(digest, f"thumb{max_side_px}.jpg", lambda: make_thumbnail(blobs.get(digest), max_side_px))
+    return data, digest

@@ -3,7 +3,7 @@ from __future__ import annotations
 import json
 from typing import Annotated, Any
 
-from fastapi import APIRouter, File, Form, Response, UploadFile
+from fastapi import APIRouter, File, Form, Request, Response, UploadFile
 from pydantic import ValidationError
 
 from server.api.deps import AdminUser, BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SettingsDep
@@ -17,7 +17,14 @@ from server.services.errors import InvalidInput
 from server.services.review import review_view
 
 router = APIRouter(prefix="/views", tags=["views"])
-IMMUTABLE = {"Cache-Control": "private, max-age=31536000, immutable"}
+
+
+def _image_response(request: Request, data: bytes, media: str, etag: str) -> Response:
+    """Images are content-addressed, so their digest is a strong ETag; clients revalidate with If-None-Match."""
+    headers = {"ETag": f'"{etag}"', "Cache-Control": "private, no-cache"}
+    if request.headers.get("if-none-match") == headers["ETag"]:
+        return Response(status_code=304, headers=headers)
+    return Response(data, media_type=media, headers=headers)
 
 
 def _json_field(name: str, raw: str | None) -> Any:
@@ -113,21 +120,23 @@ def delete_view(view_id: int, session: SessionDep, _: AdminUser) -> None:
     response_class=Response,
     responses={200: {"content": {"image/png": {}, "image/jpeg": {}}}},
 )
-def view_colour(view_id: int, session: SessionDep, blobs: BlobsDep, _: Reader) -> Response:
-    data, media = svc.view_image(session, blobs, view_id, "colour")
-    return Response(data, media_type=media, headers=IMMUTABLE)
+def view_colour(request: Request, view_id: int, session: SessionDep, blobs: BlobsDep, _: Reader) -> Response:
+    data, media, digest = svc.view_image(session, blobs, view_id, "colour")
+    return _image_response(request, data, media, digest)
 
 
 @router.get("/{view_id}/depth", response_class=Response, responses={200: {"content": {"image/png": {}}}})
-def view_depth(view_id: int, session: SessionDep, blobs: BlobsDep, _: Reader) -> Response:
-    data, media = svc.view_image(session, blobs, view_id, "depth")
-    return Response(data, media_type=media, headers=IMMUTABLE)
+def view_depth(request: Request, view_id: int, session: SessionDep, blobs: BlobsDep, _: Reader) -> Response:
+    data, media, digest = svc.view_image(session, blobs, view_id, "depth")
+    return _image_response(request, data, media, digest)
 
 
 @router.get("/{view_id}/thumbnail", response_class=Response, responses={200: {"content": {"image/jpeg": {}}}})
-def view_thumbnail(view_id: int, session: SessionDep, blobs: BlobsDep, settings: SettingsDep, _: Reader) -> Response:
-    data = svc.view_thumbnail(session, blobs, view_id, settings.thumbnail_px)
-    return Response(data, media_type="image/jpeg", headers=IMMUTABLE)
+def view_thumbnail(
+    request: Request, view_id: int, session: SessionDep, blobs: BlobsDep, settings: SettingsDep, _: Reader
+) -> Response:
+    data, digest = svc.view_thumbnail(session, blobs, view_id, settings.thumbnail_px)
+    return _image_response(request, data, "image/jpeg", f"{digest}-{settings.thumbnail_px}")
 
 
 @router.post("/{view_id}/review", response_model=ViewOut)

@@ -192,3 +192,29 @@ def test_view_filter_by_label_status(admin: Api, reviewer: Api, catalog: Catalog
     bad = admin.get("/api/v1/views", params={"label_status": "finished"})
     assert bad.status_code == 422
     assert bad.json()["errors"][0]["field"] == "label_status"
+
+
+def test_images_revalidate_by_etag(admin: Api, catalog: Catalog) -> None:
+    first = admin.get(f"/api/v1/views/{catalog.view_id}/colour")
+    etag = first.headers["etag"]
+    again = admin.get(f"/api/v1/views/{catalog.view_id}/colour", headers={**admin.headers, "If-None-Match": etag})
+    assert again.status_code == 304 and again.content == b""
+    thumb = admin.get(f"/api/v1/views/{catalog.view_id}/thumbnail")
+    assert thumb.headers["etag"] != etag
+
+
+def test_openapi_documents_every_resource_and_errors(admin: Api) -> None:
+    spec = admin.client.get("/openapi.json").json()
+    for path in (
+        "/api/v1/products",
+        "/api/v1/datasets",
+        "/api/v1/scenes",
+        "/api/v1/views",
+        "/api/v1/labels",
+        "/api/v1/jobs/{job_id}",
+        "/api/v1/views/{view_id}/labels",
+        "/api/v1/labels/{label_id}/history",
+    ):
+        assert path in spec["paths"], path
+    patch = spec["paths"]["/api/v1/labels/{label_id}"]["patch"]
+    assert {"409", "422", "401"} <= set(patch["responses"])
