@@ -195,7 +195,7 @@ def bench_contended(base: str, token: str, label_id: int, clients: int, each: in
         with ThreadPoolExecutor(clients) as pool:
             list(pool.map(worker, range(clients)))
         end = http.get(f"{base}/api/v1/labels/{label_id}").json()["instance"]
-    return clients * each - (end - start)
+    return clients * each - (int(end) - int(start))
 
 
 def main() -> None:

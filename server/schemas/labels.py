@@ -12,7 +12,6 @@ from pydantic import BaseModel, Field
 
 from server.db.enums import HistoryAction, LabelKind, LabelSource, LabelStatus
 
-
 POLYGON_DOC = "Parts, each a list of [x, y] points in pixels (origin top-left); at least 3 points a part."
 POLYGON_EXAMPLE = [[[100.0, 100.0], [300.0, 110.0], [298.0, 160.0], [98.0, 150.0]]]
 
