@@ -216,9 +216,8 @@ def main() -> None:
         db.dispose()
         views = args.scenes * VIEWS_PER_SCENE
         print(f"seeded views: {views} views")
-        print(
-            f"seeded labels: {sum(round(PAPER[k] * args.scenes / PAPER['scenes']) for k in ('object', 'brandname', 'barcode'))} labels"
-        )
+        labels = sum(round(PAPER[k] * args.scenes / PAPER["scenes"]) for k in ("object", "brandname", "barcode"))
+        print(f"seeded labels: {labels} labels")
         print(f"seeding time: {time.perf_counter() - start:.1f} s")
         port = _free_port()
         env = {
