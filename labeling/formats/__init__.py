@@ -1,0 +1,1 @@
+"""Dataset formats around one polygon model: COCO, LabelMe, semantic masks, BOP, YOLO, CVAT."""

@@ -1,0 +1,31 @@
+"""Collecting the problems of an import so that all of them are reported, each with its file and field."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Problem:
+    where: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.message}"
+
+
+@dataclass
+class Problems:
+    items: list[Problem] = field(default_factory=list)
+
+    def add(self, where: str, message: str) -> None:
+        self.items.append(Problem(where, message))
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+    def summary(self, limit: int = 20) -> str:
+        lines = [str(p) for p in self.items[:limit]]
+        if len(self.items) > limit:
+            lines.append(f"… and {len(self.items) - limit} more")
+        return "\n".join(lines)
