@@ -38,7 +38,7 @@ from server.schemas.scenes import SceneCreate
 from server.schemas.users import UserCreate
 from server.schemas.views import Intrinsics, ViewMeta
 from server.services.datasets import create_dataset
-from server.services.labels import _bump_view, _new_label
+from server.services.labels import add_label
 from server.services.scenes import create_scene
 from server.services.users import create_user
 from server.services.views import create_view
@@ -96,13 +96,9 @@ def seed(db: Database, blobs: BlobStore, scenes: int) -> tuple[str, list[int]]:
                     session, blobs, ViewMeta(scene_id=scene.id, index=v, intrinsics=intrinsics), colour, commit=False
                 )
                 for kind in kinds_for_view[s * VIEWS_PER_SCENE + v]:
-                    label = _new_label(
-                        session, view, LabelCreate(view_id=view.id, kind=kind, polygon=_box(rng)), user, ""
-                    )
+                    label = add_label(session, view, LabelCreate(view_id=view.id, kind=kind, polygon=_box(rng)), user)
                     if kind is LabelKind.brandname:
                         brand_ids.append(label.id)
-                if kinds_for_view[s * VIEWS_PER_SCENE + v]:
-                    _bump_view(session, view.id)
             session.commit()
             if s % 100 == 0:
                 logging.info("seeded %d/%d scenes", s, scenes)

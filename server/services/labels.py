@@ -134,6 +134,13 @@ def _new_label(session: Session, view: View, data: LabelFields, user: User, fiel
     return label
 
 
+def add_label(session: Session, view: View, data: LabelFields, user: User, field: str = "") -> Label:
+    """Add a label to ``view`` inside the caller's transaction (importers, generators); no commit."""
+    label = _new_label(session, view, data, user, field)
+    _bump_view(session, view.id)
+    return label
+
+
 def create_label(session: Session, data: LabelCreate, user: User) -> tuple[Label, int]:
     """Create one label; returns it with the view's new label-set revision."""
     view = session.get(View, data.view_id)

@@ -1,0 +1,171 @@
+"""Table II of the brand-name paper: rotation-variant brand-name segmentation per benchmark subset.
+
+Per view, ground truth and predictions are brand-name instance masks as COCO RLEs, each with its product.
+- image-level F-score: per view, the brands predicted present against the brands visible (P, R, F), averaged
+  over views (a view with neither counts as F = 1);
+- brand-level IoU: each visible ground-truth brand name is matched to a prediction of the same product
+  (greedily by IoU, one prediction per brand name); unmatched ones have IoU 0;
+- count and share of IoU < 0.5, mean IoU of those ≥ 0.5, and their mean Δθ (degrees, modulo 180°) between the
+  long sides of the predicted and ground-truth rotated rectangles.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pycocotools.mask as mask_utils
+
+from labeling.geometry import RotatedRect, delta_theta, min_area_rect
+from labeling.masks import RLE, rle_mask
+
+SUBSET_ORDER = ("single-1", "duplicated-2", "multiple-2", "clutter-3", "clutter-5", "clutter-7")
+
+
+@dataclass(frozen=True)
+class Instance:
+    product: str
+    rle: RLE
+    rect: RotatedRect | None = None
+
+
+@dataclass(frozen=True)
+class ViewCase:
+    view_id: int
+    scene_id: int
+    subset: str
+    truth: Sequence[Instance]
+    predicted: Sequence[Instance]
+
+
+@dataclass
+class SubsetRow:
+    subset: str
+    scenes: int
+    f_score: float
+    visible: int
+    low_iou: int
+    low_iou_pct: float
+    mean_iou: float | None
+    mean_dtheta_deg: float | None
+    ious: list[float] = field(default_factory=list, repr=False)
+
+
+def rle_rect(rle: RLE) -> RotatedRect | None:
+    """Rotated rectangle of an RLE mask, computed on its bounding-box crop (fast on 640 × 480 views)."""
+    x, y, w, h = (int(v) for v in mask_utils.toBbox(rle))
+    if w == 0 or h == 0:
+        return None
+    crop = rle_mask(rle)[y : y + h, x : x + w]
+    ys, xs = np.nonzero(crop)
+    corners = np.concatenate(
+        [np.stack([xs + dx + x, ys + dy + y], axis=1) for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1))]
+    )
+    return min_area_rect(corners.astype(np.float64))
+
+
+def _f_score(truth: set[str], predicted: set[str]) -> float:
+    if not truth and not predicted:
+        return 1.0
+    tp = len(truth & predicted)
+    if tp == 0:
+        return 0.0
+    precision, recall = tp / len(predicted), tp / len(truth)
+    return 2 * precision * recall / (precision + recall)
+
+
+def match_view(case: ViewCase) -> list[tuple[float, float | None]]:
+    """(IoU, Δθ) per ground-truth brand name; Δθ is None when unmatched."""
+    out: list[tuple[float, float | None]] = []
+    for product in sorted({t.product for t in case.truth}):
+        truth = [t for t in case.truth if t.product == product]
+        preds = [p for p in case.predicted if p.product == product]
+        if not preds:
+            out.extend((0.0, None) for _ in truth)
+            continue
+        ious = np.asarray(mask_utils.iou([p.rle for p in preds], [t.rle for t in truth], [0] * len(truth)))
+        ious = ious.reshape(len(preds), len(truth))
+        used_p: set[int] = set()
+        used_t: set[int] = set()
+        for flat in np.argsort(-ious, axis=None):
+            pi, ti = divmod(int(flat), len(truth))
+            if pi in used_p or ti in used_t or ious[pi, ti] <= 0:
+                continue
+            used_p.add(pi)
+            used_t.add(ti)
+            t_rect = truth[ti].rect or rle_rect(truth[ti].rle)
+            p_rect = preds[pi].rect or rle_rect(preds[pi].rle)
+            dtheta = delta_theta(t_rect.angle_deg, p_rect.angle_deg) if t_rect and p_rect else None
+            out.append((float(ious[pi, ti]), dtheta))
+        out.extend((0.0, None) for ti in range(len(truth)) if ti not in used_t)
+    return out
+
+
+def table2(cases: Iterable[ViewCase]) -> list[SubsetRow]:
+    """One row per subset present (in the paper's order, others after), plus an ``all`` row."""
+    groups: dict[str, list[ViewCase]] = {}
+    for case in cases:
+        groups.setdefault(case.subset, []).append(case)
+    order = [s for s in SUBSET_ORDER if s in groups] + sorted(s for s in groups if s not in SUBSET_ORDER)
+    rows = [_row(name, groups[name]) for name in order]
+    if len(rows) > 1:
+        rows.append(_row("all", [c for name in order for c in groups[name]]))
+    return rows
+
+
+def _row(name: str, cases: list[ViewCase]) -> SubsetRow:
+    f_scores = [_f_score({t.product for t in c.truth}, {p.product for p in c.predicted}) for c in cases]
+    matches = [m for c in cases for m in match_view(c)]
+    ious = [iou for iou, _ in matches]
+    good = [(iou, d) for iou, d in matches if iou >= 0.5]
+    dthetas = [d for _, d in good if d is not None]
+    low = sum(1 for iou in ious if iou < 0.5)
+    return SubsetRow(
+        subset=name,
+        scenes=len({c.scene_id for c in cases}),
+        f_score=float(np.mean(f_scores)) if f_scores else 0.0,
+        visible=len(ious),
+        low_iou=low,
+        low_iou_pct=100.0 * low / len(ious) if ious else 0.0,
+        mean_iou=float(np.mean([iou for iou, _ in good])) if good else None,
+        mean_dtheta_deg=float(np.mean(dthetas)) if dthetas else None,
+        ious=ious,
+    )
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "–" if value is None else format(value, spec)
+
+
+def format_table2(rows: list[SubsetRow]) -> str:
+    """The paper's layout: Benchmark | Scene | F-score | Vis. BN | IoU < 0.5 Num. (%) | IoU ≥ 0.5 Ave. IoU | Δθ."""
+    header = (
+        f"{'Benchmark':<14}{'Scene':>6}{'F-score':>9}{'Vis. BN':>9}"
+        f"{'IoU<0.5 Num. (%)':>19}{'Ave. IoU':>10}{'Δθ (°)':>8}"
+    )
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        low = f"{r.low_iou} ({r.low_iou_pct:.0f}%)"
+        lines.append(
+            f"{r.subset:<14}{r.scenes:>6}{r.f_score:>9.2f}{r.visible:>9}{low:>19}"
+            f"{_fmt(r.mean_iou, '.2f'):>10}{_fmt(r.mean_dtheta_deg, '.2f'):>8}"
+        )
+    return "\n".join(lines)
+
+
+def table2_json(rows: list[SubsetRow]) -> str:
+    return json.dumps([{k: v for k, v in asdict(r).items() if k != "ious"} for r in rows], indent=2)
+
+
+def table2_csv(rows: list[SubsetRow]) -> str:
+    head = "subset,scenes,f_score,visible_brandnames,iou_lt_05,iou_lt_05_pct,mean_iou_ge_05,mean_dtheta_deg"
+    lines = [head]
+    for r in rows:
+        lines.append(
+            f"{r.subset},{r.scenes},{r.f_score:.4f},{r.visible},{r.low_iou},{r.low_iou_pct:.2f},"
+            f"{'' if r.mean_iou is None else f'{r.mean_iou:.4f}'},"
+            f"{'' if r.mean_dtheta_deg is None else f'{r.mean_dtheta_deg:.3f}'}"
+        )
+    return "\n".join(lines) + "\n"

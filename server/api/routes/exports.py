@@ -1,0 +1,74 @@
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+from fastapi.responses import FileResponse
+
+from labeling.formats.export import ExportCancelled
+from labeling.formats.model import categories_for
+from server.api.deps import BlobsDep, CurrentUser, Reader, SessionDep, SettingsDep
+from server.jobs_runner import JobCancelled, Report, start_job
+from server.schemas.exports import CategoryOut, ExportIn
+from server.schemas.jobs import JobOut
+from server.services import exports as svc
+from server.services import jobs
+from server.services.errors import Conflict
+
+router = APIRouter(prefix="/exports", tags=["exports"])
+
+
+@router.get("/categories", response_model=list[CategoryOut])
+def categories(session: SessionDep, _: Reader) -> list[CategoryOut]:
+    """The export's category ids (COCO ids, YOLO class = id − 1) for the current catalog."""
+    return [
+        CategoryOut(id=c.id, name=c.name, kind=c.kind, product=c.product)
+        for c in categories_for(svc.catalog_products(session))
+    ]
+
+
+@router.post("", response_model=JobOut, status_code=202)
+def create_export(
+    data: ExportIn, request: Request, session: SessionDep, blobs: BlobsDep, settings: SettingsDep, user: CurrentUser
+) -> JobOut:
+    """Start an export job; follow it at ``/jobs/{id}`` and download the zip at ``/exports/{id}/download``."""
+    export = svc.ExportRequest(
+        format=data.format,
+        dataset_id=data.dataset_id,
+        subsets=tuple(data.subsets),
+        environment=data.environment,
+        statuses=tuple(data.statuses),
+        kinds=tuple(data.kinds),
+        products=tuple(data.products),
+        split=data.split,
+        kfold=data.kfold,
+        seed=data.seed,
+        include_failing_brandnames=data.include_failing_brandnames,
+    )
+    svc.collect_views(session, export)  # validates filters now, so a bad request is a 422, not a failed job
+    job = jobs.create_job(session, "export", data.model_dump(mode="json"), user)
+    db = request.app.state.db
+    target = settings.data_dir / "exports" / f"export-{job.id}.zip"
+
+    def work(report: Report) -> dict[str, object]:
+        def progress(done: int, total: int) -> bool:
+            if done % 200 and done != total:
+                return True
+            return report(0.95 * done / total, f"views {done}/{total}")
+
+        with db.read_session() as read:
+            try:
+                manifest = svc.run_export(read, blobs, export, target, progress)
+            except ExportCancelled:
+                raise JobCancelled from None
+        return {"file": target.name, "manifest": manifest}
+
+    start_job(db, job.id, work)
+    return JobOut.model_validate(job)
+
+
+@router.get("/{job_id}/download", response_class=FileResponse, responses={200: {"content": {"application/zip": {}}}})
+def download(job_id: int, session: SessionDep, settings: SettingsDep, _: Reader) -> FileResponse:
+    job = jobs.get_job(session, job_id)
+    if job.kind != "export" or job.status.value != "succeeded" or not job.result:
+        raise Conflict(f"job {job_id} is not a finished export ({job.status.value})")
+    path = settings.data_dir / "exports" / str(job.result["file"])
+    return FileResponse(path, media_type="application/zip", filename=f"textpnp-{job.params['format']}-{job_id}.zip")

@@ -1,0 +1,193 @@
+"""``textpnp export``, ``textpnp import`` and ``textpnp eval``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from sqlalchemy import select
+from tqdm import tqdm
+
+from labeling.formats.export import FORMATS
+from labeling.formats.mapping import LabelMapping, MappingError
+from labeling.metrics.brandname import format_table2, table2_csv, table2_json
+from server.cli import common
+from server.db.enums import Environment, LabelKind, LabelStatus, Role, Subset
+from server.db.models import User
+from server.services.datasets import dataset_by_name
+from server.services.evaluation import evaluate_coco, evaluate_perception, evaluate_segmentation
+from server.services.exports import ExportRequest, run_export
+from server.services.imports import import_dataset
+
+import_app = typer.Typer(help="Import labelled images (LabelMe, COCO).", no_args_is_help=True)
+eval_app = typer.Typer(help="Evaluate predictions against a dataset's accepted labels.", no_args_is_help=True)
+
+
+def _dataset_id(session: object, name: str) -> int:
+    dataset = dataset_by_name(session, name)  # type: ignore[arg-type]
+    if dataset is None:
+        raise common.fail(f"dataset: no dataset named {name!r}")
+    return dataset.id
+
+
+def export(
+    fmt: Annotated[str, typer.Argument(metavar="FORMAT", help=f"One of {', '.join(FORMATS)}.")],
+    dataset: Annotated[str, typer.Option(help="Dataset name.")],
+    out: Annotated[Path, typer.Option(help="Output folder (must not exist or be empty), or a .zip file.")],
+    subset: Annotated[list[Subset] | None, typer.Option(help="Benchmark subsets (repeatable).")] = None,
+    environment: Annotated[Environment | None, typer.Option(help="real or virtual.")] = None,
+    status: Annotated[list[LabelStatus] | None, typer.Option(help="Label statuses (default: accepted).")] = None,
+    kind: Annotated[list[LabelKind] | None, typer.Option(help="Label kinds (default: all).")] = None,
+    product: Annotated[list[str] | None, typer.Option(help="Product slugs (default: all).")] = None,
+    split: Annotated[str | None, typer.Option(help="Scene-grouped split, e.g. train=0.8,val=0.1,test=0.1.")] = None,
+    kfold: Annotated[int | None, typer.Option(help="k scene-grouped folds instead of --split.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the split.")] = 0,
+    include_failing_brandnames: Annotated[
+        bool, typer.Option(help="Keep brand names outside ±45° or < 50% visible.")
+    ] = False,
+) -> None:
+    """Export FORMAT (coco, labelme, masks, bop, yolo, cvat) of a dataset to a folder or zip."""
+    if fmt not in FORMATS:
+        raise common.fail(f"FORMAT: must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    s = common.settings()
+    db = common.database(s)
+    with db.read_session() as session:
+        request = ExportRequest(
+            format=fmt,
+            dataset_id=_dataset_id(session, dataset),
+            subsets=tuple(subset or ()),
+            environment=environment,
+            statuses=tuple(status or (LabelStatus.accepted,)),
+            kinds=tuple(kind or ()),
+            products=tuple(product or ()),
+            split=split,
+            kfold=kfold,
+            seed=seed,
+            include_failing_brandnames=include_failing_brandnames,
+        )
+        bar = tqdm(total=0, unit="view", desc=f"export {fmt}")
+
+        def progress(done: int, total: int) -> bool:
+            bar.total = total
+            bar.update(done - bar.n)
+            return True
+
+        try:
+            manifest = common.run(run_export, session, common.blobs(s), request, out, progress)
+        finally:
+            bar.close()
+    db.dispose()
+    typer.echo(f"{out}: {manifest['views']} view(s), {manifest['labels']} label(s), splits {manifest['splits']}")
+
+
+def _admin(session: object) -> User:
+    user = session.scalar(select(User).where(User.role == Role.admin).order_by(User.id))  # type: ignore[attr-defined]
+    if user is None:
+        raise common.fail(
+            "imports are recorded under an admin: create one with `textpnp users create NAME --role admin`"
+        )
+    return user  # type: ignore[no-any-return]
+
+
+def _import(
+    fmt: str, path: Path, dataset: str, mapping: Path | None, images: Path | None, dry_run: bool, status: LabelStatus
+) -> None:
+    try:
+        label_mapping = LabelMapping.load(mapping)
+    except MappingError as exc:
+        raise common.fail(f"mapping: {exc}") from None
+    s = common.settings()
+    common.upgrade(s)
+    db = common.database(s)
+    with db.write_session() as session:
+        summary = common.run(
+            import_dataset,
+            session,
+            common.blobs(s),
+            fmt,
+            path,
+            dataset,
+            _admin(session),
+            mapping=label_mapping,
+            images_dir=images,
+            dry_run=dry_run,
+            status=status,
+        )
+    db.dispose()
+    for line in summary.lines():
+        typer.echo(line)
+
+
+@import_app.command("labelme")
+def import_labelme(
+    path: Annotated[Path, typer.Argument(help="Folder (or zip) of LabelMe .json files with their images.")],
+    dataset: Annotated[str, typer.Option(help="Dataset name; created when missing.")],
+    mapping: Annotated[Path | None, typer.Option(help="JSON: label → {kind, product} or null.")] = None,
+    dry_run: Annotated[bool, typer.Option(help="Check and report, store nothing.")] = False,
+    status: Annotated[LabelStatus, typer.Option(help="Status of the imported labels.")] = LabelStatus.accepted,
+) -> None:
+    """Import LabelMe files; all or nothing, every problem reported with its file and field."""
+    _import("labelme", path, dataset, mapping, None, dry_run, status)
+
+
+@import_app.command("coco")
+def import_coco(
+    path: Annotated[Path, typer.Argument(help="COCO instances .json (or a zip holding one with its images).")],
+    dataset: Annotated[str, typer.Option(help="Dataset name; created when missing.")],
+    mapping: Annotated[Path | None, typer.Option(help="JSON: category name → {kind, product} or null.")] = None,
+    images: Annotated[
+        Path | None, typer.Option(help="Folder the file_names are relative to (default: the JSON's).")
+    ] = None,
+    dry_run: Annotated[bool, typer.Option(help="Check and report, store nothing.")] = False,
+    status: Annotated[LabelStatus, typer.Option(help="Status of the imported labels.")] = LabelStatus.accepted,
+) -> None:
+    """Import a COCO file (polygons and RLE); all or nothing."""
+    _import("coco", path, dataset, mapping, images, dry_run, status)
+
+
+@eval_app.command("segmentation")
+def eval_segmentation(
+    dataset: Annotated[str, typer.Option(help="Benchmark dataset name.")],
+    pred: Annotated[Path, typer.Option(help="COCO results .json or a folder of <scene>/<index>.png brand-name maps.")],
+    output: Annotated[str, typer.Option(help="table, json or csv.")] = "table",
+    coco: Annotated[bool, typer.Option(help="Also print COCO AP (results file only).")] = False,
+) -> None:
+    """Table II of the brand-name paper: per subset, F-score, visible brand names, IoU < 0.5, mean IoU, Δθ."""
+    if output not in ("table", "json", "csv"):
+        raise common.fail(f"output: must be table, json or csv, got {output!r}")
+    db = common.database(common.settings())
+    with db.read_session() as session:
+        rows = common.run(evaluate_segmentation, session, _dataset_id(session, dataset), pred)
+        ap = common.run(evaluate_coco, session, _dataset_id(session, dataset), pred) if coco else None
+    db.dispose()
+    typer.echo({"table": format_table2, "json": table2_json, "csv": table2_csv}[output](rows))
+    if ap:
+        for kind, values in ap.items():
+            typer.echo(f"COCO {kind}: " + ", ".join(f"{k} {v:.3f}" for k, v in values.items()))
+
+
+@eval_app.command("perception")
+def eval_perception(
+    dataset: Annotated[str, typer.Option(help="Dataset name.")],
+    pred: Annotated[Path, typer.Option(help="COCO results .json.")],
+    kind: Annotated[LabelKind, typer.Option(help="Label kind scored per product.")] = LabelKind.object,
+    folds: Annotated[int, typer.Option(help="Cross-validation folds, grouped by scene.")] = 5,
+) -> None:
+    """NimbRo Picking's pixel-level and area-based box F1, informed and uninformed, with k-fold CV."""
+    db = common.database(common.settings())
+    with db.read_session() as session:
+        scores = common.run(evaluate_perception, session, _dataset_id(session, dataset), pred, kind, folds)
+    db.dispose()
+    for name, table in (("pixel F1", scores.pixel), ("box F1", scores.box)):
+        typer.echo(
+            f"{name}: " + ", ".join(f"{m} {f.f1:.3f} (P {f.precision:.3f}, R {f.recall:.3f})" for m, f in table.items())
+        )
+    for name, cv in scores.folds.items():
+        typer.echo(f"{folds}-fold {name}: {cv.mean:.3f} ± {cv.std:.3f}  [{', '.join(f'{v:.3f}' for v in cv.folds)}]")
+    typer.echo(
+        json.dumps(
+            {"pixel": {m: f.f1 for m, f in scores.pixel.items()}, "box": {m: f.f1 for m, f in scores.box.items()}}
+        )
+    )
