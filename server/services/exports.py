@@ -185,6 +185,14 @@ def splits_for(views: list[ExportView], request: ExportRequest) -> dict[str, set
     return None
 
 
+def check_request(session: Session, request: ExportRequest) -> None:
+    """Raise :class:`InvalidInput` for a request that cannot export (bad filters, split, or nothing to export)."""
+    views, _ = collect_views(session, request)
+    if not views:
+        raise InvalidInput("dataset_id", "no views match the filters")
+    splits_for(views, request)
+
+
 def run_export(
     session: Session,
     blobs: BlobStore,

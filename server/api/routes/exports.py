@@ -43,7 +43,7 @@ def create_export(
         seed=data.seed,
         include_failing_brandnames=data.include_failing_brandnames,
     )
-    svc.collect_views(session, export)  # validates filters now, so a bad request is a 422, not a failed job
+    svc.check_request(session, export)  # a bad request is a 422 now, not a failed job later
     job = jobs.create_job(session, "export", data.model_dump(mode="json"), user)
     db = request.app.state.db
     target = settings.data_dir / "exports" / f"export-{job.id}.zip"
