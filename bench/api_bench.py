@@ -11,7 +11,6 @@ Targets on a 2-core machine: label save p99 ≤ 25 ms single client, view page p
 from __future__ import annotations
 
 import argparse
-import io
 import logging
 import os
 import random
@@ -26,83 +25,15 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from PIL import Image
+from catalog_seed import PAPER, VIEWS_PER_SCENE, box, seed
 
 from server.blobs import BlobStore
 from server.db import migrate
 from server.db.engine import Database
-from server.db.enums import DatasetKind, Environment, LabelKind, Role
-from server.schemas.datasets import DatasetCreate
-from server.schemas.labels import LabelCreate
-from server.schemas.scenes import SceneCreate
-from server.schemas.users import UserCreate
-from server.schemas.views import Intrinsics, ViewMeta
-from server.services.datasets import create_dataset
-from server.services.labels import add_label
-from server.services.scenes import create_scene
-from server.services.users import create_user
-from server.services.views import create_view
-
-VIEWS_PER_SCENE = 31
-PAPER = {"scenes": 920, "object": 28_498, "brandname": 8_576, "barcode": 5_686, "views": 28_520}
 
 
 def _percentile(samples: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(samples), q))
-
-
-def _colour_png() -> bytes:
-    out = io.BytesIO()
-    Image.new("RGB", (640, 480), (150, 130, 105)).save(out, format="PNG")
-    return out.getvalue()
-
-
-def _box(rng: random.Random) -> list[list[list[float]]]:
-    x, y = rng.uniform(20, 400), rng.uniform(20, 300)
-    w, h = rng.uniform(60, 200), rng.uniform(30, 150)
-    return [[[x, y], [x + w, y + 5], [x + w - 5, y + h], [x - 3, y + h - 4]]]
-
-
-def seed(db: Database, blobs: BlobStore, scenes: int) -> tuple[str, list[int]]:
-    """Seed the catalog; returns the admin token and the ids of the brand-name labels."""
-    scale = scenes / PAPER["scenes"]
-    counts = {k: round(PAPER[k] * scale) for k in ("object", "brandname", "barcode")}
-    total_views = scenes * VIEWS_PER_SCENE
-    rng = random.Random(0)
-    colour = _colour_png()
-    intrinsics = Intrinsics(fx=615, fy=615, cx=320, cy=240)
-    with db.write_session() as session:
-        admin = create_user(session, UserCreate(name="bench", role=Role.admin, password="bench-password"))
-        user = admin.user
-        dataset = create_dataset(session, DatasetCreate(name="real-train", kind=DatasetKind.real_train))
-        # Which views get labels: the first `object` views one each (22 views are "missing" in the paper).
-        kinds_for_view: list[list[LabelKind]] = [[] for _ in range(total_views)]
-        for kind in (LabelKind.object, LabelKind.brandname, LabelKind.barcode):
-            for i in (
-                rng.sample(range(total_views), counts[kind.value])
-                if kind is not LabelKind.object
-                else range(counts["object"])
-            ):
-                kinds_for_view[i].append(kind)
-        brand_ids: list[int] = []
-        for s in range(scenes):
-            scene = create_scene(
-                session,
-                SceneCreate(dataset_id=dataset.id, name=f"scene-{s:04d}", environment=Environment.real),
-                commit=False,
-            )
-            for v in range(VIEWS_PER_SCENE):
-                view = create_view(
-                    session, blobs, ViewMeta(scene_id=scene.id, index=v, intrinsics=intrinsics), colour, commit=False
-                )
-                for kind in kinds_for_view[s * VIEWS_PER_SCENE + v]:
-                    label = add_label(session, view, LabelCreate(view_id=view.id, kind=kind, polygon=_box(rng)), user)
-                    if kind is LabelKind.brandname:
-                        brand_ids.append(label.id)
-            session.commit()
-            if s % 100 == 0:
-                logging.info("seeded %d/%d scenes", s, scenes)
-    return admin.token, brand_ids
 
 
 def _free_port() -> int:
@@ -155,7 +86,7 @@ def _save_loop(base: str, token: str, label_ids: list[int], n: int, latencies: l
         revisions = {i: http.get(f"{base}/api/v1/labels/{i}").json()["revision"] for i in label_ids}
         for k in range(n):
             label_id = label_ids[k % len(label_ids)]
-            polygon = _box(rng)
+            polygon = box(rng)
             start = time.perf_counter()
             answer = http.patch(
                 f"{base}/api/v1/labels/{label_id}", json={"revision": revisions[label_id], "polygon": polygon}

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 from shapely import make_valid
 from shapely.geometry import Polygon as ShapelyPolygon
@@ -142,25 +143,21 @@ def delta_theta(a_deg: float, b_deg: float) -> float:
 
 
 def _convex_hull(xy: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Andrew's monotone chain; returns hull vertices without repetition."""
-    pts = np.unique(xy, axis=0)
-    if len(pts) < 3:
-        return pts
+    """Hull vertices without the closing repeat.
 
-    def cross(o: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-    lower: list[NDArray[np.float64]] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[NDArray[np.float64]] = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    Only a column's lowest and highest point can be a hull vertex, so the points are cut down to those first
+    (a mask's tens of thousands of pixel corners become a few hundred), then GEOS takes the hull.
+    """
+    candidates = xy
+    if len(xy) > 64:
+        pts = xy[np.lexsort((xy[:, 1], xy[:, 0]))]
+        starts = np.flatnonzero(np.r_[True, pts[1:, 0] != pts[:-1, 0]])
+        ends = np.r_[starts[1:], len(pts)] - 1
+        candidates = np.concatenate([pts[starts], pts[ends]])
+    hull = shapely.convex_hull(shapely.multipoints(candidates))
+    if not isinstance(hull, ShapelyPolygon):  # fewer than 3 distinct or collinear points
+        return np.unique(candidates, axis=0)
+    return np.asarray(hull.exterior.coords, dtype=np.float64)[:-1]
 
 
 def min_area_rect(points: Sequence[Point] | NDArray[np.floating[Any]]) -> RotatedRect:

@@ -54,16 +54,18 @@ class SubsetRow:
 
 
 def rle_rect(rle: RLE) -> RotatedRect | None:
-    """Rotated rectangle of an RLE mask, computed on its bounding-box crop (fast on 640 × 480 views)."""
+    """Rotated rectangle of an RLE mask from each column's top and bottom pixel corners (only those can lie on
+    the hull), computed on the mask's bounding-box crop."""
     x, y, w, h = (int(v) for v in mask_utils.toBbox(rle))
     if w == 0 or h == 0:
         return None
     crop = rle_mask(rle)[y : y + h, x : x + w]
-    ys, xs = np.nonzero(crop)
-    corners = np.concatenate(
-        [np.stack([xs + dx + x, ys + dy + y], axis=1) for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1))]
-    )
-    return min_area_rect(corners.astype(np.float64))
+    cols = np.flatnonzero(crop.any(axis=0))
+    top = crop[:, cols].argmax(axis=0)
+    bottom = h - crop[::-1, cols].argmax(axis=0)
+    xs = np.concatenate([cols, cols + 1, cols, cols + 1]) + x
+    ys = np.concatenate([top, top, bottom, bottom]) + y
+    return min_area_rect(np.stack([xs, ys], axis=1).astype(np.float64))
 
 
 def _f_score(truth: set[str], predicted: set[str]) -> float:
@@ -77,7 +79,7 @@ def _f_score(truth: set[str], predicted: set[str]) -> float:
 
 
 def match_view(case: ViewCase) -> list[tuple[float, float | None]]:
-    """(IoU, Δθ) per ground-truth brand name; Δθ is None when unmatched."""
+    """(IoU, Δθ) per ground-truth brand name; Δθ is None when unmatched or IoU < 0.5."""
     out: list[tuple[float, float | None]] = []
     for product in sorted({t.product for t in case.truth}):
         truth = [t for t in case.truth if t.product == product]
@@ -95,9 +97,11 @@ def match_view(case: ViewCase) -> list[tuple[float, float | None]]:
                 continue
             used_p.add(pi)
             used_t.add(ti)
-            t_rect = truth[ti].rect or rle_rect(truth[ti].rle)
-            p_rect = preds[pi].rect or rle_rect(preds[pi].rle)
-            dtheta = delta_theta(t_rect.angle_deg, p_rect.angle_deg) if t_rect and p_rect else None
+            dtheta = None
+            if ious[pi, ti] >= 0.5:  # Δθ is reported for these only; rectangles of RLE masks cost a decode
+                t_rect = truth[ti].rect or rle_rect(truth[ti].rle)
+                p_rect = preds[pi].rect or rle_rect(preds[pi].rle)
+                dtheta = delta_theta(t_rect.angle_deg, p_rect.angle_deg) if t_rect and p_rect else None
             out.append((float(ious[pi, ti]), dtheta))
         out.extend((0.0, None) for ti in range(len(truth)) if ti not in used_t)
     return out
@@ -105,9 +109,9 @@ def match_view(case: ViewCase) -> list[tuple[float, float | None]]:
 
 def table2(cases: Iterable[ViewCase]) -> list[SubsetRow]:
     """One row per subset present (in the paper's order, others after), plus an ``all`` row."""
-    groups: dict[str, list[ViewCase]] = {}
+    groups: dict[str, list[tuple[ViewCase, list[tuple[float, float | None]]]]] = {}
     for case in cases:
-        groups.setdefault(case.subset, []).append(case)
+        groups.setdefault(case.subset, []).append((case, match_view(case)))
     order = [s for s in SUBSET_ORDER if s in groups] + sorted(s for s in groups if s not in SUBSET_ORDER)
     rows = [_row(name, groups[name]) for name in order]
     if len(rows) > 1:
@@ -115,9 +119,10 @@ def table2(cases: Iterable[ViewCase]) -> list[SubsetRow]:
     return rows
 
 
-def _row(name: str, cases: list[ViewCase]) -> SubsetRow:
+def _row(name: str, matched: list[tuple[ViewCase, list[tuple[float, float | None]]]]) -> SubsetRow:
+    cases = [c for c, _ in matched]
     f_scores = [_f_score({t.product for t in c.truth}, {p.product for p in c.predicted}) for c in cases]
-    matches = [m for c in cases for m in match_view(c)]
+    matches = [m for _, ms in matched for m in ms]
     ious = [iou for iou, _ in matches]
     good = [(iou, d) for iou, d in matches if iou >= 0.5]
     dthetas = [d for _, d in good if d is not None]

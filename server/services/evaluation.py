@@ -21,6 +21,7 @@ from sqlalchemy.orm import Session
 
 from labeling.formats.coco import coco_document
 from labeling.formats.model import ExportView, categories_for
+from labeling.geometry import RotatedRect, polygon_rotated_rect
 from labeling.masks import RLE, mask_rle, polygon_rle
 from labeling.metrics.brandname import Instance, SubsetRow, ViewCase, table2
 from labeling.metrics.coco_ap import coco_ap
@@ -30,7 +31,17 @@ from server.db.enums import LabelKind, LabelStatus
 from server.services.errors import InvalidInput
 from server.services.exports import ExportRequest, catalog_products, collect_views
 
-Predictions = dict[int, list[tuple[str, str | None, RLE, float]]]  # view id → (kind, product, rle, score)
+
+@dataclass(frozen=True)
+class Prediction:
+    kind: str
+    product: str | None
+    rle: RLE
+    score: float
+    rect: RotatedRect | None = None  # known when the prediction came as a polygon
+
+
+Predictions = dict[int, list[Prediction]]  # by view id
 
 
 def _views(session: Session, dataset_id: int, kinds: tuple[LabelKind, ...] = ()) -> list[ExportView]:
@@ -57,7 +68,7 @@ def load_predictions(path: Path, views: list[ExportView], products: list[str]) -
                     continue
                 count, components = cv2.connectedComponents((classes == value).astype(np.uint8), connectivity=8)
                 for c in range(1, count):
-                    out[view.id].append(("brandname", products[value - 1], mask_rle(components == c), 1.0))
+                    out[view.id].append(Prediction("brandname", products[value - 1], mask_rle(components == c), 1.0))
         return out
     try:
         results = json.loads(path.read_text())
@@ -74,14 +85,16 @@ def load_predictions(path: Path, views: list[ExportView], products: list[str]) -
                 f"pred[{i}]", "image_id must be a view of the dataset and category_id an export category"
             )
         seg = r.get("segmentation")
+        rect = None
         if isinstance(seg, dict):
             rle = {"size": seg["size"], "counts": seg["counts"]}
         elif isinstance(seg, list):
             parts = [[(float(f[k]), float(f[k + 1])) for k in range(0, len(f), 2)] for f in seg]
             rle = polygon_rle(parts, found.width, found.height)
+            rect = polygon_rotated_rect(parts)
         else:
             raise InvalidInput(f"pred[{i}].segmentation", "must be an RLE object or a list of polygons")
-        out[found.id].append((category.kind, category.product, rle, float(r.get("score", 1.0))))
+        out[found.id].append(Prediction(category.kind, category.product, rle, float(r.get("score", 1.0)), rect))
     return out
 
 
@@ -89,11 +102,15 @@ def brandname_cases(views: list[ExportView], preds: Predictions) -> list[ViewCas
     cases = []
     for view in views:
         truth = [
-            Instance(label.product, polygon_rle(label.parts, view.width, view.height))
+            Instance(
+                label.product, polygon_rle(label.parts, view.width, view.height), polygon_rotated_rect(label.parts)
+            )
             for label in view.labels
             if label.kind == "brandname" and label.product
         ]
-        predicted = [Instance(p, rle) for kind, p, rle, _ in preds.get(view.id, []) if kind == "brandname" and p]
+        predicted = [
+            Instance(p.product, p.rle, p.rect) for p in preds.get(view.id, []) if p.kind == "brandname" and p.product
+        ]
         cases.append(ViewCase(view.id, view.scene_id, view.subset or "unknown", truth, predicted))
     return cases
 
@@ -126,9 +143,9 @@ def evaluate_perception(
         for label in view.labels:
             truth[label.product or label.kind].append(polygon_rle(label.parts, view.width, view.height))
         guessed: dict[str, list[RLE]] = defaultdict(list)
-        for k, product, rle, _ in preds.get(view.id, []):
-            if k == kind.value:
-                guessed[product or k].append(rle)
+        for p in preds.get(view.id, []):
+            if p.kind == kind.value:
+                guessed[p.product or p.kind].append(p.rle)
         present = frozenset(o.product for o in view.objects) | frozenset(truth)
         cases.append(SegCase(view.id, view.scene_id, present, _merged(truth), _merged(guessed)))
     split = kfold_by_scene({c.scene_id for c in cases}, min(folds, len({c.scene_id for c in cases})), seed)

@@ -51,14 +51,21 @@ def test_coco_loads_in_pycocotools_without_warnings_and_scores_perfect_predictio
     ann = coco.anns[1]
     assert ann["area"] == 400 and ann["bbox"] == [10.0, 10.0, 20.0, 20.0] and ann["iscrowd"] == 0
     results = [
-        {"image_id": a["image_id"], "category_id": a["category_id"], "segmentation": polygon_rle([SQUARE], 64, 48), "score": 1.0}
+        {
+            "image_id": a["image_id"],
+            "category_id": a["category_id"],
+            "segmentation": polygon_rle([SQUARE], 64, 48),
+            "score": 1.0,
+        }
         for a in doc["annotations"][:1]
     ]
     perfect = [
         {
             "image_id": a["image_id"],
             "category_id": a["category_id"],
-            "segmentation": polygon_rle([[(p[k], p[k + 1]) for k in range(0, len(p), 2)] for p in a["segmentation"]], 64, 48),
+            "segmentation": polygon_rle(
+                [[(p[k], p[k + 1]) for k in range(0, len(p), 2)] for p in a["segmentation"]], 64, 48
+            ),
             "score": 1.0,
         }
         for a in doc["annotations"]
@@ -115,10 +122,20 @@ def test_semantic_maps_hold_product_classes() -> None:
 
 
 def test_bop_pose_is_object_in_camera() -> None:
-    T_world_cam = [[1, 0, 0, 100], [0, -1, 0, 0], [0, 0, -1, 700], [0, 0, 0, 1]]
-    T_world_obj = [[1, 0, 0, 110], [0, 1, 0, 20], [0, 0, 1, 30], [0, 0, 0, 1]]
+    T_world_cam: list[list[float]] = [[1, 0, 0, 100], [0, -1, 0, 0], [0, 0, -1, 700], [0, 0, 0, 1]]
+    T_world_obj: list[list[float]] = [[1, 0, 0, 110], [0, 1, 0, 20], [0, 0, 1, 30], [0, 0, 0, 1]]
     v = ExportView(
-        1, 1, "s1", 0, 64, 48, 60, 60, 32, 24, T_world_cam=T_world_cam,
+        1,
+        1,
+        "s1",
+        0,
+        64,
+        48,
+        60,
+        60,
+        32,
+        24,
+        T_world_cam=T_world_cam,
         labels=(ExportLabel(1, "object", "aurora", 1, [SQUARE], visible_fraction=0.8),),
         objects=(ExportObject("aurora", 1, T_world_obj),),
     )

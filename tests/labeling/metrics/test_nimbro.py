@@ -21,14 +21,19 @@ def test_pixel_and_box_f1_of_known_overlap() -> None:
 
 
 def test_informed_drops_classes_not_in_the_bin() -> None:
-    case = SegCase(1, 1, frozenset({"a"}), {"a": rect(0, 0, 10, 10)}, {"a": rect(0, 0, 10, 10), "b": rect(50, 50, 60, 60)})
+    case = SegCase(
+        1, 1, frozenset({"a"}), {"a": rect(0, 0, 10, 10)}, {"a": rect(0, 0, 10, 10), "b": rect(50, 50, 60, 60)}
+    )
     assert pixel_f1([case], informed=False).precision == pytest.approx(0.5)
     assert pixel_f1([case], informed=True).f1 == pytest.approx(1.0)
     assert box_f1([case], informed=True).f1 == pytest.approx(1.0)
 
 
 def test_cross_validation_folds_are_by_scene() -> None:
-    cases = [SegCase(i, i % 5, frozenset({"a"}), {"a": rect(0, 0, 10, 10)}, {"a": rect(0, 0, 10, 10 if i % 5 else 5)}) for i in range(10)]
+    cases = [
+        SegCase(i, i % 5, frozenset({"a"}), {"a": rect(0, 0, 10, 10)}, {"a": rect(0, 0, 10, 10 if i % 5 else 5)})
+        for i in range(10)
+    ]
     folds = kfold_by_scene({c.scene_id for c in cases}, 5, seed=1)
     cv = cross_validate(cases, folds, "pixel", informed=False)
     assert len(cv.folds) == 5

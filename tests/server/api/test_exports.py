@@ -15,7 +15,13 @@ RECT = [[[10, 10], [50, 10], [50, 30], [10, 30]]]
 def test_export_job_runs_and_downloads_a_zip(admin: Api, reviewer: Api, catalog: Catalog) -> None:
     reviewer.post(
         "/api/v1/labels",
-        json={"view_id": catalog.view_id, "kind": "brandname", "product_id": catalog.product_id, "polygon": RECT, "status": "accepted"},
+        json={
+            "view_id": catalog.view_id,
+            "kind": "brandname",
+            "product_id": catalog.product_id,
+            "polygon": RECT,
+            "status": "accepted",
+        },
     )
     started = admin.post("/api/v1/exports", json={"format": "coco", "dataset_id": catalog.dataset_id})
     assert started.status_code == 202, started.text

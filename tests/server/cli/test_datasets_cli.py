@@ -22,7 +22,12 @@ from tests.server.services.test_import_export import SHAPES, labelme_folder
 def _products(database: Database) -> None:
     with database.write_session() as session:
         for slug in ("aurora", "borealis"):
-            create_product(session, ProductCreate(slug=slug, shape=ProductShape.box, brand_text=slug, size_mm={"width": 1, "depth": 1, "height": 1}))
+            create_product(
+                session,
+                ProductCreate(
+                    slug=slug, shape=ProductShape.box, brand_text=slug, size_mm={"width": 1, "depth": 1, "height": 1}
+                ),
+            )
 
 
 def test_import_export_eval_round(textpnp: Run, database: Database, tmp_path: Path) -> None:
@@ -33,7 +38,9 @@ def test_import_export_eval_round(textpnp: Run, database: Database, tmp_path: Pa
     out = textpnp("import", "labelme", str(source), "--dataset", "bench").stdout
     assert "imported 4 view(s) with 4 barcode, 4 brandname, 8 object" in out
     with database.write_session() as session:
-        for scene, subset in zip(session.scalars(select(Scene).order_by(Scene.id)).all(), (Subset.single_1, Subset.clutter_3), strict=True):
+        for scene, subset in zip(
+            session.scalars(select(Scene).order_by(Scene.id)).all(), (Subset.single_1, Subset.clutter_3), strict=True
+        ):
             update_scene(session, scene.id, SceneUpdate(subset=subset))
     done = textpnp("export", "coco", "--dataset", "bench", "--out", str(tmp_path / "bench.zip"), "--kfold", "2")
     assert "4 view(s), 16 label(s)" in done.stdout
@@ -51,10 +58,16 @@ def test_import_export_eval_round(textpnp: Run, database: Database, tmp_path: Pa
     assert set(lines) == {"single-1", "clutter-3", "all"}
     assert lines["single-1"][1:4] == ["1", "1.00", "2"]  # 1 scene, F-score 1.00, 2 visible brand names
     assert lines["all"][4:] == ["0", "(0%)", "1.00", "0.00"]
-    as_json = json.loads(textpnp("eval", "segmentation", "--dataset", "bench", "--pred", str(tmp_path / "pred.json"), "--output", "json").stdout)
+    as_json = json.loads(
+        textpnp(
+            "eval", "segmentation", "--dataset", "bench", "--pred", str(tmp_path / "pred.json"), "--output", "json"
+        ).stdout
+    )
     assert as_json[0]["subset"] == "single-1" and as_json[0]["mean_iou"] == 1.0
     (tmp_path / "empty.json").write_text("[]")
-    missed = textpnp("eval", "segmentation", "--dataset", "bench", "--pred", str(tmp_path / "empty.json"), "--output", "csv").stdout
+    missed = textpnp(
+        "eval", "segmentation", "--dataset", "bench", "--pred", str(tmp_path / "empty.json"), "--output", "csv"
+    ).stdout
     assert missed.splitlines()[1].startswith("single-1,1,0.0000,2,2,100.00")
 
 
@@ -66,7 +79,12 @@ def test_cli_errors_are_one_line(textpnp: Run, database: Database, tmp_path: Pat
     source = labelme_folder(tmp_path / "in", [{**SHAPES[0], "label": "mystery"}], scenes=1, views=2)
     bad = textpnp("import", "labelme", str(source), "--dataset", "x", check=False)
     assert bad.returncode == 1
-    assert "2 problem(s), nothing imported" in bad.stderr and "v0.json: shapes[0].label: unknown label 'mystery'" in bad.stderr
+    assert (
+        "2 problem(s), nothing imported" in bad.stderr
+        and "v0.json: shapes[0].label: unknown label 'mystery'" in bad.stderr
+    )
     (tmp_path / "map.json").write_text('{"mystery": {"kind": "logo"}}')
-    mapping = textpnp("import", "labelme", str(source), "--dataset", "x", "--mapping", str(tmp_path / "map.json"), check=False)
+    mapping = textpnp(
+        "import", "labelme", str(source), "--dataset", "x", "--mapping", str(tmp_path / "map.json"), check=False
+    )
     assert mapping.returncode == 1 and "kind must be one of" in mapping.stderr

@@ -17,7 +17,12 @@ def products(database: Database, tokens: object) -> list[str]:
         for slug in ("aurora", "borealis"):
             create_product(
                 session,
-                ProductCreate(slug=slug, shape=ProductShape.box, brand_text=slug.upper(), size_mm={"width": 1, "depth": 1, "height": 1}),
+                ProductCreate(
+                    slug=slug,
+                    shape=ProductShape.box,
+                    brand_text=slug.upper(),
+                    size_mm={"width": 1, "depth": 1, "height": 1},
+                ),
             )
     return ["aurora", "borealis"]
 

@@ -7,6 +7,7 @@ import io
 import json
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -29,11 +30,13 @@ W, H = 64, 48
 
 def png(seed: int = 0, size: tuple[int, int] = (W, H)) -> bytes:
     out = io.BytesIO()
-    Image.fromarray(np.random.default_rng(seed).integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)).save(out, format="PNG")
+    Image.fromarray(np.random.default_rng(seed).integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)).save(
+        out, format="PNG"
+    )
     return out.getvalue()
 
 
-SHAPES = [
+SHAPES: list[dict[str, Any]] = [
     {"label": "object/aurora", "points": [[10.25, 10.5], [30.125, 10.0], [30.0, 30.75], [10.0, 30.0]], "group_id": 1},
     {"label": "brandname/aurora", "points": [[12.0, 12.0], [28.0, 12.0], [28.0, 18.0], [12.0, 18.0]], "group_id": 1},
     {"label": "object/borealis", "points": [[40.0, 5.0], [60.0, 5.0], [50.0, 25.0]], "group_id": 2},
@@ -42,16 +45,18 @@ SHAPES = [
 ]
 
 
-def labelme_folder(root: Path, shapes: list[dict[str, object]] | None = None, scenes: int = 2, views: int = 2) -> Path:
+def labelme_folder(root: Path, shapes: list[dict[str, Any]] | None = None, scenes: int = 2, views: int = 2) -> Path:
     for s in range(scenes):
         folder = root / f"scene{s}"
         folder.mkdir(parents=True)
         for v in range(views):
             (folder / f"v{v}.png").write_bytes(png(10 * s + v))
-            doc = {
+            doc: dict[str, Any] = {
                 "version": "5.5.0",
                 "flags": {},
-                "shapes": [{**sh, "shape_type": "polygon", "flags": {}, "description": ""} for sh in (shapes or SHAPES)],
+                "shapes": [
+                    {**sh, "shape_type": "polygon", "flags": {}, "description": ""} for sh in (shapes or SHAPES)
+                ],
                 "imagePath": f"v{v}.png",
                 "imageData": None,
                 "imageHeight": H,
@@ -78,7 +83,9 @@ def count(database: Database, model: type) -> int:
         return int(session.scalar(select(func.count()).select_from(model)) or 0)
 
 
-def test_labelme_round_trip_keeps_shapes(database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path) -> None:
+def test_labelme_round_trip_keeps_shapes(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path
+) -> None:
     source = labelme_folder(tmp_path / "in")
     summary = run_import(database, blobs, admin_user, "labelme", source)
     assert summary.views == 4 and summary.labels == {"object": 8, "brandname": 4, "barcode": 4}
@@ -95,7 +102,9 @@ def test_labelme_round_trip_keeps_shapes(database: Database, blobs: BlobStore, a
                 assert np.allclose(a["points"], b["points"], atol=1e-6)
 
 
-def test_coco_round_trip_keeps_areas_and_boxes(database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path) -> None:
+def test_coco_round_trip_keeps_areas_and_boxes(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path
+) -> None:
     (tmp_path / "in" / "sceneA").mkdir(parents=True)
     (tmp_path / "in" / "sceneA" / "a.png").write_bytes(png(1))
     ring = np.zeros((H, W), dtype=bool)
@@ -125,14 +134,22 @@ def test_coco_round_trip_keeps_areas_and_boxes(database: Database, blobs: BlobSt
     assert np.allclose(ringed["bbox"], rle_bbox(rle), atol=0.5)
     # a perfect prediction of the exported file scores AP 1.0
     results = [
-        {"image_id": a["image_id"], "category_id": a["category_id"], "score": 1.0,
-         "segmentation": polygon_rle([[(p[k], p[k + 1]) for k in range(0, len(p), 2)] for p in a["segmentation"]], W, H)}
+        {
+            "image_id": a["image_id"],
+            "category_id": a["category_id"],
+            "score": 1.0,
+            "segmentation": polygon_rle(
+                [[(p[k], p[k + 1]) for k in range(0, len(p), 2)] for p in a["segmentation"]], W, H
+            ),
+        }
         for a in out["annotations"]
     ]
     assert coco_ap(out, results)["AP"] == pytest.approx(1.0)
 
 
-def test_dry_run_and_mapping_skip(database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path) -> None:
+def test_dry_run_and_mapping_skip(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path
+) -> None:
     shapes = [{**SHAPES[0], "label": "can"}, {**SHAPES[2], "label": "noise"}]
     source = labelme_folder(tmp_path / "in", shapes, scenes=1, views=2)
     (tmp_path / "map.json").write_text(json.dumps({"can": {"kind": "object", "product": "aurora"}, "noise": None}))
@@ -155,16 +172,92 @@ def _bad(root: Path, name: str, doc: object) -> None:
     ("break_it", "where", "needle"),
     [
         (lambda r: _bad(r, "v1.json", "{not json"), "v1.json", "not readable JSON"),
-        (lambda r: _bad(r, "v1.json", {"imageHeight": H, "imageWidth": W, "imagePath": "v1.png", "shapes": [{"label": "object", "points": [[1, 1], [5, 5]], "shape_type": "circle"}]}), "v1.json: shapes[0].shape_type", "not supported"),
-        (lambda r: _bad(r, "v1.json", {"imageHeight": H, "imageWidth": W, "imagePath": "v1.png", "shapes": [{"label": "object", "points": [[1, "a"], [5, 5], [3, 9]]}]}), "v1.json: shapes[0].points", "number pairs"),
-        (lambda r: _bad(r, "v1.json", {"imageHeight": 99, "imageWidth": W, "imagePath": "v1.png", "shapes": []}), "v1.json: imageWidth/imageHeight", "64 × 48"),
-        (lambda r: _bad(r, "v1.json", {"imageHeight": H, "imageWidth": W, "imagePath": "v1.png", "shapes": [{"label": "mystery", "points": [[1, 1], [9, 1], [5, 9]]}]}), "v1.json: shapes[0].label", "unknown label 'mystery'"),
-        (lambda r: _bad(r, "v1.json", {"imageHeight": H, "imageWidth": W, "imagePath": "v1.png", "shapes": [{"label": "object/nope", "points": [[1, 1], [9, 1], [5, 9]]}]}), "v1.json: shapes[0].label", "unknown product 'nope'"),
-        (lambda r: _bad(r, "v1.json", {"imageHeight": H, "imageWidth": W, "imagePath": "v1.png", "shapes": [{"label": "object", "points": [[1, 1], [90, 1], [5, 9]]}]}), "v1.json: shapes[0].points", "outside"),
+        (
+            lambda r: _bad(
+                r,
+                "v1.json",
+                {
+                    "imageHeight": H,
+                    "imageWidth": W,
+                    "imagePath": "v1.png",
+                    "shapes": [{"label": "object", "points": [[1, 1], [5, 5]], "shape_type": "circle"}],
+                },
+            ),
+            "v1.json: shapes[0].shape_type",
+            "not supported",
+        ),
+        (
+            lambda r: _bad(
+                r,
+                "v1.json",
+                {
+                    "imageHeight": H,
+                    "imageWidth": W,
+                    "imagePath": "v1.png",
+                    "shapes": [{"label": "object", "points": [[1, "a"], [5, 5], [3, 9]]}],
+                },
+            ),
+            "v1.json: shapes[0].points",
+            "number pairs",
+        ),
+        (
+            lambda r: _bad(r, "v1.json", {"imageHeight": 99, "imageWidth": W, "imagePath": "v1.png", "shapes": []}),
+            "v1.json: imageWidth/imageHeight",
+            "64 × 48",
+        ),
+        (
+            lambda r: _bad(
+                r,
+                "v1.json",
+                {
+                    "imageHeight": H,
+                    "imageWidth": W,
+                    "imagePath": "v1.png",
+                    "shapes": [{"label": "mystery", "points": [[1, 1], [9, 1], [5, 9]]}],
+                },
+            ),
+            "v1.json: shapes[0].label",
+            "unknown label 'mystery'",
+        ),
+        (
+            lambda r: _bad(
+                r,
+                "v1.json",
+                {
+                    "imageHeight": H,
+                    "imageWidth": W,
+                    "imagePath": "v1.png",
+                    "shapes": [{"label": "object/nope", "points": [[1, 1], [9, 1], [5, 9]]}],
+                },
+            ),
+            "v1.json: shapes[0].label",
+            "unknown product 'nope'",
+        ),
+        (
+            lambda r: _bad(
+                r,
+                "v1.json",
+                {
+                    "imageHeight": H,
+                    "imageWidth": W,
+                    "imagePath": "v1.png",
+                    "shapes": [{"label": "object", "points": [[1, 1], [90, 1], [5, 9]]}],
+                },
+            ),
+            "v1.json: shapes[0].points",
+            "outside",
+        ),
     ],
 )
 def test_bad_labelme_input_imports_nothing(
-    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path, break_it, where: str, needle: str  # type: ignore[no-untyped-def]
+    database: Database,
+    blobs: BlobStore,
+    admin_user: User,
+    products: list[str],
+    tmp_path: Path,
+    break_it: Any,
+    where: str,
+    needle: str,
 ) -> None:
     source = labelme_folder(tmp_path / "in", scenes=1, views=2)
     break_it(source)
@@ -178,7 +271,9 @@ def test_bad_labelme_input_imports_nothing(
         assert dataset_by_name(session, "imported") is None
 
 
-def test_zip_path_escaping_the_target_is_refused(database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path) -> None:
+def test_zip_path_escaping_the_target_is_refused(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path
+) -> None:
     bundle = tmp_path / "evil.zip"
     with zipfile.ZipFile(bundle, "w") as archive:
         archive.writestr("../../outside.json", "{}")
@@ -190,25 +285,41 @@ def test_zip_path_escaping_the_target_is_refused(database: Database, blobs: Blob
     assert count(database, View) == 0
 
 
-def test_labelme_zip_with_image_data(database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path) -> None:
+def test_labelme_zip_with_image_data(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path
+) -> None:
     bundle = tmp_path / "set.zip"
-    doc = {"imageHeight": H, "imageWidth": W, "imagePath": None, "imageData": base64.b64encode(png(5)).decode(), "shapes": SHAPES[:1]}
+    doc = {
+        "imageHeight": H,
+        "imageWidth": W,
+        "imagePath": None,
+        "imageData": base64.b64encode(png(5)).decode(),
+        "shapes": SHAPES[:1],
+    }
     with zipfile.ZipFile(bundle, "w") as archive:
         archive.writestr("a.json", json.dumps(doc))
     summary = run_import(database, blobs, admin_user, "labelme", bundle)
     assert summary.views == 1 and summary.labels == {"object": 1}
 
 
-def test_export_filters_status_and_brandname_criterion(database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path) -> None:
-    tilted = [{"label": "brandname/aurora", "points": [[10, 10], [20, 30], [15, 32], [5, 12]], "group_id": 3}]
+def test_export_filters_status_and_brandname_criterion(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path
+) -> None:
+    tilted: list[dict[str, Any]] = [
+        {"label": "brandname/aurora", "points": [[10, 10], [20, 30], [15, 32], [5, 12]], "group_id": 3}
+    ]
     source = labelme_folder(tmp_path / "in", [*SHAPES, *tilted], scenes=3, views=1)
     run_import(database, blobs, admin_user, "labelme", source, status=LabelStatus.draft)
     assert export(database, blobs, "coco", tmp_path / "accepted")["labels"] == 0
     drafts = export(database, blobs, "coco", tmp_path / "drafts", statuses=(LabelStatus.draft,))
     assert drafts["labels"] == 3 * 4  # the steep brand name fails the ±45° criterion
-    everything = export(database, blobs, "coco", tmp_path / "all", statuses=(LabelStatus.draft,), include_failing_brandnames=True)
+    everything = export(
+        database, blobs, "coco", tmp_path / "all", statuses=(LabelStatus.draft,), include_failing_brandnames=True
+    )
     assert everything["labels"] == 3 * 5
-    split = export(database, blobs, "yolo", tmp_path / "split", statuses=(LabelStatus.draft,), split="train=0.67,val=0.33", seed=1)
+    split = export(
+        database, blobs, "yolo", tmp_path / "split", statuses=(LabelStatus.draft,), split="train=0.67,val=0.33", seed=1
+    )
     scenes = split["split_scenes"]
     assert isinstance(scenes, dict) and not set(scenes["train"]) & set(scenes["val"])
     assert split["splits"] == {"train": 2, "val": 1}
