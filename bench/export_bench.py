@@ -21,6 +21,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from catalog_seed import PAPER, colour_png, seed
 
@@ -93,7 +94,7 @@ def bench_table2(tmp: Path, n_views: int) -> None:
     rng = random.Random(2)
     colour = colour_png()
     intrinsics = Intrinsics(fx=615, fy=615, cx=320, cy=240)
-    predictions: list[dict[str, object]] = []
+    predictions: list[dict[str, Any]] = []
     with db.write_session() as session:
         user = create_user(session, UserCreate(name="bench", role=Role.admin, password="bench-password")).user
         products = [
@@ -156,7 +157,7 @@ def bench_table2(tmp: Path, n_views: int) -> None:
             "segmentation": polygon_rle(
                 [[(f[k], f[k + 1]) for k in range(0, len(f), 2)] for f in p["segmentation"]], 640, 480
             ),
-        }  # type: ignore[union-attr, index]
+        }
         for p in predictions
     ]
     print(f"table2 views: {n_views} views")

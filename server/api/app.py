@@ -11,7 +11,7 @@ from fastapi import APIRouter, FastAPI
 from fastapi.staticfiles import StaticFiles
 
 import web
-from server.api import errors, pages
+from server.api import browse, errors, pages
 from server.api.limits import BodySizeLimit
 from server.api.routes import datasets, exports, jobs, labels, products, scenes, users, views
 from server.blobs import BlobStore
@@ -53,6 +53,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
         api.include_router(module.router)
     app.include_router(api)
     app.include_router(pages.router)
+    app.include_router(browse.router)
     app.mount("/static", StaticFiles(directory=Path(web.__file__).parent / "static"), name="static")
     errors.install(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)

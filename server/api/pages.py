@@ -5,6 +5,7 @@ from __future__ import annotations
 from datetime import timedelta
 from pathlib import Path
 from typing import Annotated
+from urllib.parse import quote
 
 from fastapi import APIRouter, Form, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -13,6 +14,7 @@ from fastapi.templating import Jinja2Templates
 import web
 from server.api.deps import SESSION_COOKIE, SessionDep, SettingsDep
 from server.api.routes.users import set_session_cookie
+from server.db.models import User
 from server.services import datasets as dataset_svc
 from server.services import users as user_svc
 from server.services.errors import Unauthenticated
@@ -62,12 +64,24 @@ def logout(request: Request, session: SessionDep) -> Response:
     return response
 
 
+def page_user(request: Request, session: SessionDep, settings: SettingsDep) -> User | None:
+    """The logged-in user of a page request (None for anonymous public reads)."""
+    token = request.cookies.get(SESSION_COOKIE)
+    return user_svc.user_for_token(session, token) if token else None
+
+
+def to_login(request: Request) -> RedirectResponse:
+    return RedirectResponse(
+        f"/login?next={quote(request.url.path + ('?' + request.url.query if request.url.query else ''))}",
+        status_code=303,
+    )
+
+
 @router.get("/", response_class=HTMLResponse)
 def index(request: Request, session: SessionDep, settings: SettingsDep) -> Response:
-    token = request.cookies.get(SESSION_COOKIE)
-    user = user_svc.user_for_token(session, token) if token else None
+    user = page_user(request, session, settings)
     if user is None and not settings.public_read:
-        return RedirectResponse("/login?next=/", status_code=303)
+        return to_login(request)
     datasets, _ = dataset_svc.list_datasets(session, 0, 1000)
     rows = [(d, dataset_svc.dataset_stats(session, d.id)) for d in datasets]
     return templates.TemplateResponse(request, "index.html", {"user": user, "rows": rows})

@@ -63,4 +63,5 @@ class ViewOut(BaseModel):
     review_comment: str
     reviewed_by: str | None
     label_counts: dict[str, int]
+    drafts: int = 0
     created_at: datetime

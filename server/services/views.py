@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from sqlalchemy import Select, exists, func, select
 from sqlalchemy.orm import Session
 
 from server.blobs import BlobStore
-from server.db.enums import Environment, LabelStatus, ReviewStatus, Subset, ViewStatus
+from server.db.enums import Environment, LabelKind, LabelStatus, ReviewStatus, Subset, ViewStatus
 from server.db.models import Label, Scene, User, View
 from server.images import ImageError, decode_colour, decode_depth, make_thumbnail
 from server.schemas.views import Intrinsics, ViewMeta, ViewOut, ViewUpdate
@@ -130,56 +131,72 @@ def delete_view(session: Session, view_id: int) -> None:
     session.commit()
 
 
-def _filtered(
-    dataset_id: int | None,
-    scene_id: int | None,
-    subset: Subset | None,
-    environment: Environment | None,
-    label_status: str | None,
-    review_status: ReviewStatus | None,
-) -> Select[View]:
+@dataclass(frozen=True)
+class ViewFilter:
+    """Filters of a view listing; every given one must hold.
+
+    ``label_status`` 'none' selects views without labels, a label status views with at least one label in it;
+    ``kind`` and ``product_id`` select views with at least one label of that kind / product.
+    """
+
+    dataset_id: int | None = None
+    scene_id: int | None = None
+    subset: Subset | None = None
+    environment: Environment | None = None
+    label_status: str | None = None
+    review_status: ReviewStatus | None = None
+    kind: LabelKind | None = None
+    product_id: int | None = None
+
+
+def _filtered(f: ViewFilter) -> Select[View]:
     stmt = select(View).order_by(View.id)
-    if dataset_id is not None or subset is not None or environment is not None:
+    if f.dataset_id is not None or f.subset is not None or f.environment is not None:
         scenes = select(Scene.id)
-        if dataset_id is not None:
-            scenes = scenes.where(Scene.dataset_id == dataset_id)
-        if subset is not None:
-            scenes = scenes.where(Scene.subset == subset)
-        if environment is not None:
-            scenes = scenes.where(Scene.environment == environment)
+        if f.dataset_id is not None:
+            scenes = scenes.where(Scene.dataset_id == f.dataset_id)
+        if f.subset is not None:
+            scenes = scenes.where(Scene.subset == f.subset)
+        if f.environment is not None:
+            scenes = scenes.where(Scene.environment == f.environment)
         stmt = stmt.where(View.scene_id.in_(scenes))
-    if scene_id is not None:
-        stmt = stmt.where(View.scene_id == scene_id)
-    if review_status is not None:
-        stmt = stmt.where(View.review_status == review_status)
-    if label_status == NO_LABELS:
+    if f.scene_id is not None:
+        stmt = stmt.where(View.scene_id == f.scene_id)
+    if f.review_status is not None:
+        stmt = stmt.where(View.review_status == f.review_status)
+    if f.label_status == NO_LABELS:
         stmt = stmt.where(~exists().where(Label.view_id == View.id))
-    elif label_status is not None:
+    elif f.label_status is not None:
         try:
-            status = LabelStatus(label_status)
+            status = LabelStatus(f.label_status)
         except ValueError:
             choices = ", ".join([*(s.value for s in LabelStatus), NO_LABELS])
             raise InvalidInput("label_status", f"must be one of {choices}") from None
         stmt = stmt.where(exists().where(Label.view_id == View.id, Label.status == status))
+    if f.kind is not None or f.product_id is not None:
+        having = exists().where(Label.view_id == View.id)
+        if f.kind is not None:
+            having = having.where(Label.kind == f.kind)
+        if f.product_id is not None:
+            having = having.where(Label.product_id == f.product_id)
+        stmt = stmt.where(having)
     return stmt
 
 
-def list_views(
-    session: Session,
-    offset: int,
-    limit: int,
-    *,
-    dataset_id: int | None = None,
-    scene_id: int | None = None,
-    subset: Subset | None = None,
-    environment: Environment | None = None,
-    label_status: str | None = None,
-    review_status: ReviewStatus | None = None,
-) -> tuple[list[View], int]:
-    """Views matching every given filter, by id. ``label_status`` 'none' selects views without labels;
-    a label status selects views having at least one label in it."""
-    stmt = _filtered(dataset_id, scene_id, subset, environment, label_status, review_status)
-    return paginate(session, stmt, offset, limit)
+def list_views(session: Session, offset: int, limit: int, filters: ViewFilter | None = None) -> tuple[list[View], int]:
+    """Views matching ``filters``, by id."""
+    return paginate(session, _filtered(filters or ViewFilter()), offset, limit)
+
+
+def neighbours(session: Session, view: View) -> tuple[int | None, int | None]:
+    """The previous and next view of the same dataset, by id (the editor's prev / next keys)."""
+    dataset_scenes = select(Scene.id).where(
+        Scene.dataset_id == select(Scene.dataset_id).where(Scene.id == view.scene_id).scalar_subquery()
+    )
+    base = select(View.id).where(View.scene_id.in_(dataset_scenes))
+    before = session.scalar(base.where(View.id < view.id).order_by(View.id.desc()).limit(1))
+    after = session.scalar(base.where(View.id > view.id).order_by(View.id).limit(1))
+    return before, after
 
 
 def views_out(session: Session, views: Sequence[View]) -> list[ViewOut]:
@@ -191,12 +208,15 @@ def views_out(session: Session, views: Sequence[View]) -> list[ViewOut]:
         session.execute(select(Scene.id, Scene.dataset_id).where(Scene.id.in_({v.scene_id for v in views}))).all()
     )
     counts: dict[int, dict[str, int]] = defaultdict(dict)
-    for view_id, kind, count in session.execute(
-        select(Label.view_id, Label.kind, func.count())
+    drafts: dict[int, int] = defaultdict(int)
+    for view_id, kind, status, count in session.execute(
+        select(Label.view_id, Label.kind, Label.status, func.count())
         .where(Label.view_id.in_(ids))
-        .group_by(Label.view_id, Label.kind)
+        .group_by(Label.view_id, Label.kind, Label.status)
     ).all():
-        counts[view_id][kind.value] = count
+        counts[view_id][kind.value] = counts[view_id].get(kind.value, 0) + count
+        if status is LabelStatus.draft:
+            drafts[view_id] += count
     reviewer_ids = {v.reviewed_by_id for v in views if v.reviewed_by_id is not None}
     reviewers = (
         dict(session.execute(select(User.id, User.name).where(User.id.in_(reviewer_ids))).all()) if reviewer_ids else {}
@@ -221,6 +241,7 @@ def views_out(session: Session, views: Sequence[View]) -> list[ViewOut]:
             review_comment=v.review_comment,
             reviewed_by=reviewers.get(v.reviewed_by_id) if v.reviewed_by_id is not None else None,
             label_counts=counts.get(v.id, {}),
+            drafts=drafts.get(v.id, 0),
             created_at=v.created_at,
         )
         for v in views

@@ -7,7 +7,7 @@ from fastapi import APIRouter, File, Form, Request, Response, UploadFile
 from pydantic import ValidationError
 
 from server.api.deps import AdminUser, BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SettingsDep
-from server.db.enums import Environment, ReviewStatus, Subset, ViewStatus
+from server.db.enums import Environment, LabelKind, ReviewStatus, Subset, ViewStatus
 from server.schemas.common import Page
 from server.schemas.labels import LabelSetOut, LabelSetReplace
 from server.schemas.views import ReviewIn, ViewMeta, ViewOut, ViewUpdate
@@ -48,18 +48,11 @@ def list_views(
     environment: Environment | None = None,
     label_status: str | None = None,
     review_status: ReviewStatus | None = None,
+    kind: LabelKind | None = None,
+    product_id: int | None = None,
 ) -> Page[ViewOut]:
-    rows, count = svc.list_views(
-        session,
-        offset,
-        limit,
-        dataset_id=dataset_id,
-        scene_id=scene_id,
-        subset=subset,
-        environment=environment,
-        label_status=label_status,
-        review_status=review_status,
-    )
+    filters = svc.ViewFilter(dataset_id, scene_id, subset, environment, label_status, review_status, kind, product_id)
+    rows, count = svc.list_views(session, offset, limit, filters)
     return Page(data=svc.views_out(session, rows), count=count)
 
 

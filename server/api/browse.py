@@ -1,0 +1,102 @@
+"""Browse pages (dataset → grid of view thumbnails with filters) and the annotation editor's page."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import HTMLResponse, Response
+
+from labeling.criteria import BRANDNAME_MAX_ABS_ANGLE_DEG, BRANDNAME_MIN_VISIBLE_FRACTION
+from labeling.geometry import NEAR_SQUARE_RATIO
+from server.api.deps import SessionDep, SettingsDep
+from server.api.pages import page_user, templates, to_login
+from server.db.enums import Environment, LabelKind, ReviewStatus, Role, Subset
+from server.services import datasets as dataset_svc
+from server.services import products as product_svc
+from server.services import views as view_svc
+from server.services.users import has_role
+
+router = APIRouter(include_in_schema=False)
+PAGE = 120
+STATES = {
+    "unlabelled": {"label_status": "none"},
+    "drafts": {"label_status": "draft"},
+    "accepted": {"review_status": ReviewStatus.accepted},
+    "rejected": {"review_status": ReviewStatus.rejected},
+}
+
+
+@router.get("/datasets/{dataset_id}", response_class=HTMLResponse)
+def dataset_page(
+    request: Request,
+    dataset_id: int,
+    session: SessionDep,
+    settings: SettingsDep,
+    subset: Annotated[str | None, Query()] = None,
+    environment: Annotated[str | None, Query()] = None,
+    state: Annotated[str | None, Query()] = None,
+    kind: Annotated[str | None, Query()] = None,
+    product: Annotated[str | None, Query()] = None,
+    page: Annotated[int, Query(ge=0)] = 0,
+) -> Response:
+    user = page_user(request, session, settings)
+    if user is None and not settings.public_read:
+        return to_login(request)
+    dataset = dataset_svc.get_dataset(session, dataset_id)
+    products, _ = product_svc.list_products(session, 0, 1000)
+    product_id = next((p.id for p in products if p.slug == product), None)
+    filters = view_svc.ViewFilter(
+        dataset_id=dataset_id,
+        subset=Subset(subset) if subset else None,
+        environment=Environment(environment) if environment else None,
+        kind=LabelKind(kind) if kind else None,
+        product_id=product_id,
+        **STATES.get(state or "", {}),  # type: ignore[arg-type]
+    )
+    rows, count = view_svc.list_views(session, page * PAGE, PAGE, filters)
+    context = {
+        "user": user,
+        "dataset": dataset,
+        "stats": dataset_svc.dataset_stats(session, dataset_id),
+        "views": view_svc.views_out(session, rows),
+        "count": count,
+        "page": page,
+        "pages": max(1, -(-count // PAGE)),
+        "filters": {"subset": subset, "environment": environment, "state": state, "kind": kind, "product": product},
+        "choices": {
+            "subset": [s.value for s in Subset],
+            "environment": [e.value for e in Environment],
+            "state": list(STATES),
+            "kind": [k.value for k in LabelKind],
+            "product": [p.slug for p in products],
+        },
+    }
+    return templates.TemplateResponse(request, "dataset.html", context)
+
+
+@router.get("/views/{view_id}/edit", response_class=HTMLResponse)
+def editor_page(request: Request, view_id: int, session: SessionDep, settings: SettingsDep) -> Response:
+    user = page_user(request, session, settings)
+    if user is None:
+        return to_login(request)
+    view = view_svc.get_view(session, view_id)
+    out = view_svc.views_out(session, [view])[0]
+    before, after = view_svc.neighbours(session, view)
+    products, _ = product_svc.list_products(session, 0, 1000)
+    config = {
+        "view": out.model_dump(mode="json"),
+        "prev": before,
+        "next": after,
+        "user": {"name": user.name, "role": user.role.value, "reviewer": has_role(user, Role.reviewer)},
+        "products": [{"id": p.id, "slug": p.slug, "brand": p.brand_text} for p in products],
+        "criterion": {
+            "max_abs_angle_deg": BRANDNAME_MAX_ABS_ANGLE_DEG,
+            "min_visible_fraction": BRANDNAME_MIN_VISIBLE_FRACTION,
+            "near_square_ratio": NEAR_SQUARE_RATIO,
+        },
+    }
+    return templates.TemplateResponse(
+        request, "editor.html", {"user": user, "view": out, "config_json": json.dumps(config)}
+    )
