@@ -77,4 +77,23 @@ def make_thumbnail(data: bytes, max_side_px: int) -> bytes:
     return out.getvalue()
 
 
+def depth_preview(data: bytes) -> bytes:
+    """An 8-bit PNG of a 16-bit depth image for display: near is bright, far dark, no depth (0) transparent."""
+    import numpy as np
+
+    depth = np.asarray(Image.open(io.BytesIO(data)), dtype=np.float32)
+    valid = depth > 0
+    rgba = np.zeros((*depth.shape, 4), dtype=np.uint8)
+    if valid.any():
+        lo, hi = np.percentile(depth[valid], [1, 99])
+        scaled = 1.0 - np.clip((depth - lo) / max(hi - lo, 1.0), 0.0, 1.0)
+        rgba[..., 0] = (255 * scaled).astype(np.uint8)
+        rgba[..., 1] = (255 * (1 - np.abs(scaled - 0.5) * 2)).astype(np.uint8)
+        rgba[..., 2] = (255 * (1 - scaled)).astype(np.uint8)
+        rgba[..., 3] = np.where(valid, 255, 0).astype(np.uint8)
+    out = io.BytesIO()
+    Image.fromarray(rgba).save(out, format="PNG")
+    return out.getvalue()
+
+
 Image.MAX_IMAGE_PIXELS = MAX_IMAGE_PIXELS

@@ -98,5 +98,5 @@ def editor_page(request: Request, view_id: int, session: SessionDep, settings: S
         },
     }
     return templates.TemplateResponse(
-        request, "editor.html", {"user": user, "view": out, "config_json": json.dumps(config)}
+        request, "editor.html", {"user": user, "view": out, "config_json": json.dumps(config).replace("</", "<\\/")}
     )

@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 from server.blobs import BlobStore
 from server.db.enums import Environment, LabelKind, LabelStatus, ReviewStatus, Subset, ViewStatus
 from server.db.models import Label, Scene, User, View
-from server.images import ImageError, decode_colour, decode_depth, make_thumbnail
+from server.images import ImageError, decode_colour, decode_depth, depth_preview, make_thumbnail
 from server.schemas.views import Intrinsics, ViewMeta, ViewOut, ViewUpdate
 from server.services.errors import Conflict, InvalidInput, NotFound
 from server.services.queries import get_or_404, paginate
@@ -256,6 +256,14 @@ def view_image(session: Session, blobs: BlobStore, view_id: int, which: str) -> 
         raise NotFound(f"{which} image of view", view_id)
     media = f"image/{view.colour_format}" if which == "colour" else "image/png"
     return blobs.get(digest), media, digest
+
+
+def view_depth_preview(session: Session, blobs: BlobStore, view_id: int) -> tuple[bytes, str]:
+    """A colour-mapped 8-bit PNG of the depth image (made once per image) and the depth image's digest."""
+    digest = get_view(session, view_id).depth_blob
+    if digest is None:
+        raise NotFound("depth image of view", view_id)
+    return blobs.derived(digest, "preview.png", lambda: depth_preview(blobs.get(digest))), digest
 
 
 def view_thumbnail(session: Session, blobs: BlobStore, view_id: int, max_side_px: int) -> tuple[bytes, str]:

@@ -124,6 +124,13 @@ def view_depth(request: Request, view_id: int, session: SessionDep, blobs: Blobs
     return _image_response(request, data, media, digest)
 
 
+@router.get("/{view_id}/depth/preview", response_class=Response, responses={200: {"content": {"image/png": {}}}})
+def view_depth_preview(request: Request, view_id: int, session: SessionDep, blobs: BlobsDep, _: Reader) -> Response:
+    """The depth image colour-mapped for display (near bright, far dark)."""
+    data, digest = svc.view_depth_preview(session, blobs, view_id)
+    return _image_response(request, data, "image/png", f"{digest}-preview")
+
+
 @router.get("/{view_id}/thumbnail", response_class=Response, responses={200: {"content": {"image/jpeg": {}}}})
 def view_thumbnail(
     request: Request, view_id: int, session: SessionDep, blobs: BlobsDep, settings: SettingsDep, _: Reader

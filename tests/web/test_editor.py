@@ -1,0 +1,177 @@
+"""The annotation editor in a real Chromium: drawing, editing, autosave, undo, drafts, conflicts, review."""
+
+from __future__ import annotations
+
+import pytest
+from playwright.sync_api import Page, expect
+
+from tests.conftest import Api
+from tests.web.conftest import SCREENSHOTS, Login, click_at, open_editor, to_screen, wait_saved
+
+pytestmark = pytest.mark.browser
+
+
+def draw_triangle(page: Page, points: list[tuple[float, float]]) -> None:
+    page.keyboard.press("p")
+    for x, y in points:
+        click_at(page, x, y)
+    page.keyboard.press("Enter")
+
+
+def test_draw_polygon_set_kind_and_product_autosave_and_reload(login: Login, editor_view: dict[str, int], annotator: Api) -> None:
+    page = login("anna")
+    open_editor(page, editor_view["view"])
+    draw_triangle(page, [(400, 300), (520, 300), (460, 400)])
+    page.keyboard.press("2")  # brandname
+    page.fill("#product", "aurora")
+    page.locator("#product").dispatch_event("change")
+    page.fill("#instance", "3")
+    page.locator("#instance").dispatch_event("change")
+    wait_saved(page)
+    labels = annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"]
+    drawn = [label for label in labels if label["source"] == "manual"]
+    assert len(drawn) == 1
+    label = drawn[0]
+    assert label["kind"] == "brandname" and label["instance"] == 3 and label["author"] == "anna"
+    assert label["product_id"] == editor_view["product"] + 1
+    xs = sorted(round(p[0]) for p in label["polygon"][0])
+    assert xs == [400, 460, 520]
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']")
+    assert page.locator("path.label").count() == 2
+    assert page.locator("#label-list li").filter(has_text="brandname · aurora · #3").count() == 1
+
+
+def test_drag_vertex_then_undo_and_redo(login: Login, editor_view: dict[str, int], annotator: Api) -> None:
+    page = login("anna")
+    open_editor(page, editor_view["view"])
+    click_at(page, 200, 160)  # select the draft
+    expect(page.locator("circle.handle")).to_have_count(4)
+    start = to_screen(page, 300, 100)
+    end = to_screen(page, 340, 60)
+    page.mouse.move(*start)
+    page.mouse.down()
+    page.mouse.move(*end, steps=8)
+    page.mouse.up()
+    wait_saved(page)
+    moved = annotator.get(f"/api/v1/labels/{editor_view['draft']}").json()["polygon"][0]
+    assert [round(v) for v in moved[1]] == [340, 60]
+    page.keyboard.press("Control+z")
+    wait_saved(page)
+    assert [round(v) for v in annotator.get(f"/api/v1/labels/{editor_view['draft']}").json()["polygon"][0][1]] == [300, 100]
+    page.keyboard.press("Control+Shift+z")
+    wait_saved(page)
+    assert [round(v) for v in annotator.get(f"/api/v1/labels/{editor_view['draft']}").json()["polygon"][0][1]] == [340, 60]
+
+
+def test_rectangle_insert_and_delete_vertex_and_delete_label(login: Login, editor_view: dict[str, int], annotator: Api) -> None:
+    page = login("anna")
+    open_editor(page, editor_view["view"])
+    page.keyboard.press("r")
+    page.mouse.move(*to_screen(page, 400, 260))
+    page.mouse.down()
+    page.mouse.move(*to_screen(page, 500, 340), steps=5)
+    page.mouse.up()
+    page.keyboard.press("v")
+    expect(page.locator("circle.handle")).to_have_count(4)
+    page.mouse.dblclick(*to_screen(page, 450, 260))  # on the top edge
+    expect(page.locator("circle.handle")).to_have_count(5)
+    page.keyboard.down("Alt")
+    page.mouse.click(*to_screen(page, 500, 340))
+    page.keyboard.up("Alt")
+    expect(page.locator("circle.handle")).to_have_count(4)
+    wait_saved(page)
+    manual = [label for label in annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"] if label["source"] == "manual"]
+    assert len(manual) == 1 and len(manual[0]["polygon"][0]) == 4
+    page.keyboard.press("Delete")
+    wait_saved(page)
+    assert annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["count"] == 1
+
+
+def test_reviewer_accepts_a_draft(login: Login, editor_view: dict[str, int], reviewer: Api) -> None:
+    page = login("rita")
+    open_editor(page, editor_view["view"])
+    expect(page.locator("path.draft")).to_have_count(1)
+    click_at(page, 200, 160)
+    page.keyboard.press("a")
+    wait_saved(page)
+    assert reviewer.get(f"/api/v1/labels/{editor_view['draft']}").json()["status"] == "accepted"
+    expect(page.locator("path.draft")).to_have_count(0)
+
+
+def test_conflict_between_two_editors_loses_nothing(login: Login, editor_view: dict[str, int], annotator: Api) -> None:
+    first, second = login("anna"), login("otto")
+    open_editor(first, editor_view["view"])
+    open_editor(second, editor_view["view"])
+    draw_triangle(first, [(400, 300), (520, 300), (460, 400)])
+    wait_saved(first)
+    draw_triangle(second, [(50, 300), (150, 300), (100, 400)])
+    expect(second.locator("#save-state")).to_have_text("conflict")
+    expect(second.locator("#banner")).to_contain_text("Someone else changed")
+    # the second editor's edit is still on screen, the first one's is safe on the server
+    assert second.locator("path.label").count() == 2
+    assert annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["count"] == 2
+    second.click("#conflict-overwrite")
+    wait_saved(second)
+    labels = annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"]
+    assert len(labels) == 2 and {round(l["polygon"][0][0][0]) for l in labels if l["source"] == "manual"} == {50}
+    # the first editor reloads theirs after its next save conflicts, and keeps nothing silently
+    draw_triangle(first, [(200, 300), (300, 300), (250, 400)])
+    expect(first.locator("#save-state")).to_have_text("conflict")
+    first.click("#conflict-reload")
+    expect(first.locator("path.label")).to_have_count(2)
+    wait_saved(first)
+
+
+def test_keyboard_shortcuts_help_and_navigation(login: Login, editor_view: dict[str, int]) -> None:
+    page = login("anna")
+    open_editor(page, editor_view["view"])
+    page.keyboard.press("?")
+    expect(page.locator("#help")).to_be_visible()
+    page.keyboard.press("Escape")
+    expect(page.locator("#help")).to_be_hidden()
+    page.keyboard.press("3")
+    expect(page.locator("#kind")).to_have_value("barcode")
+    page.keyboard.press("r")
+    expect(page.locator("button[data-tool=rect]")).to_have_class("active")
+    page.keyboard.press("f")
+    page.keyboard.press(".")
+    page.wait_for_url(f"**/views/{editor_view['next']}/edit")
+    page.wait_for_selector("body[data-ready='1']")
+    page.keyboard.press(",")
+    page.wait_for_url(f"**/views/{editor_view['view']}/edit")
+
+
+def test_reviewer_rejects_and_annotator_sees_the_comment(login: Login, editor_view: dict[str, int]) -> None:
+    reviewer = login("rita")
+    open_editor(reviewer, editor_view["view"])
+    reviewer.fill("#review-text", "brand name cut at the left edge")
+    reviewer.click("#review-reject")
+    expect(reviewer.locator("#review-status")).to_have_text("rejected")
+    annotator = login("anna")
+    annotator.goto(f"/datasets/{editor_view['dataset']}?state=rejected")
+    expect(annotator.locator("[data-testid=view-count]")).to_have_text("1 view(s)")
+    annotator.click("a.thumb.rejected")
+    annotator.wait_for_selector("body[data-ready='1']")
+    expect(annotator.locator("#banner")).to_contain_text("brand name cut at the left edge")
+    expect(annotator.locator("#review-actions")).to_be_hidden()
+
+
+def test_brandname_rotated_rectangle_marks_steep_angles_and_screenshot(login: Login, editor_view: dict[str, int]) -> None:
+    page = login("anna")
+    open_editor(page, editor_view["view"])
+    page.keyboard.press("2")
+    draw_triangle(page, [(400, 300), (560, 330), (550, 360), (395, 330)][:3])
+    expect(page.locator("polygon.rrect.ok")).to_have_count(1)
+    page.keyboard.press("2")
+    page.keyboard.press("p")
+    for x, y in [(560, 40), (590, 50), (540, 250), (510, 240)]:
+        click_at(page, x, y)
+    page.keyboard.press("Enter")
+    expect(page.locator("polygon.rrect.bad")).to_have_count(1)
+    expect(page.locator("#label-list")).to_contain_text("outside ±45°")
+    page.check("#depth-toggle")
+    page.uncheck("#depth-toggle")
+    wait_saved(page)
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SCREENSHOTS / "editor.png"))

@@ -1,0 +1,190 @@
+// The editor's label set: undo/redo history of changes, and debounced autosave through the bulk-replace API
+// with the view's label-set revision. A 409 never drops local edits: the caller decides to reload or overwrite.
+
+const HISTORY_LIMIT = 500;
+const SAVE_DELAY_MS = 600;
+
+let nextKey = 1;
+const clone = (label) => (label ? JSON.parse(JSON.stringify(label)) : null);
+
+export class LabelStore {
+  constructor(viewId, revision, labels, onChange, onSaveState) {
+    this.viewId = viewId;
+    this.revision = revision;
+    this.labels = new Map();
+    for (const label of labels) this.labels.set(`k${nextKey++}`, label);
+    this.undoStack = [];
+    this.redoStack = [];
+    this.onChange = onChange; // (keys: Set<string>) => void
+    this.onSaveState = onSaveState; // (state: string, detail?) => void
+    this.dirty = false;
+    this.saving = null;
+    this.timer = null;
+    this.conflict = null;
+  }
+
+  newKey() {
+    return `k${nextKey++}`;
+  }
+
+  get(key) {
+    return this.labels.get(key);
+  }
+
+  // changes: Map<key, label | null>; recorded as one undo step.
+  apply(changes, record = true) {
+    const before = new Map();
+    for (const key of changes.keys()) before.set(key, clone(this.labels.get(key) || null));
+    for (const [key, label] of changes) {
+      if (label === null) this.labels.delete(key);
+      else this.labels.set(key, label);
+    }
+    if (record) {
+      this.undoStack.push({ before, after: new Map([...changes].map(([k, v]) => [k, clone(v)])) });
+      if (this.undoStack.length > HISTORY_LIMIT) this.undoStack.shift();
+      this.redoStack = [];
+    }
+    this.onChange(new Set(changes.keys()));
+    this.markDirty();
+  }
+
+  // Record an edit already made in place (a drag): one undo step from `before` to the label's current state.
+  commitEdit(key, before) {
+    const after = clone(this.labels.get(key) || null);
+    this.undoStack.push({ before: new Map([[key, before]]), after: new Map([[key, after]]) });
+    if (this.undoStack.length > HISTORY_LIMIT) this.undoStack.shift();
+    this.redoStack = [];
+    this.onChange(new Set([key]));
+    this.markDirty();
+  }
+
+  undo() {
+    const step = this.undoStack.pop();
+    if (!step) return false;
+    this.redoStack.push(step);
+    this.apply(new Map([...step.before].map(([k, v]) => [k, clone(v)])), false);
+    return true;
+  }
+
+  redo() {
+    const step = this.redoStack.pop();
+    if (!step) return false;
+    this.undoStack.push(step);
+    this.apply(new Map([...step.after].map(([k, v]) => [k, clone(v)])), false);
+    return true;
+  }
+
+  markDirty() {
+    this.dirty = true;
+    if (this.conflict) return;
+    this.onSaveState("unsaved");
+    clearTimeout(this.timer);
+    this.timer = setTimeout(() => this.save(), SAVE_DELAY_MS);
+  }
+
+  payload() {
+    const keys = [...this.labels.keys()];
+    const labels = keys.map((key) => {
+      const l = this.labels.get(key);
+      const item = {
+        kind: l.kind, product_id: l.product_id ?? null, instance: l.instance ?? 0, polygon: l.polygon,
+        source: l.source || "manual", status: l.status || "draft",
+        visible_fraction: l.visible_fraction ?? null, score: l.score ?? null,
+      };
+      if (l.id) item.id = l.id;
+      return item;
+    });
+    return { keys, body: { labels_revision: this.revision, labels } };
+  }
+
+  async save() {
+    clearTimeout(this.timer);
+    if (this.saving) return this.saving;
+    if (!this.dirty || this.conflict) return;
+    const { keys, body } = this.payload();
+    const created = keys.filter((k) => !this.labels.get(k).id);
+    this.dirty = false;
+    this.onSaveState("saving");
+    this.saving = (async () => {
+      let response;
+      try {
+        response = await fetch(`/api/v1/views/${this.viewId}/labels`, {
+          method: "PUT",
+          headers: { "content-type": "application/json" },
+          body: JSON.stringify(body),
+        });
+      } catch (error) {
+        this.dirty = true;
+        this.onSaveState("offline", String(error));
+        this.timer = setTimeout(() => this.save(), 3000);
+        return;
+      }
+      const data = await response.json();
+      if (response.status === 409) {
+        this.dirty = true;
+        this.conflict = data.current;
+        this.onSaveState("conflict", data);
+        return;
+      }
+      if (!response.ok) {
+        this.dirty = true;
+        this.onSaveState("error", data.detail || response.statusText);
+        return;
+      }
+      this.adopt(data, keys, created);
+      this.onSaveState(this.dirty ? "unsaved" : "saved");
+    })();
+    try {
+      await this.saving;
+    } finally {
+      this.saving = null;
+    }
+    if (this.dirty && !this.conflict) this.markDirty();
+  }
+
+  // After a save: server ids for the labels this save created (in request order, they got ascending ids),
+  // server geometry for labels not edited meanwhile.
+  adopt(set, keys, created) {
+    this.revision = set.labels_revision;
+    const known = new Set(keys.map((k) => this.labels.get(k)?.id).filter(Boolean));
+    const fresh = set.data.filter((l) => !known.has(l.id)).sort((a, b) => a.id - b.id);
+    const byId = new Map(set.data.map((l) => [l.id, l]));
+    created.forEach((key, i) => {
+      const label = this.labels.get(key);
+      if (label && fresh[i]) label.id = fresh[i].id;
+    });
+    const touched = new Set();
+    for (const [key, label] of this.labels) {
+      const server = byId.get(label.id);
+      if (!server) continue;
+      label.angle_deg = server.angle_deg;
+      label.meets_criterion = server.meets_criterion;
+      label.revision = server.revision;
+      touched.add(key);
+    }
+    this.onChange(touched);
+  }
+
+  // Conflict resolution: take theirs (local edits dropped on purpose) or keep mine (overwrite theirs).
+  resolve(keepMine) {
+    const current = this.conflict;
+    this.conflict = null;
+    if (!current) return;
+    this.revision = current.labels_revision;
+    if (keepMine) {
+      const theirs = new Set(current.data.map((l) => l.id));
+      for (const label of this.labels.values()) if (label.id && !theirs.has(label.id)) delete label.id;
+      this.dirty = true;
+      this.save();
+      return;
+    }
+    const keys = new Set(this.labels.keys());
+    this.labels = new Map(current.data.map((l) => [this.newKey(), l]));
+    for (const k of this.labels.keys()) keys.add(k);
+    this.undoStack = [];
+    this.redoStack = [];
+    this.dirty = false;
+    this.onChange(keys);
+    this.onSaveState("saved");
+  }
+}
