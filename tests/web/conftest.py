@@ -15,7 +15,14 @@ from playwright.sync_api import Browser, Page, sync_playwright
 from tests.conftest import Api, LiveServer
 
 CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "docs" / "screenshots"
 
 
@@ -50,8 +57,24 @@ def depth_png(width: int = 640, height: int = 480) -> bytes:
 @pytest.fixture
 def editor_view(admin: Api) -> dict[str, int]:
     """A product, a dataset with two 640 × 480 views (the first with depth) and a synthetic draft label."""
-    product = admin.post("/api/v1/products", json={"slug": "cometa", "shape": "box", "brand_text": "COMETA", "size_mm": {"width": 140, "depth": 80, "height": 80}}).json()
-    admin.post("/api/v1/products", json={"slug": "aurora", "shape": "box", "brand_text": "AURORA", "size_mm": {"width": 140, "depth": 80, "height": 80}})
+    product = admin.post(
+        "/api/v1/products",
+        json={
+            "slug": "cometa",
+            "shape": "box",
+            "brand_text": "COMETA",
+            "size_mm": {"width": 140, "depth": 80, "height": 80},
+        },
+    ).json()
+    admin.post(
+        "/api/v1/products",
+        json={
+            "slug": "aurora",
+            "shape": "box",
+            "brand_text": "AURORA",
+            "size_mm": {"width": 140, "depth": 80, "height": 80},
+        },
+    )
     dataset = admin.post("/api/v1/datasets", json={"name": "browser", "kind": "real_train"}).json()
     scene = admin.post("/api/v1/scenes", json={"dataset_id": dataset["id"], "name": "s1", "environment": "real"}).json()
     ids = []
@@ -61,14 +84,25 @@ def editor_view(admin: Api) -> dict[str, int]:
             files["depth"] = ("d.png", depth_png(), "image/png")
         view = admin.post(
             "/api/v1/views",
-            data={"scene_id": scene["id"], "index": index, "intrinsics": '{"fx": 615, "fy": 615, "cx": 320, "cy": 240}'},
+            data={
+                "scene_id": scene["id"],
+                "index": index,
+                "intrinsics": '{"fx": 615, "fy": 615, "cx": 320, "cy": 240}',
+            },
             files=files,
         ).json()
         ids.append(view["id"])
     draft = admin.post(
         "/api/v1/labels",
-        json={"view_id": ids[0], "kind": "object", "product_id": product["id"], "instance": 1, "source": "prelabel", "score": 0.9,
-              "polygon": [[[100, 100], [300, 100], [300, 220], [100, 220]]]},
+        json={
+            "view_id": ids[0],
+            "kind": "object",
+            "product_id": product["id"],
+            "instance": 1,
+            "source": "prelabel",
+            "score": 0.9,
+            "polygon": [[[100, 100], [300, 100], [300, 220], [100, 220]]],
+        },
     ).json()
     return {"view": ids[0], "next": ids[1], "dataset": dataset["id"], "product": product["id"], "draft": draft["id"]}
 
@@ -115,4 +149,6 @@ def click_at(page: Page, x: float, y: float) -> None:
 
 
 def wait_saved(page: Page) -> None:
-    page.wait_for_function("document.getElementById('save-state').textContent === 'saved' && !window.editor.store.dirty")
+    page.wait_for_function(
+        "document.getElementById('save-state').textContent === 'saved' && !window.editor.store.dirty"
+    )

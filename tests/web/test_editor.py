@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import pytest
 from playwright.sync_api import Page, expect
 
@@ -11,14 +13,16 @@ from tests.web.conftest import SCREENSHOTS, Login, click_at, open_editor, to_scr
 pytestmark = pytest.mark.browser
 
 
-def draw_triangle(page: Page, points: list[tuple[float, float]]) -> None:
+def draw_triangle(page: Page, points: Sequence[tuple[float, float]]) -> None:
     page.keyboard.press("p")
     for x, y in points:
         click_at(page, x, y)
     page.keyboard.press("Enter")
 
 
-def test_draw_polygon_set_kind_and_product_autosave_and_reload(login: Login, editor_view: dict[str, int], annotator: Api) -> None:
+def test_draw_polygon_set_kind_and_product_autosave_and_reload(
+    login: Login, editor_view: dict[str, int], annotator: Api
+) -> None:
     page = login("anna")
     open_editor(page, editor_view["view"])
     draw_triangle(page, [(400, 300), (520, 300), (460, 400)])
@@ -58,13 +62,21 @@ def test_drag_vertex_then_undo_and_redo(login: Login, editor_view: dict[str, int
     assert [round(v) for v in moved[1]] == [340, 60]
     page.keyboard.press("Control+z")
     wait_saved(page)
-    assert [round(v) for v in annotator.get(f"/api/v1/labels/{editor_view['draft']}").json()["polygon"][0][1]] == [300, 100]
+    assert [round(v) for v in annotator.get(f"/api/v1/labels/{editor_view['draft']}").json()["polygon"][0][1]] == [
+        300,
+        100,
+    ]
     page.keyboard.press("Control+Shift+z")
     wait_saved(page)
-    assert [round(v) for v in annotator.get(f"/api/v1/labels/{editor_view['draft']}").json()["polygon"][0][1]] == [340, 60]
+    assert [round(v) for v in annotator.get(f"/api/v1/labels/{editor_view['draft']}").json()["polygon"][0][1]] == [
+        340,
+        60,
+    ]
 
 
-def test_rectangle_insert_and_delete_vertex_and_delete_label(login: Login, editor_view: dict[str, int], annotator: Api) -> None:
+def test_rectangle_insert_and_delete_vertex_and_delete_label(
+    login: Login, editor_view: dict[str, int], annotator: Api
+) -> None:
     page = login("anna")
     open_editor(page, editor_view["view"])
     page.keyboard.press("r")
@@ -81,7 +93,11 @@ def test_rectangle_insert_and_delete_vertex_and_delete_label(login: Login, edito
     page.keyboard.up("Alt")
     expect(page.locator("circle.handle")).to_have_count(4)
     wait_saved(page)
-    manual = [label for label in annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"] if label["source"] == "manual"]
+    manual = [
+        label
+        for label in annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"]
+        if label["source"] == "manual"
+    ]
     assert len(manual) == 1 and len(manual[0]["polygon"][0]) == 4
     page.keyboard.press("Delete")
     wait_saved(page)
@@ -114,7 +130,7 @@ def test_conflict_between_two_editors_loses_nothing(login: Login, editor_view: d
     second.click("#conflict-overwrite")
     wait_saved(second)
     labels = annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"]
-    assert len(labels) == 2 and {round(l["polygon"][0][0][0]) for l in labels if l["source"] == "manual"} == {50}
+    assert len(labels) == 2 and {round(lb["polygon"][0][0][0]) for lb in labels if lb["source"] == "manual"} == {50}
     # the first editor reloads theirs after its next save conflicts, and keeps nothing silently
     draw_triangle(first, [(200, 300), (300, 300), (250, 400)])
     expect(first.locator("#save-state")).to_have_text("conflict")
@@ -157,7 +173,9 @@ def test_reviewer_rejects_and_annotator_sees_the_comment(login: Login, editor_vi
     expect(annotator.locator("#review-actions")).to_be_hidden()
 
 
-def test_brandname_rotated_rectangle_marks_steep_angles_and_screenshot(login: Login, editor_view: dict[str, int]) -> None:
+def test_brandname_rotated_rectangle_marks_steep_angles_and_screenshot(
+    login: Login, editor_view: dict[str, int]
+) -> None:
     page = login("anna")
     open_editor(page, editor_view["view"])
     page.keyboard.press("2")

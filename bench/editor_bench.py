@@ -1,0 +1,164 @@
+"""The editor at scale in headless Chromium (Playwright): a view with 3,000 polygons (60,000 vertices).
+
+Prints the time from navigation to the editor being ready with every polygon drawn, and, over a 2-second vertex
+drag, the p95 interval between animation frames and the count of long tasks (> 50 ms). Targets: open < 1 s,
+p95 ≤ 20 ms, no long task.
+
+    python bench/editor_bench.py [--polygons 3000] [--vertices 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+from catalog_seed import colour_png
+from playwright.sync_api import sync_playwright
+
+from server.blobs import BlobStore
+from server.db import migrate
+from server.db.engine import Database
+from server.db.enums import DatasetKind, Environment, LabelKind, Role
+from server.schemas.datasets import DatasetCreate
+from server.schemas.labels import LabelFields
+from server.schemas.scenes import SceneCreate
+from server.schemas.users import UserCreate
+from server.schemas.views import Intrinsics, ViewMeta
+from server.services.datasets import create_dataset
+from server.services.labels import add_label
+from server.services.scenes import create_scene
+from server.services.users import create_user
+from server.services.views import create_view
+
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+FRAME_PROBE = """() => new Promise((resolve) => {
+  const frames = []; const long = [];
+  const observer = new PerformanceObserver((list) => long.push(...list.getEntries().map((e) => e.duration)));
+  observer.observe({ entryTypes: ["longtask"] });
+  const start = performance.now();
+  function tick(t) {
+    frames.push(t);
+    if (t - start < 2200) requestAnimationFrame(tick);
+    else { observer.disconnect(); resolve({ frames, long }); }
+  }
+  requestAnimationFrame(tick);
+})"""
+
+
+def seed(tmp: Path, polygons: int, vertices: int) -> int:
+    url = f"sqlite:///{tmp}/editor.db"
+    migrate.upgrade(url)
+    db = Database(url)
+    with db.write_session() as session:
+        user = create_user(session, UserCreate(name="bench", role=Role.admin, password="bench-password")).user
+        dataset = create_dataset(session, DatasetCreate(name="editor", kind=DatasetKind.other))
+        scene = create_scene(
+            session, SceneCreate(dataset_id=dataset.id, name="dense", environment=Environment.real), commit=False
+        )
+        meta = ViewMeta(scene_id=scene.id, index=0, intrinsics=Intrinsics(fx=615, fy=615, cx=320, cy=240))
+        view = create_view(session, BlobStore(tmp / "blobs"), meta, colour_png(), commit=False)
+        columns = math.ceil(math.sqrt(polygons * 640 / 480))
+        step = 640 / columns
+        for i in range(polygons):
+            cx, cy = step * (i % columns + 0.5), step * (i // columns + 0.5)
+            r = step * 0.4
+            ring = [
+                [cx + r * math.cos(2 * math.pi * k / vertices), cy + r * math.sin(2 * math.pi * k / vertices)]
+                for k in range(vertices)
+            ]
+            add_label(session, view, LabelFields(kind=LabelKind.object, polygon=[ring]), user)
+        session.commit()
+        view_id = view.id
+    db.dispose()
+    return view_id
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--polygons", type=int, default=3000)
+    parser.add_argument("--vertices", type=int, default=20)
+    args = parser.parse_args()
+    print(f"cores: {os.cpu_count()}")
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        view_id = seed(tmp, args.polygons, args.vertices)
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            port = probe.getsockname()[1]
+        env = {**os.environ, "TEXTPNP_DATA_DIR": str(tmp), "TEXTPNP_DATABASE_URL": f"sqlite:///{tmp}/editor.db"}
+        server = subprocess.Popen(
+            [str(Path(sys.executable).with_name("textpnp")), "serve", "--port", str(port)],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        base = f"http://127.0.0.1:{port}"
+        try:
+            for _ in range(100):
+                try:
+                    httpx.get(f"{base}/login", timeout=1)
+                    break
+                except httpx.HTTPError:
+                    time.sleep(0.2)
+            with sync_playwright() as playwright:
+                browser = playwright.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+                page = browser.new_page(viewport={"width": 1400, "height": 900})
+                page.goto(f"{base}/login")
+                page.fill("input[name=name]", "bench")
+                page.fill("input[name=password]", "bench-password")
+                page.click("button[type=submit]")
+                page.wait_for_url(f"{base}/")
+                opens = []
+                for _ in range(3):
+                    page.goto(f"{base}/views/{view_id}/edit")
+                    page.wait_for_selector("body[data-ready='1']")
+                    page.wait_for_function(f"document.querySelectorAll('path.label').length === {args.polygons}")
+                    opens.append(page.evaluate("performance.now()"))
+                print(f"open {args.polygons} polygons: {min(opens):.0f} ms")
+                key = page.evaluate(
+                    "[...window.editor.store.labels.keys()][Math.floor(window.editor.store.labels.size / 2)]"
+                )
+                page.click(f"path[data-key='{key}']", force=True)
+                page.wait_for_selector("circle.handle")
+                handle = page.locator("circle.handle").first.bounding_box()
+                assert handle is not None
+                x, y = handle["x"] + handle["width"] / 2, handle["y"] + handle["height"] / 2
+                page.mouse.move(x, y)
+                page.mouse.down()
+                probe_result = page.evaluate_handle(FRAME_PROBE)
+                start = time.perf_counter()
+                i = 0
+                while time.perf_counter() - start < 2.0:
+                    i += 1
+                    page.mouse.move(x + 40 * math.sin(i / 10), y + 40 * math.cos(i / 10))
+                page.mouse.up()
+                result = probe_result.json_value()
+                frames = result["frames"]
+                intervals = sorted(b - a for a, b in itertools.pairwise(frames))
+                p95 = intervals[int(0.95 * (len(intervals) - 1))]
+                print(f"drag mouse moves: {i} moves")
+                print(f"drag p95 frame interval: {p95:.1f} ms")
+                print(f"drag long tasks: {len(result['long'])} tasks")
+                browser.close()
+        finally:
+            server.terminate()
+            server.wait(timeout=20)
+
+
+if __name__ == "__main__":
+    main()
