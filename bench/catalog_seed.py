@@ -37,8 +37,9 @@ def colour_png() -> bytes:
 
 
 def box(rng: random.Random) -> list[list[list[float]]]:
+    """A quadrilateral wider than high and nearly level, so brand names pass the ±45° criterion (as labelled)."""
     x, y = rng.uniform(20, 400), rng.uniform(20, 300)
-    w, h = rng.uniform(60, 200), rng.uniform(30, 150)
+    w, h = rng.uniform(80, 200), rng.uniform(25, 70)
     return [[[x, y], [x + w, y + 5], [x + w - 5, y + h], [x - 3, y + h - 4]]]
 
 

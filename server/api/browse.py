@@ -15,6 +15,7 @@ from server.api.pages import page_user, templates, to_login
 from server.db.enums import Environment, LabelKind, ReviewStatus, Role, Subset
 from server.services import datasets as dataset_svc
 from server.services import products as product_svc
+from server.services import scenes as scene_svc
 from server.services import views as view_svc
 from server.services.users import has_role
 
@@ -39,6 +40,7 @@ def dataset_page(
     state: Annotated[str | None, Query()] = None,
     kind: Annotated[str | None, Query()] = None,
     product: Annotated[str | None, Query()] = None,
+    scene: Annotated[str | None, Query()] = None,
     page: Annotated[int, Query(ge=0)] = 0,
 ) -> Response:
     user = page_user(request, session, settings)
@@ -47,8 +49,12 @@ def dataset_page(
     dataset = dataset_svc.get_dataset(session, dataset_id)
     products, _ = product_svc.list_products(session, 0, 1000)
     product_id = next((p.id for p in products if p.slug == product), None)
+    scenes, _ = scene_svc.list_scenes(session, 0, 100_000, dataset_id=dataset_id)
+    scene_names = {sc.id: sc.name for sc in scenes}
+    scene_id = next((sid for sid, name in scene_names.items() if name == scene), None)
     filters = view_svc.ViewFilter(
         dataset_id=dataset_id,
+        scene_id=scene_id,
         subset=Subset(subset) if subset else None,
         environment=Environment(environment) if environment else None,
         kind=LabelKind(kind) if kind else None,
@@ -64,8 +70,17 @@ def dataset_page(
         "count": count,
         "page": page,
         "pages": max(1, -(-count // PAGE)),
-        "filters": {"subset": subset, "environment": environment, "state": state, "kind": kind, "product": product},
+        "scene_names": scene_names,
+        "filters": {
+            "scene": scene,
+            "subset": subset,
+            "environment": environment,
+            "state": state,
+            "kind": kind,
+            "product": product,
+        },
         "choices": {
+            "scene": list(scene_names.values()),
             "subset": [s.value for s in Subset],
             "environment": [e.value for e in Environment],
             "state": list(STATES),

@@ -127,16 +127,26 @@ def test_conflict_between_two_editors_loses_nothing(login: Login, editor_view: d
     # the second editor's edit is still on screen, the first one's is safe on the server
     assert second.locator("path.label").count() == 2
     assert annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["count"] == 2
-    second.click("#conflict-overwrite")
+    second.click("#conflict-merge")
     wait_saved(second)
-    labels = annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"]
-    assert len(labels) == 2 and {round(lb["polygon"][0][0][0]) for lb in labels if lb["source"] == "manual"} == {50}
-    # the first editor reloads theirs after its next save conflicts, and keeps nothing silently
+    expect(second.locator("path.label")).to_have_count(3)
+
+    def manual_x() -> set[int]:
+        labels = annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"]
+        return {round(lb["polygon"][0][0][0]) for lb in labels if lb["source"] == "manual"}
+
+    assert manual_x() == {50, 400}
+    # the first editor conflicts in turn on its next edit, and merges too: all three triangles survive
+    first.keyboard.press("v")
+    click_at(first, 200, 160)
+    first.keyboard.press("3")  # change the draft's kind
     draw_triangle(first, [(200, 300), (300, 300), (250, 400)])
     expect(first.locator("#save-state")).to_have_text("conflict")
-    first.click("#conflict-reload")
-    expect(first.locator("path.label")).to_have_count(2)
+    first.click("#conflict-merge")
     wait_saved(first)
+    assert manual_x() == {50, 200, 400}
+    assert annotator.get(f"/api/v1/labels/{editor_view['draft']}").json()["kind"] == "barcode"
+    expect(first.locator("path.label")).to_have_count(4)
 
 
 def test_keyboard_shortcuts_help_and_navigation(login: Login, editor_view: dict[str, int]) -> None:
@@ -193,3 +203,20 @@ def test_brandname_rotated_rectangle_marks_steep_angles_and_screenshot(
     wait_saved(page)
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SCREENSHOTS / "editor.png"))
+
+
+def test_browse_grid_filters_and_keyboard(login: Login, editor_view: dict[str, int]) -> None:
+    page = login("anna")
+    page.click("a[href='/datasets/%d']" % editor_view["dataset"])
+    expect(page.locator("[data-testid=view-count]")).to_have_text("2 view(s)")
+    expect(page.locator("a.thumb.drafts")).to_have_count(1)
+    expect(page.locator("a.thumb.unlabelled")).to_have_count(1)
+    page.select_option("select[name=state]", "unlabelled")
+    expect(page.locator("[data-testid=view-count]")).to_have_text("1 view(s)")
+    page.select_option("select[name=state]", "")
+    page.select_option("select[name=scene]", "s1")
+    expect(page.locator("[data-testid=view-count]")).to_have_text("2 view(s)")
+    page.keyboard.press("ArrowRight")
+    page.keyboard.press("ArrowRight")
+    page.keyboard.press("Enter")
+    page.wait_for_url(f"**/views/{editor_view['next']}/edit")

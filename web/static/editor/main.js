@@ -440,10 +440,10 @@ function setSaveState(state, detail) {
     banner.hidden = false;
     banner.className = "banner conflict";
     banner.innerHTML = `Someone else changed this view's labels while you were editing. Your edits are kept here.
-      <button id="conflict-reload">Load theirs (drop mine)</button>
-      <button id="conflict-overwrite" class="bad">Keep mine (overwrite theirs)</button>`;
-    $("conflict-reload").onclick = () => { store.resolve(false); banner.hidden = true; };
-    $("conflict-overwrite").onclick = () => { store.resolve(true); banner.hidden = true; };
+      <button id="conflict-merge">Merge: keep theirs and mine</button>
+      <button id="conflict-reload" class="bad">Load theirs, drop mine</button>`;
+    $("conflict-merge").onclick = () => { banner.hidden = true; store.resolve("merge"); };
+    $("conflict-reload").onclick = () => { banner.hidden = true; store.resolve("theirs"); };
   } else if (state === "error") {
     const banner = $("banner");
     banner.hidden = false;

@@ -6,6 +6,9 @@ const SAVE_DELAY_MS = 600;
 
 let nextKey = 1;
 const clone = (label) => (label ? JSON.parse(JSON.stringify(label)) : null);
+// What an edit can change: the fingerprint that tells whether a label differs from the last saved state.
+const fields = (l) => JSON.stringify([l.kind, l.product_id ?? null, l.instance ?? 0, l.polygon, l.status, l.source,
+  l.visible_fraction ?? null, l.score ?? null]);
 
 export class LabelStore {
   constructor(viewId, revision, labels, onChange, onSaveState) {
@@ -13,6 +16,7 @@ export class LabelStore {
     this.revision = revision;
     this.labels = new Map();
     for (const label of labels) this.labels.set(`k${nextKey++}`, label);
+    this.base = new Map(labels.map((l) => [l.id, fields(l)])); // the server's set as last loaded or saved
     this.undoStack = [];
     this.redoStack = [];
     this.onChange = onChange; // (keys: Set<string>) => void
@@ -146,6 +150,7 @@ export class LabelStore {
   // server geometry for labels not edited meanwhile.
   adopt(set, keys, created) {
     this.revision = set.labels_revision;
+    this.base = new Map(set.data.map((l) => [l.id, fields(l)]));
     const known = new Set(keys.map((k) => this.labels.get(k)?.id).filter(Boolean));
     const fresh = set.data.filter((l) => !known.has(l.id)).sort((a, b) => a.id - b.id);
     const byId = new Map(set.data.map((l) => [l.id, l]));
@@ -165,26 +170,48 @@ export class LabelStore {
     this.onChange(touched);
   }
 
-  // Conflict resolution: take theirs (local edits dropped on purpose) or keep mine (overwrite theirs).
-  resolve(keepMine) {
+  // Conflict resolution. "theirs": load the server's set (local edits dropped on purpose). "merge": the
+  // server's set plus every local change since the last save: labels only they changed or added stay theirs,
+  // labels I changed are mine, labels I deleted go, labels I added are added.
+  resolve(mode) {
     const current = this.conflict;
     this.conflict = null;
     if (!current) return;
-    this.revision = current.labels_revision;
-    if (keepMine) {
-      const theirs = new Set(current.data.map((l) => l.id));
-      for (const label of this.labels.values()) if (label.id && !theirs.has(label.id)) delete label.id;
-      this.dirty = true;
-      this.save();
-      return;
-    }
     const keys = new Set(this.labels.keys());
-    this.labels = new Map(current.data.map((l) => [this.newKey(), l]));
+    this.revision = current.labels_revision;
+    if (mode === "merge") {
+      this.labels = this.merged(current.data);
+      this.dirty = true;
+    } else {
+      this.labels = new Map(current.data.map((l) => [this.newKey(), l]));
+      this.undoStack = [];
+      this.redoStack = [];
+      this.dirty = false;
+    }
+    this.base = new Map(current.data.map((l) => [l.id, fields(l)]));
     for (const k of this.labels.keys()) keys.add(k);
-    this.undoStack = [];
-    this.redoStack = [];
-    this.dirty = false;
     this.onChange(keys);
-    this.onSaveState("saved");
+    if (this.dirty) this.save();
+    else this.onSaveState("saved");
+  }
+
+  merged(theirs) {
+    const mine = new Map();
+    const added = [];
+    for (const [key, label] of this.labels) (label.id ? mine.set(label.id, [key, label]) : added.push([key, label]));
+    const changed = (label) => fields(label) !== this.base.get(label.id);
+    const result = new Map();
+    for (const label of theirs) {
+      const local = mine.get(label.id);
+      if (local) result.set(local[0], changed(local[1]) ? local[1] : { ...label, hidden: local[1].hidden });
+      else if (!this.base.has(label.id)) result.set(this.newKey(), label); // theirs, new
+      // else: I deleted it
+    }
+    const stillThere = new Set(theirs.map((l) => l.id));
+    for (const [id, [key, label]] of mine) {
+      if (!stillThere.has(id) && changed(label)) { delete label.id; result.set(key, label); } // they deleted, I edited
+    }
+    for (const [key, label] of added) result.set(key, label);
+    return result;
   }
 }
