@@ -207,7 +207,7 @@ def test_brandname_rotated_rectangle_marks_steep_angles_and_screenshot(
 
 def test_browse_grid_filters_and_keyboard(login: Login, editor_view: dict[str, int]) -> None:
     page = login("anna")
-    page.click("a[href='/datasets/%d']" % editor_view["dataset"])
+    page.click(f"a[href='/datasets/{editor_view['dataset']}']")
     expect(page.locator("[data-testid=view-count]")).to_have_text("2 view(s)")
     expect(page.locator("a.thumb.drafts")).to_have_count(1)
     expect(page.locator("a.thumb.unlabelled")).to_have_count(1)

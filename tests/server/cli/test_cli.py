@@ -11,8 +11,7 @@ from sqlalchemy import func, select
 from server.db.engine import Database
 from server.db.models import Label, View
 from server.services.users import user_for_token
-from tests.conftest import depth_bytes, png_bytes
-from tests.server.cli.conftest import Run
+from tests.conftest import Run, depth_bytes, png_bytes
 
 
 def test_users_create_prints_token_and_password(textpnp: Run, database: Database) -> None:

@@ -15,7 +15,7 @@ from server.schemas.products import ProductCreate
 from server.schemas.scenes import SceneUpdate
 from server.services.products import create_product
 from server.services.scenes import update_scene
-from tests.server.cli.conftest import Run
+from tests.conftest import Run
 from tests.server.services.test_import_export import SHAPES, labelme_folder
 
 

@@ -1,0 +1,116 @@
+"""``textpnp synth products list|demo|add``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from pydantic import ValidationError
+
+from server.cli import common
+from server.db.enums import ProductShape
+from server.schemas.products import ProductCreate
+from server.services.products import list_products
+from synth.catalog import add_product_from_photos, install_demo_catalog
+
+app = typer.Typer(
+    help="Synthetic data: products (scene generation lands with the synthetic generator).", no_args_is_help=True
+)
+products_app = typer.Typer(help="Products with face textures.", no_args_is_help=True)
+app.add_typer(products_app, name="products")
+
+
+def _size(shape: ProductShape, text: str) -> dict[str, float]:
+    keys = ("width", "depth", "height") if shape is ProductShape.box else ("radius", "height")
+    try:
+        values = [float(v) for v in text.lower().split("x")]
+    except ValueError:
+        raise common.fail(f"size: expected numbers like {'x'.join('1' * len(keys))} (mm), got {text!r}") from None
+    if len(values) != len(keys):
+        raise common.fail(f"size: a {shape.value} is {' × '.join(keys)} in mm, e.g. {'x'.join(['100'] * len(keys))}")
+    return dict(zip(keys, values, strict=True))
+
+
+def _region(text: str | None, option: str) -> dict[str, object] | None:
+    if text is None:
+        return None
+    face, _, rect = text.partition(":")
+    try:
+        u0, v0, u1, v1 = (float(v) for v in rect.split(","))
+    except ValueError:
+        raise common.fail(f"{option}: expected FACE:u0,v0,u1,v1 in [0, 1], got {text!r}") from None
+    return {"face": face, "u0": u0, "v0": v0, "u1": u1, "v1": v1}
+
+
+@products_app.command("list")
+def list_() -> None:
+    """List the catalog's products."""
+    db = common.database(common.settings())
+    with db.read_session() as session:
+        rows, count = list_products(session, 0, 1000)
+        for p in rows:
+            size = " × ".join(f"{v:g}" for v in p.size_mm.values())
+            faces = ", ".join(sorted(p.textures)) or "—"
+            typer.echo(f"{p.id:>4}  {p.slug:<20} {p.shape.value:<9} {size:<18} mm  {p.brand_text!r}  faces: {faces}")
+    db.dispose()
+    typer.echo(f"{count} product(s)")
+
+
+@products_app.command("demo")
+def demo() -> None:
+    """Add the 20 built-in demo products (drawn faces, one brand name each, EAN-13 barcodes)."""
+    s = common.settings()
+    common.upgrade(s)
+    db = common.database(s)
+    with db.write_session() as session:
+        products = common.run(install_demo_catalog, session, common.blobs(s))
+    db.dispose()
+    typer.echo(f"{len(products)} demo product(s) in the catalog")
+
+
+@products_app.command("add")
+def add(
+    slug: Annotated[str, typer.Argument(help="Product id: lower-case letters, digits, - and _.")],
+    brand: Annotated[str, typer.Option(help="Brand name as printed.")],
+    shape: Annotated[ProductShape, typer.Option(help="box or cylinder.")],
+    size: Annotated[str, typer.Option(help="mm: WIDTHxDEPTHxHEIGHT for a box, RADIUSxHEIGHT for a cylinder.")],
+    face: Annotated[
+        list[str],
+        typer.Option(
+            help="FACE=PHOTO, repeatable (box: front back left right top bottom; cylinder: wrap [top bottom])."
+        ),
+    ],
+    brand_region: Annotated[str | None, typer.Option(help="FACE:u0,v0,u1,v1 of the brand name.")] = None,
+    barcode_region: Annotated[str | None, typer.Option(help="FACE:u0,v0,u1,v1 of the barcode.")] = None,
+    barcode: Annotated[str | None, typer.Option(help="EAN digits.")] = None,
+) -> None:
+    """Add a product from face photos and the brand / barcode rectangles."""
+    photos = {}
+    for item in face:
+        name, sep, path = item.partition("=")
+        if not sep:
+            raise common.fail(f"face: expected FACE=PHOTO, got {item!r}")
+        photos[name] = Path(path)
+    try:
+        data = ProductCreate.model_validate(
+            {
+                "slug": slug,
+                "brand_text": brand,
+                "shape": shape,
+                "size_mm": _size(shape, size),
+                "brand_region": _region(brand_region, "brand-region"),
+                "barcode_region": _region(barcode_region, "barcode-region"),
+                "barcode": barcode,
+            }
+        )
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise common.fail(f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}") from None
+    s = common.settings()
+    common.upgrade(s)
+    db = common.database(s)
+    with db.write_session() as session:
+        product = common.run(add_product_from_photos, session, common.blobs(s), data, photos)
+        typer.echo(f"added {product.slug} (id {product.id}) with faces {', '.join(sorted(product.textures))}")
+    db.dispose()
