@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from labeling.formats.model import Category, ExportView
-from labeling.formats.problems import Problems
+from labeling.formats.problems import Problems, read_json
 from labeling.geometry import Parts
 from labeling.masks import mask_polygon, polygon_rle, rle_area, rle_bbox, rle_mask
 
@@ -83,10 +83,8 @@ def _int(value: Any, field: str, problems: Problems, minimum: int = 0) -> int | 
 def read_coco(path: Path, problems: Problems) -> CocoFile | None:
     """Read a COCO instances file; problems (with file and field) go to ``problems``."""
     where = str(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        problems.add(where, f"not readable JSON ({exc})")
+    doc = read_json(path, problems)
+    if doc is None:
         return None
     if not isinstance(doc, dict) or not all(
         isinstance(doc.get(k), list) for k in ("images", "annotations", "categories")

@@ -7,13 +7,12 @@ Unknown top-level and shape keys are kept by labelme itself; we read the ones we
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from labeling.formats.model import ExportView
-from labeling.formats.problems import Problems
+from labeling.formats.problems import Problems, read_json
 from labeling.geometry import Part
 
 LABELME_VERSION = "5.5.0"
@@ -76,10 +75,8 @@ def _number(value: Any) -> bool:
 def read_labelme(path: Path, problems: Problems) -> LabelmeFile | None:
     """Read and check one LabelMe file; every problem is added with the file and the field."""
     where = str(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        problems.add(where, f"not readable JSON ({exc})")
+    doc = read_json(path, problems)
+    if doc is None:
         return None
     if not isinstance(doc, dict):
         problems.add(where, "must be a JSON object")

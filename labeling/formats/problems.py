@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -29,3 +32,12 @@ class Problems:
         if len(self.items) > limit:
             lines.append(f"… and {len(self.items) - limit} more")
         return "\n".join(lines)
+
+
+def read_json(path: Path, problems: Problems) -> Any | None:
+    """The parsed JSON of ``path``, or None after adding why it cannot be read."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        problems.add(str(path), f"not readable JSON ({exc})")
+        return None

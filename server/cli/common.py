@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import typer
+from pydantic import ValidationError
 
 from server.blobs import BlobStore
 from server.db import migrate
@@ -33,6 +34,12 @@ def blobs(s: Settings) -> BlobStore:
 def fail(message: str) -> typer.Exit:
     typer.echo(f"error: {message}", err=True)
     return typer.Exit(1)
+
+
+def invalid(exc: ValidationError) -> typer.Exit:
+    """The first validation error of CLI input as a one-line failure naming the field."""
+    err = exc.errors()[0]
+    return fail(f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}")
 
 
 def run(fn: Callable[..., T], *args: object, **kwargs: object) -> T:

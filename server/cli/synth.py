@@ -105,8 +105,7 @@ def add(
             }
         )
     except ValidationError as exc:
-        err = exc.errors()[0]
-        raise common.fail(f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}") from None
+        raise common.invalid(exc) from None
     s = common.settings()
     common.upgrade(s)
     db = common.database(s)

@@ -25,8 +25,7 @@ def create(
     try:
         data = UserCreate(name=name, role=role, password=password)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        raise common.fail(f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}") from None
+        raise common.invalid(exc) from None
     s = common.settings()
     common.upgrade(s)
     db = common.database(s)
