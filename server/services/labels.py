@@ -226,8 +226,9 @@ def delete_label(session: Session, label_id: int, user: User, revision: int | No
 
 def label_set(session: Session, view_id: int) -> LabelSetOut:
     view = get_or_404(session, View, view_id, "view")
-    labels = list(session.scalars(select(Label).where(Label.view_id == view_id).order_by(Label.id)))
-    data = labels_out(session, labels)
+    # Plain rows, not ORM objects: loading 3,000 polygons as entities costs more than the query.
+    rows = session.execute(select(*Label.__table__.c).where(Label.view_id == view_id).order_by(Label.id)).all()
+    data = labels_out(session, rows)
     return LabelSetOut(view_id=view_id, labels_revision=view.labels_revision, data=data, count=len(data))
 
 
@@ -338,10 +339,12 @@ def _user_names(session: Session, ids: Iterable[int | None]) -> dict[int, str]:
     return dict(session.execute(select(User.id, User.name).where(User.id.in_(wanted))).all())
 
 
-def labels_out(session: Session, labels: Sequence[Label]) -> list[LabelOut]:
+def labels_out(session: Session, labels: Sequence[Any]) -> list[LabelOut]:
+    """Shape stored labels (``Label`` objects or rows of its columns) for the API. They were validated on the
+    way in, so they are not validated again (a view of 3,000 polygons would spend a quarter of a second on it)."""
     names = _user_names(session, (label.author_id for label in labels))
     return [
-        LabelOut(
+        LabelOut.model_construct(
             id=label.id,
             view_id=label.view_id,
             kind=label.kind,

@@ -145,8 +145,9 @@ def review(view_id: int, data: ReviewIn, session: SessionDep, user: CurrentUser)
 
 
 @router.get("/{view_id}/labels", response_model=LabelSetOut)
-def get_label_set(view_id: int, session: SessionDep, _: Reader) -> LabelSetOut:
-    return label_svc.label_set(session, view_id)
+def get_label_set(view_id: int, session: SessionDep, _: Reader) -> Response:
+    # Serialised by pydantic-core directly: the editor loads thousands of polygons through here.
+    return Response(label_svc.label_set(session, view_id).model_dump_json(), media_type="application/json")
 
 
 @router.put("/{view_id}/labels", response_model=LabelSetOut)
