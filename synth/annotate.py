@@ -1,0 +1,69 @@
+"""Automatic labels from the code pass: per instance object, brand-name and barcode masks, BOP-style visible
+fractions (visible pixels over the silhouette rendered alone on an enlarged canvas), polygons and the criterion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from labeling.criteria import meets_brandname_criterion
+from labeling.geometry import Parts
+from labeling.masks import mask_polygon, mask_rotated_rect
+from synth.render import CODE_BARCODE, CODE_BRAND, Camera, SceneRenderer
+
+MARGIN = 0.5  # the enlarged canvas adds half the image size on every side
+
+
+@dataclass(frozen=True)
+class AutoLabel:
+    kind: str  # object | brandname | barcode
+    instance: int
+    parts: Parts
+    pixels: int
+    visible_fraction: float
+    angle_deg: float | None
+    meets_criterion: bool
+
+
+def masks_of(code: NDArray[np.uint8], instance: int) -> dict[str, NDArray[np.bool_]]:
+    mine = code[..., 0] == instance
+    surface = code[..., 1]
+    return {
+        "object": mine & (surface > 0),
+        "brandname": mine & (surface == CODE_BRAND),
+        "barcode": mine & (surface == CODE_BARCODE),
+    }
+
+
+def enlarged(cam: Camera) -> Camera:
+    mx, my = round(cam.width * MARGIN), round(cam.height * MARGIN)
+    return Camera(cam.fx, cam.fy, cam.cx + mx, cam.cy + my, cam.width + 2 * mx, cam.height + 2 * my, cam.T_world_cam)
+
+
+def annotate(
+    renderer: SceneRenderer, cam: Camera, code: NDArray[np.uint8], instances: list[int], tolerance_px: float = 1.0
+) -> list[AutoLabel]:
+    """Labels of every visible instance in a view; brand names failing the criterion are kept, flagged."""
+    labels = []
+    big = enlarged(cam)
+    for instance in instances:
+        visible = masks_of(code, instance)
+        if not visible["object"].any():
+            continue
+        alone = masks_of(renderer.render_alone(instance, big), instance)
+        for kind, mask in visible.items():
+            pixels = int(mask.sum())
+            full = int(alone[kind].sum())
+            if pixels == 0:
+                continue
+            parts = mask_polygon(mask, tolerance_px=tolerance_px)
+            if not parts:
+                continue
+            fraction = min(1.0, pixels / full) if full else 0.0
+            rect = mask_rotated_rect(mask) if kind == "brandname" else None
+            angle = rect.angle_deg if rect else None
+            ok = kind != "brandname" or (angle is not None and meets_brandname_criterion(angle, fraction))
+            labels.append(AutoLabel(kind, instance, parts, pixels, fraction, angle, ok))
+    return labels

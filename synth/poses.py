@@ -1,0 +1,62 @@
+"""Object orientations that put a product's brand name facing up or down (mm, world z up)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+# Outward normal n, texture-right u and texture-down v of each box face (object frame: front = -y, top = +z).
+BOX_FACE_AXES = {
+    "front": ((0, -1, 0), (1, 0, 0), (0, 0, -1)),
+    "back": ((0, 1, 0), (-1, 0, 0), (0, 0, -1)),
+    "left": ((-1, 0, 0), (0, -1, 0), (0, 0, -1)),
+    "right": ((1, 0, 0), (0, 1, 0), (0, 0, -1)),
+    "top": ((0, 0, 1), (1, 0, 0), (0, -1, 0)),
+    "bottom": ((0, 0, -1), (1, 0, 0), (0, 1, 0)),
+}
+
+
+def brand_axes(
+    shape: str, region: dict[str, Any]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(n, u, v) at the brand region's centre in the object frame."""
+    if shape == "box":
+        n, u, v = (np.asarray(a, dtype=np.float64) for a in BOX_FACE_AXES[region["face"]])
+        return n, u, v
+    phi = math.pi * (region["u0"] + region["u1"])  # 2π × the centre's u
+    n = np.array([math.cos(phi), math.sin(phi), 0.0])
+    u = np.array([-math.sin(phi), math.cos(phi), 0.0])
+    return n, u, np.array([0.0, 0.0, -1.0])
+
+
+def brand_rotation(shape: str, region: dict[str, Any], facing: str, yaw_deg: float = 0.0) -> NDArray[np.float64]:
+    """``R_world_obj`` turning the brand's normal up (or down) with its text along world +x, then ``yaw_deg``
+    counter-clockwise about world z (seen from above, which is counter-clockwise on a top-down image too)."""
+    n, u, v = brand_axes(shape, region)
+    R = np.stack([u, -v, n])
+    if facing == "down":
+        R = np.diag([1.0, -1.0, -1.0]) @ R
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+
+
+def half_height(shape: str, size_mm: dict[str, float], R: NDArray[np.float64]) -> float:
+    """Half the extent along world z of the rotated object."""
+    if shape == "box":
+        half = np.array([size_mm["width"], size_mm["depth"], size_mm["height"]]) / 2
+        return float(np.abs(R[2]) @ half)
+    axis_z = abs(R[2, 2])
+    return float(size_mm["height"] / 2 * axis_z + size_mm["radius"] * math.sqrt(max(0.0, 1 - axis_z**2)))
+
+
+def resting_pose(
+    shape: str, size_mm: dict[str, float], R: NDArray[np.float64], x_mm: float, y_mm: float
+) -> NDArray[np.float64]:
+    """``T_world_obj`` of the object resting on the floor (z = 0) at (x, y)."""
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = (x_mm, y_mm, half_height(shape, size_mm, R))
+    return T

@@ -1,0 +1,97 @@
+"""Renderer and automatic labels on scenes whose answers are known by geometry (pyrender on Mesa EGL)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synth.annotate import annotate, masks_of
+from synth.poses import brand_rotation, half_height, resting_pose
+from synth.products import PX_PER_MM, DemoProduct, demo_product
+from synth.render import Placed, SceneRenderer
+from synth.views import straight_down
+
+TOTE = (400.0, 300.0, 150.0)
+CAMERA_HEIGHT = 400.0
+
+
+def placed(
+    product: DemoProduct, facing: str = "up", yaw: float = 0.0, x: float = 0.0, y: float = 0.0, instance: int = 1
+) -> Placed:
+    region = product.brand_region.as_dict()
+    R = brand_rotation(product.shape, region, facing, yaw)
+    return Placed(
+        instance,
+        product.shape,
+        product.size_mm,
+        product.faces,
+        region,
+        product.barcode_region.as_dict(),
+        resting_pose(product.shape, product.size_mm, R, x, y),
+    )
+
+
+@pytest.fixture(scope="module")
+def aurora() -> DemoProduct:
+    return demo_product(0)
+
+
+def render_one(p: Placed):  # type: ignore[no-untyped-def]
+    renderer = SceneRenderer([p], TOTE)
+    cam = straight_down(CAMERA_HEIGHT)
+    frame = renderer.render(cam)
+    labels = annotate(renderer, cam, frame.code, [p.instance])
+    renderer.close()
+    return frame, {label.kind: label for label in labels}
+
+
+def test_box_seen_straight_down_has_the_projected_brand_area(aurora: DemoProduct) -> None:
+    p = placed(aurora)
+    frame, labels = render_one(p)
+    region = aurora.brand_region
+    face = aurora.faces[region.face]
+    w_mm = (region.u1 - region.u0) * face.width / PX_PER_MM
+    h_mm = (region.v1 - region.v0) * face.height / PX_PER_MM
+    top = 2 * half_height(p.shape, p.size_mm, p.T_world_obj[:3, :3])
+    scale = 615.0 / (CAMERA_HEIGHT - top)
+    expected = w_mm * h_mm * scale**2
+    brand = labels["brandname"]
+    assert abs(brand.pixels - expected) / expected < 0.02
+    assert brand.visible_fraction == pytest.approx(1.0, abs=0.01)
+    assert brand.angle_deg is not None and abs(brand.angle_deg) < 1.0 and brand.meets_criterion
+    assert frame.colour.shape == (480, 640, 3) and frame.colour[240, 320].sum() > 0
+
+
+def test_depth_at_the_tote_floor_is_the_camera_height(aurora: DemoProduct) -> None:
+    frame, _ = render_one(placed(aurora, x=120))
+    assert abs(int(frame.depth_mm[240, 40]) - CAMERA_HEIGHT) <= 1  # floor, left of the box
+    assert frame.depth_mm.dtype == np.uint16
+
+
+def test_brand_face_down_is_invisible_and_not_labelled(aurora: DemoProduct) -> None:
+    frame, labels = render_one(placed(aurora, facing="down"))
+    assert "object" in labels and "brandname" not in labels
+    assert not masks_of(frame.code, 1)["brandname"].any()
+
+
+@pytest.mark.parametrize(("yaw", "meets"), [(30.0, True), (44.0, True), (46.0, False), (-70.0, False)])
+def test_rotating_about_vertical_moves_the_brand_angle(aurora: DemoProduct, yaw: float, meets: bool) -> None:
+    _, labels = render_one(placed(aurora, yaw=yaw))
+    brand = labels["brandname"]
+    assert brand.angle_deg == pytest.approx(yaw, abs=1.5)
+    assert brand.meets_criterion is meets
+
+
+def test_cylinder_brand_up_is_labelled(aurora: DemoProduct) -> None:
+    can = demo_product(14)
+    _, labels = render_one(placed(can))
+    brand = labels["brandname"]
+    assert brand.visible_fraction > 0.5 and brand.angle_deg is not None and abs(brand.angle_deg) < 3
+
+
+def test_same_scene_renders_identically(aurora: DemoProduct) -> None:
+    a, _ = render_one(placed(aurora, yaw=12))
+    b, _ = render_one(placed(aurora, yaw=12))
+    assert (
+        np.array_equal(a.colour, b.colour) and np.array_equal(a.depth_mm, b.depth_mm) and np.array_equal(a.code, b.code)
+    )
