@@ -8,10 +8,14 @@ from typing import TypeVar
 
 import typer
 from pydantic import ValidationError
+from sqlalchemy import select
+from sqlalchemy.orm import Session
 
 from server.blobs import BlobStore
 from server.db import migrate
 from server.db.engine import Database
+from server.db.enums import Role
+from server.db.models import User
 from server.services.errors import ServiceError
 from server.settings import Settings, get_settings
 
@@ -48,6 +52,14 @@ def run(fn: Callable[..., T], *args: object, **kwargs: object) -> T:
         return fn(*args, **kwargs)
     except ServiceError as exc:
         raise fail(exc.message) from None
+
+
+def admin_user(session: Session) -> User:
+    """The first admin: the author recorded for imports and generated labels."""
+    user = session.scalar(select(User).where(User.role == Role.admin).order_by(User.id))
+    if user is None:
+        raise fail("this is recorded under an admin: create one with `textpnp users create NAME --role admin`")
+    return user
 
 
 def upgrade(s: Settings) -> None:

@@ -7,15 +7,13 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from sqlalchemy import select
 from tqdm import tqdm
 
 from labeling.formats.export import FORMATS
 from labeling.formats.mapping import LabelMapping, MappingError
 from labeling.metrics.brandname import format_table2, table2_csv, table2_json
 from server.cli import common
-from server.db.enums import Environment, LabelKind, LabelStatus, Role, Subset
-from server.db.models import User
+from server.db.enums import Environment, LabelKind, LabelStatus, Subset
 from server.services.datasets import dataset_by_name
 from server.services.evaluation import evaluate_coco, evaluate_perception, evaluate_segmentation
 from server.services.exports import ExportRequest, run_export
@@ -82,15 +80,6 @@ def export(
     typer.echo(f"{out}: {manifest['views']} view(s), {manifest['labels']} label(s), splits {manifest['splits']}")
 
 
-def _admin(session: object) -> User:
-    user = session.scalar(select(User).where(User.role == Role.admin).order_by(User.id))  # type: ignore[attr-defined]
-    if user is None:
-        raise common.fail(
-            "imports are recorded under an admin: create one with `textpnp users create NAME --role admin`"
-        )
-    return user  # type: ignore[no-any-return]
-
-
 def _import(
     fmt: str, path: Path, dataset: str, mapping: Path | None, images: Path | None, dry_run: bool, status: LabelStatus
 ) -> None:
@@ -109,7 +98,7 @@ def _import(
             fmt,
             path,
             dataset,
-            _admin(session),
+            common.admin_user(session),
             mapping=label_mapping,
             images_dir=images,
             dry_run=dry_run,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -113,3 +114,45 @@ def add(
         product = common.run(add_product_from_photos, session, common.blobs(s), data, photos)
         typer.echo(f"added {product.slug} (id {product.id}) with faces {', '.join(sorted(product.textures))}")
     db.dispose()
+
+
+@app.command()
+def generate(
+    dataset: Annotated[str, typer.Option(help="Dataset name (kind virtual train); created when missing.")],
+    scenes: Annotated[int, typer.Option(help="Scenes in the dataset; a re-run adds the missing ones.")] = 1,
+    views: Annotated[int, typer.Option(help="Views per scene on the view sphere.")] = 54,
+    objects: Annotated[int, typer.Option(help="Objects dropped into the tote per scene.")] = 3,
+    duplicates: Annotated[bool, typer.Option(help="Allow a product more than once in a scene.")] = False,
+    brand_down: Annotated[float, typer.Option(help="Probability that an object lands brand down.")] = 0.0,
+    augment: Annotated[bool, typer.Option(help="Add 2 motion-blur and 2 defocus views per base view.")] = True,
+    seed: Annotated[int, typer.Option(help="Seed of the run (stored on every scene).")] = 0,
+    workers: Annotated[int, typer.Option(help="Rendering processes.")] = 1,
+) -> None:
+    """Render annotated synthetic scenes into a dataset, resuming where a previous run stopped."""
+    from tqdm import tqdm
+
+    from synth.generate import GenerateRequest
+    from synth.generate import generate as run_generate
+
+    request = GenerateRequest(dataset, scenes, views, objects, duplicates, brand_down, augment, seed, workers)
+    s = common.settings()
+    common.upgrade(s)
+    db = common.database(s)
+    bar = tqdm(total=scenes, unit="scene", desc="synth")
+    start = time.perf_counter()
+
+    def progress(done: int, total: int, written_views: int) -> None:
+        bar.update(done - bar.n)
+        elapsed = time.perf_counter() - start
+        bar.set_postfix_str(f"{written_views / elapsed:.1f} views/s" if elapsed > 0 else "")
+
+    try:
+        with db.write_session() as session:
+            report = common.run(run_generate, session, common.blobs(s), request, common.admin_user(session), progress)
+    finally:
+        bar.close()
+        db.dispose()
+    typer.echo(
+        f"dataset {dataset}: {report.scenes_written} scene(s) written ({report.views_written} views), "
+        f"{report.scenes_skipped} already there, {report.seconds:.1f} s"
+    )

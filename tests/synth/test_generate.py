@@ -1,0 +1,72 @@
+"""``textpnp synth generate`` end to end: physics, rendering, labels written through the services, resume."""
+
+from __future__ import annotations
+
+from sqlalchemy import func, select
+
+from server.db.engine import Database
+from server.db.models import Label, Scene, SceneObject, View
+from tests.conftest import Run
+
+ARGS = ("--scenes", "2", "--views", "2", "--objects", "2", "--seed", "5")
+
+
+def _state(database: Database) -> tuple[int, int, int, list[str | None]]:
+    with database.read_session() as session:
+        scenes = session.scalar(select(func.count()).select_from(Scene)) or 0
+        views = session.scalar(select(func.count()).select_from(View)) or 0
+        labels = session.scalar(select(func.count()).select_from(Label)) or 0
+        digests = list(session.scalars(select(View.colour_blob).where(View.parent_view_id.is_(None)).order_by(View.id)))
+    return scenes, views, labels, digests
+
+
+def test_generate_writes_annotated_scenes_and_resumes(textpnp: Run, database: Database) -> None:
+    textpnp("synth", "products", "demo")
+    out = textpnp("synth", "generate", "--dataset", "virtual", *ARGS).stdout
+    assert "2 scene(s) written (20 views)" in out
+    scenes, views, labels, digests = _state(database)
+    assert (scenes, views) == (2, 2 * 2 * 5)  # 2 base views + 4 blurred copies each
+    with database.read_session() as session:
+        sources = set(session.scalars(select(Label.source)))
+        kinds = set(session.scalars(select(Label.kind)))
+        children = session.scalars(select(View).where(View.parent_view_id.is_not(None))).all()
+        objects = session.scalars(select(SceneObject)).all()
+        assert {s.value for s in sources} == {"synthetic"} and "object" in {k.value for k in kinds}
+        assert {c.augmentation for c in children} == {"motion_blur_1", "motion_blur_2", "defocus_1", "defocus_2"}
+        assert len(objects) == 4 and all(o.T_world_obj and o.brand_facing for o in objects)
+        base = session.scalars(select(View).where(View.parent_view_id.is_(None))).all()
+        assert all(v.depth_blob and v.T_world_cam for v in base)
+    assert labels > 0
+    again = textpnp("synth", "generate", "--dataset", "virtual", *ARGS).stdout
+    assert "0 scene(s) written" in again and "2 already there" in again
+    assert _state(database)[:3] == (scenes, views, labels)
+    more = textpnp(
+        "synth", "generate", "--dataset", "virtual", "--scenes", "3", "--views", "2", "--objects", "2", "--seed", "5"
+    ).stdout
+    assert "1 scene(s) written" in more
+    assert _state(database)[3][:4] == digests  # the first scenes are untouched
+
+
+def test_same_seed_same_dataset(textpnp: Run, database: Database) -> None:
+    textpnp("synth", "products", "demo")
+    textpnp("synth", "generate", "--dataset", "a", *ARGS, "--no-augment")
+    textpnp("synth", "generate", "--dataset", "b", *ARGS, "--no-augment", "--workers", "2")
+    with database.read_session() as session:
+        rows = session.execute(
+            select(Scene.dataset_id, View.index, View.colour_blob)
+            .join(Scene, Scene.id == View.scene_id)
+            .order_by(Scene.name, View.index)
+        ).all()
+        labels = session.execute(
+            select(Scene.dataset_id, Scene.name, View.index, Label.kind, Label.instance, Label.area_px)
+            .join(View, View.id == Label.view_id)
+            .join(Scene, Scene.id == View.scene_id)
+        ).all()
+    by_dataset: dict[int, list[tuple[int, str | None]]] = {}
+    for dataset_id, index, digest in rows:
+        by_dataset.setdefault(dataset_id, []).append((index, digest))
+    first, second = by_dataset.values()
+    assert first == second  # identical images, whatever the number of workers
+    la = sorted((n, i, k.value, inst, a) for d, n, i, k, inst, a in labels if d == min(by_dataset))
+    lb = sorted((n, i, k.value, inst, a) for d, n, i, k, inst, a in labels if d == max(by_dataset))
+    assert la == lb and la
