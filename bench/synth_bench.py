@@ -1,0 +1,69 @@
+"""Synthetic generation speed: fully annotated base views per second at 640 × 480 (render, code pass,
+visible fractions, polygons, PNG, written to the database), for 1, 3 and 7 objects with 1 and 2 workers, and
+the time for the paper's 43,200-image virtual set (200 scenes × 54 views × 4 augmentations) projected from a
+measured run. Target on a 2-core machine: ≥ 20 base views/s with 2 workers.
+
+    python bench/synth_bench.py [--scenes 4] [--views 54]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from server.blobs import BlobStore
+from server.db import migrate
+from server.db.engine import Database
+from server.db.enums import Role
+from server.schemas.users import UserCreate
+from server.services.users import create_user
+from synth.catalog import install_demo_catalog
+from synth.generate import GenerateRequest, generate
+
+PAPER_SCENES, PAPER_VIEWS, PAPER_AUGMENTED = 200, 54, 4
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenes", type=int, default=4)
+    parser.add_argument("--views", type=int, default=54)
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    print(f"cores: {os.cpu_count()}")
+    with tempfile.TemporaryDirectory() as tmp:
+        url = f"sqlite:///{tmp}/synth.db"
+        migrate.upgrade(url)
+        db = Database(url)
+        blobs = BlobStore(Path(tmp) / "blobs")
+        with db.write_session() as session:
+            user = create_user(session, UserCreate(name="bench", role=Role.admin, password="bench-password")).user
+            install_demo_catalog(session, blobs)
+        rates: dict[tuple[int, int], float] = {}
+        for objects in (1, 3, 7):
+            for workers in (1, 2):
+                request = GenerateRequest(
+                    f"o{objects}-w{workers}", args.scenes, args.views, objects, augment=False, workers=workers
+                )
+                with db.write_session() as session:
+                    start = time.perf_counter()
+                    report = generate(session, blobs, request, user)
+                    elapsed = time.perf_counter() - start
+                rates[(objects, workers)] = report.views_written / elapsed
+                rate = rates[(objects, workers)]
+                print(f"annotated base views/s, {objects} objects, {workers} workers: {rate:.1f} views/s")
+        with db.write_session() as session:
+            request = GenerateRequest("augmented", args.scenes, args.views, 3, augment=True, workers=2)
+            start = time.perf_counter()
+            generate(session, blobs, request, user)
+            per_scene = (time.perf_counter() - start) / args.scenes
+        db.dispose()
+    projected_min = PAPER_SCENES * per_scene / 60
+    print(f"projected 43,200-image virtual set (3 objects, 2 workers, with augmentation): {projected_min:.1f} min")
+
+
+if __name__ == "__main__":
+    main()
