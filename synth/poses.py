@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -20,7 +21,7 @@ BOX_FACE_AXES = {
 
 
 def brand_axes(
-    shape: str, region: dict[str, Any]
+    shape: str, region: Mapping[str, Any]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """(n, u, v) at the brand region's centre in the object frame."""
     if shape == "box":
@@ -32,7 +33,7 @@ def brand_axes(
     return n, u, np.array([0.0, 0.0, -1.0])
 
 
-def brand_rotation(shape: str, region: dict[str, Any], facing: str, yaw_deg: float = 0.0) -> NDArray[np.float64]:
+def brand_rotation(shape: str, region: Mapping[str, Any], facing: str, yaw_deg: float = 0.0) -> NDArray[np.float64]:
     """``R_world_obj`` turning the brand's normal up (or down) with its text along world +x, then ``yaw_deg``
     counter-clockwise about world z (seen from above, which is counter-clockwise on a top-down image too)."""
     n, u, v = brand_axes(shape, region)

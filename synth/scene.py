@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import colorsys
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,7 +19,7 @@ class ProductShape:
     slug: str
     shape: str
     size_mm: dict[str, float]
-    brand_region: dict[str, object] | None
+    brand_region: Mapping[str, Any] | None
 
 
 @dataclass(frozen=True)

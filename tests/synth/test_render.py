@@ -95,3 +95,39 @@ def test_same_scene_renders_identically(aurora: DemoProduct) -> None:
     assert (
         np.array_equal(a.colour, b.colour) and np.array_equal(a.depth_mm, b.depth_mm) and np.array_equal(a.code, b.code)
     )
+
+
+def test_preview_of_a_settled_scene_for_the_readme() -> None:
+    """A settled three-object scene from the view sphere, its labels drawn over it (the README's picture)."""
+    from pathlib import Path
+
+    from synth.preview import compose
+    from synth.scene import ProductShape, sample_scene
+    from synth.views import view_sphere
+
+    products = [demo_product(i) for i in (0, 14, 5)]
+    shapes = [ProductShape(p.slug, p.shape, p.size_mm, dict(p.brand_region.as_dict())) for p in products]
+    spec = sample_scene(shapes, np.random.default_rng(3), 3, TOTE, brand_down=0.3)
+    by_slug = {p.slug: p for p in products}
+    placed_objects = [
+        Placed(
+            o.instance,
+            by_slug[o.slug].shape,
+            by_slug[o.slug].size_mm,
+            by_slug[o.slug].faces,
+            by_slug[o.slug].brand_region.as_dict(),
+            by_slug[o.slug].barcode_region.as_dict(),
+            o.T_world_obj,
+        )
+        for o in spec.objects
+    ]
+    assert all(abs(o.T_world_obj[2, 3]) < TOTE[2] for o in spec.objects)  # settled inside the tote
+    renderer = SceneRenderer(placed_objects, TOTE, spec.light_rgb, spec.light_intensity)
+    cam = view_sphere()[47]
+    frame = renderer.render(cam)
+    labels = annotate(renderer, cam, frame.code, [1, 2, 3])
+    renderer.close()
+    assert {lb.kind for lb in labels} >= {"object"}
+    out = Path(__file__).resolve().parents[2] / "docs" / "screenshots"
+    out.mkdir(parents=True, exist_ok=True)
+    compose(frame, labels).save(out / "synth-view.png")
