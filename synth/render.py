@@ -77,9 +77,12 @@ def box_faces(w: float, d: float, h: float) -> dict[str, NDArray[np.float64]]:
 
 
 def _material(image: Image.Image | NDArray[np.uint8], nearest: bool) -> pyrender.MetallicRoughnessMaterial:
-    source = np.asarray(image.convert("RGB") if isinstance(image, Image.Image) else image)
+    rgb = np.asarray(image.convert("RGB") if isinstance(image, Image.Image) else image, dtype=np.uint8)
+    # RGBA, not RGB: pyrender uploads with OpenGL's default 4-byte row alignment, so an RGB texture whose row is
+    # not a multiple of 4 bytes (a 905 px cylinder wrap) comes out sheared, channels rotating from row to row.
+    source = np.dstack([rgb, np.full(rgb.shape[:2], 255, dtype=np.uint8)])
     sampler = pyrender.Sampler(magFilter=NEAREST, minFilter=NEAREST) if nearest else pyrender.Sampler()
-    texture = pyrender.Texture(source=source, source_channels="RGB", sampler=sampler)
+    texture = pyrender.Texture(source=source, source_channels="RGBA", sampler=sampler)
     return pyrender.MetallicRoughnessMaterial(
         baseColorTexture=texture, baseColorFactor=[1.0, 1.0, 1.0, 1.0], metallicFactor=0.0, roughnessFactor=0.8
     )

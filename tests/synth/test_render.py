@@ -131,3 +131,12 @@ def test_preview_of_a_settled_scene_for_the_readme() -> None:
     out = Path(__file__).resolve().parents[2] / "docs" / "screenshots"
     out.mkdir(parents=True, exist_ok=True)
     compose(frame, labels).save(out / "synth-view.png")
+
+
+@pytest.mark.parametrize("index", [14, 15, 16, 17, 18, 19])
+def test_code_pass_holds_only_valid_codes_for_every_cylinder(index: int) -> None:
+    """Wraps are odd widths: an RGB upload would shear them (OpenGL's 4-byte row alignment) into stray codes."""
+    frame, _ = render_one(placed(demo_product(index), yaw=30))
+    codes = {tuple(int(v) for v in c) for c in np.unique(frame.code.reshape(-1, 3), axis=0)}
+    assert codes <= {(0, 0, 0), (1, 1, 0), (1, 2, 0), (1, 3, 0)}
+    assert (1, 1, 0) in codes
