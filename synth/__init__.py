@@ -1,1 +1,6 @@
-"""Synthetic scene generator (issue: synthetic generator). Not built yet: ``textpnp demo`` draws its own views."""
+"""Synthetic scene generator: demo products, physics-settled tote scenes, rendering and automatic labels.
+
+Stages, one module each: ``products`` / ``barcodes`` (what is rendered), ``catalog`` (into the database),
+``poses`` and ``scene`` (sampling, ``physics`` settling), ``views`` (cameras), ``render`` (pyrender passes),
+``annotate`` (labels and visible fractions), ``augment`` (blur), ``generate`` (workers and writing).
+"""
