@@ -42,17 +42,30 @@ def enlarged(cam: Camera) -> Camera:
     return Camera(cam.fx, cam.fy, cam.cx + mx, cam.cy + my, cam.width + 2 * mx, cam.height + 2 * my, cam.T_world_cam)
 
 
+def _touches_border(mask: NDArray[np.bool_]) -> bool:
+    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
+def full_masks(renderer: SceneRenderer, cam: Camera, instance: int) -> dict[str, NDArray[np.bool_]]:
+    """The instance's masks rendered alone: on the view's own canvas when its silhouette fits inside, else on
+    the enlarged canvas (so that what the border cuts off still counts). Most objects in a tote fit, and the
+    enlarged canvas costs four times the pixels and a framebuffer switch."""
+    alone = masks_of(renderer.render_alone(instance, cam), instance)
+    if _touches_border(alone["object"]):
+        alone = masks_of(renderer.render_alone(instance, enlarged(cam)), instance)
+    return alone
+
+
 def annotate(
     renderer: SceneRenderer, cam: Camera, code: NDArray[np.uint8], instances: list[int], tolerance_px: float = 1.0
 ) -> list[AutoLabel]:
     """Labels of every visible instance in a view; brand names failing the criterion are kept, flagged."""
     labels = []
-    big = enlarged(cam)
     for instance in instances:
         visible = masks_of(code, instance)
         if not visible["object"].any():
             continue
-        alone = masks_of(renderer.render_alone(instance, big), instance)
+        alone = full_masks(renderer, cam, instance)
         for kind, mask in visible.items():
             pixels = int(mask.sum())
             full = int(alone[kind].sum())

@@ -140,3 +140,13 @@ def test_code_pass_holds_only_valid_codes_for_every_cylinder(index: int) -> None
     codes = {tuple(int(v) for v in c) for c in np.unique(frame.code.reshape(-1, 3), axis=0)}
     assert codes <= {(0, 0, 0), (1, 1, 0), (1, 2, 0), (1, 3, 0)}
     assert (1, 1, 0) in codes
+
+
+def test_a_brand_cut_by_the_image_border_counts_as_partly_hidden(aurora: DemoProduct) -> None:
+    """BOP-style: the silhouette alone on an enlarged canvas, so what the border cuts off is not visible."""
+    edge_mm = 320 / (615.0 / (CAMERA_HEIGHT - 60))  # the image's right border at the height of the box top
+    _, labels = render_one(placed(aurora, x=edge_mm))
+    assert 0.4 < labels["brandname"].visible_fraction < 0.6
+    assert 0.4 < labels["object"].visible_fraction < 0.6
+    _, inside = render_one(placed(aurora))
+    assert inside["object"].visible_fraction == pytest.approx(1.0, abs=0.01)
