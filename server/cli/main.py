@@ -52,7 +52,7 @@ def demo(
     port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
     no_serve: Annotated[bool, typer.Option("--no-serve", help="Build the demo dataset and stop.")] = False,
 ) -> None:
-    """Migrate a database, load a demo dataset, create a local admin, print the credentials and serve."""
+    """Migrate a database, create a local admin, render a small synthetic dataset, print the credentials, serve."""
     from server.demo import build_demo, ensure_admin
 
     settings = common.settings()
@@ -60,9 +60,12 @@ def demo(
     db = common.database(settings)
     with db.write_session() as session:
         password, token = common.run(ensure_admin, session)
-        report = common.run(build_demo, session, common.blobs(settings), settings.data_dir / "demo-images")
+        report = common.run(build_demo, session, common.blobs(settings))
     db.dispose()
-    typer.echo(f"demo dataset: {report.views_created} views added, {report.views_skipped} already there")
+    typer.echo(
+        f"demo dataset: {report.scenes_written} synthetic scene(s) rendered ({report.views_written} views), "
+        f"{report.scenes_skipped} already there"
+    )
     typer.echo(f"URL:       http://{host}:{port}/")
     typer.echo("user:      admin")
     typer.echo(f"password:  {password}")

@@ -70,3 +70,44 @@ def test_same_seed_same_dataset(textpnp: Run, database: Database) -> None:
     la = sorted((n, i, k.value, inst, a) for d, n, i, k, inst, a in labels if d == min(by_dataset))
     lb = sorted((n, i, k.value, inst, a) for d, n, i, k, inst, a in labels if d == max(by_dataset))
     assert la == lb and la
+
+
+def test_killed_run_leaves_no_partial_scene_and_resumes(textpnp: Run, database: Database, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from tests.conftest import TEXTPNP
+
+    textpnp("synth", "products", "demo")
+    env = {**os.environ, "TEXTPNP_DATA_DIR": str(tmp_path / "data"), "TEXTPNP_DATABASE_URL": database.url}
+    args = [
+        str(TEXTPNP),
+        "synth",
+        "generate",
+        "--dataset",
+        "v",
+        "--scenes",
+        "4",
+        "--views",
+        "6",
+        "--objects",
+        "2",
+        "--seed",
+        "9",
+    ]
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while _state(database)[0] < 1:  # wait for the first scene, then kill in the middle of the next ones
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    scenes, views, _, _ = _state(database)
+    assert 1 <= scenes < 4
+    assert views == scenes * 6 * 5  # every scene that is there is whole: 6 views + 4 blurred copies each
+    done = textpnp(*args[1:]).stdout
+    assert f"{4 - scenes} scene(s) written" in done and f"{scenes} already there" in done
+    assert _state(database)[:2] == (4, 4 * 6 * 5)

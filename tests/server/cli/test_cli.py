@@ -79,12 +79,12 @@ def test_views_import_bad_file_imports_nothing(textpnp: Run, tmp_path: Path, dat
     assert missing.returncode == 1 and "is not a folder" in missing.stderr
 
 
-def test_demo_builds_a_labelled_dataset_once(textpnp: Run, database: Database) -> None:
+def test_demo_builds_a_labelled_synthetic_dataset_once(textpnp: Run, database: Database) -> None:
     first = textpnp("demo", "--no-serve").stdout
-    assert "12 views added" in first
+    assert "3 synthetic scene(s) rendered (24 views)" in first
     assert re.search(r"password:\s+\S{12,}", first) and "http://127.0.0.1:8000/" in first
     second = textpnp("demo", "--no-serve").stdout
-    assert "0 views added, 12 already there" in second
+    assert "0 synthetic scene(s) rendered (0 views), 3 already there" in second
     with database.read_session() as session:
         labels = session.scalar(select(func.count()).select_from(Label))
-    assert labels is not None and labels >= 2 * 12
+    assert labels is not None and labels >= 24
