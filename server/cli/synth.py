@@ -127,6 +127,9 @@ def generate(
     augment: Annotated[bool, typer.Option(help="Add 2 motion-blur and 2 defocus views per base view.")] = True,
     seed: Annotated[int, typer.Option(help="Seed of the run (stored on every scene).")] = 0,
     workers: Annotated[int, typer.Option(help="Rendering processes.")] = 1,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Run the rendering on a Dask cluster, e.g. tcp://host:8786.")
+    ] = None,
 ) -> None:
     """Render annotated synthetic scenes into a dataset, resuming where a previous run stopped."""
     from tqdm import tqdm
@@ -146,12 +149,25 @@ def generate(
         elapsed = time.perf_counter() - start
         bar.set_postfix_str(f"{written_views / elapsed:.1f} views/s" if elapsed > 0 else "")
 
+    client = None
+    if scheduler:
+        from distributed import Client
+
+        try:
+            client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
+        except OSError as exc:
+            raise common.fail(f"scheduler: cannot reach {scheduler} ({exc})") from None
     try:
         with db.write_session() as session:
-            report = common.run(run_generate, session, common.blobs(s), request, common.admin_user(session), progress)
+            executor = client.get_executor() if client is not None else None  # type: ignore[no-untyped-call]
+            report = common.run(
+                run_generate, session, common.blobs(s), request, common.admin_user(session), progress, executor
+            )
     finally:
         bar.close()
         db.dispose()
+        if client is not None:
+            client.close()  # type: ignore[no-untyped-call]
     typer.echo(
         f"dataset {dataset}: {report.scenes_written} scene(s) written ({report.views_written} views), "
         f"{report.scenes_skipped} already there, {report.seconds:.1f} s"

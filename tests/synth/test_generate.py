@@ -111,3 +111,29 @@ def test_killed_run_leaves_no_partial_scene_and_resumes(textpnp: Run, database: 
     done = textpnp(*args[1:]).stdout
     assert f"{4 - scenes} scene(s) written" in done and f"{scenes} already there" in done
     assert _state(database)[:2] == (4, 4 * 6 * 5)
+
+
+def test_dask_cluster_gives_the_same_dataset_as_the_process_pool(textpnp: Run, database: Database) -> None:
+    """`--scheduler` sends the same rendering tasks to a Dask cluster (here a local one with 2 worker processes)."""
+    from distributed import LocalCluster
+
+    textpnp("synth", "products", "demo")
+    textpnp("synth", "generate", "--dataset", "pool", *ARGS, "--no-augment", "--workers", "2")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:  # type: ignore[no-untyped-call]
+        out = textpnp(
+            "synth", "generate", "--dataset", "dask", *ARGS, "--no-augment", "--scheduler", cluster.scheduler_address
+        ).stdout
+    assert "2 scene(s) written" in out
+    with database.read_session() as session:
+        rows = session.execute(
+            select(Scene.dataset_id, Scene.name, View.index, View.colour_blob)
+            .join(Scene, Scene.id == View.scene_id)
+            .order_by(Scene.name, View.index)
+        ).all()
+    by_dataset: dict[int, list[tuple[str, int, str | None]]] = {}
+    for dataset_id, name, index, digest in rows:
+        by_dataset.setdefault(dataset_id, []).append((name, index, digest))
+    pool, dask = by_dataset.values()
+    assert pool == dask and len(pool) == 4
+    bad = textpnp("synth", "generate", "--dataset", "x", "--scheduler", "tcp://127.0.0.1:1", check=False)
+    assert bad.returncode == 1 and "scheduler: cannot reach" in bad.stderr
