@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TypeVar
 
 import typer
@@ -60,6 +61,24 @@ def admin_user(session: Session) -> User:
     if user is None:
         raise fail("this is recorded under an admin: create one with `textpnp users create NAME --role admin`")
     return user
+
+
+@contextmanager
+def session(*, write: bool, s: Settings | None = None) -> Iterator[Session]:
+    """A session on the configured database, migrated first for writes; the engines are disposed after."""
+    s = s or settings()
+    if write:
+        upgrade(s)
+    db = database(s)
+    try:
+        with db.session(write=write) as opened:
+            try:
+                yield opened
+            except BaseException:
+                opened.rollback()
+                raise
+    finally:
+        db.dispose()
 
 
 def upgrade(s: Settings) -> None:

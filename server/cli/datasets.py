@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from sqlalchemy.orm import Session
 from tqdm import tqdm
 
 from labeling.formats.export import FORMATS
@@ -23,8 +24,8 @@ import_app = typer.Typer(help="Import labelled images (LabelMe, COCO).", no_args
 eval_app = typer.Typer(help="Evaluate predictions against a dataset's accepted labels.", no_args_is_help=True)
 
 
-def _dataset_id(session: object, name: str) -> int:
-    dataset = dataset_by_name(session, name)  # type: ignore[arg-type]
+def _dataset_id(session: Session, name: str) -> int:
+    dataset = dataset_by_name(session, name)
     if dataset is None:
         raise common.fail(f"dataset: no dataset named {name!r}")
     return dataset.id
@@ -49,9 +50,7 @@ def export(
     """Export FORMAT (coco, labelme, masks, bop, yolo, cvat) of a dataset to a folder or zip."""
     if fmt not in FORMATS:
         raise common.fail(f"FORMAT: must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    s = common.settings()
-    db = common.database(s)
-    with db.read_session() as session:
+    with common.session(write=False) as session:
         request = ExportRequest(
             format=fmt,
             dataset_id=_dataset_id(session, dataset),
@@ -73,10 +72,9 @@ def export(
             return True
 
         try:
-            manifest = common.run(run_export, session, common.blobs(s), request, out, progress)
+            manifest = common.run(run_export, session, common.blobs(common.settings()), request, out, progress)
         finally:
             bar.close()
-    db.dispose()
     typer.echo(f"{out}: {manifest['views']} view(s), {manifest['labels']} label(s), splits {manifest['splits']}")
 
 
@@ -87,14 +85,11 @@ def _import(
         label_mapping = LabelMapping.load(mapping)
     except MappingError as exc:
         raise common.fail(f"mapping: {exc}") from None
-    s = common.settings()
-    common.upgrade(s)
-    db = common.database(s)
-    with db.write_session() as session:
+    with common.session(write=True) as session:
         summary = common.run(
             import_dataset,
             session,
-            common.blobs(s),
+            common.blobs(common.settings()),
             fmt,
             path,
             dataset,
@@ -104,7 +99,6 @@ def _import(
             dry_run=dry_run,
             status=status,
         )
-    db.dispose()
     for line in summary.lines():
         typer.echo(line)
 
@@ -146,11 +140,9 @@ def eval_segmentation(
     """Table II of the brand-name paper: per subset, F-score, visible brand names, IoU < 0.5, mean IoU, Δθ."""
     if output not in ("table", "json", "csv"):
         raise common.fail(f"output: must be table, json or csv, got {output!r}")
-    db = common.database(common.settings())
-    with db.read_session() as session:
+    with common.session(write=False) as session:
         rows = common.run(evaluate_segmentation, session, _dataset_id(session, dataset), pred)
         ap = common.run(evaluate_coco, session, _dataset_id(session, dataset), pred) if coco else None
-    db.dispose()
     typer.echo({"table": format_table2, "json": table2_json, "csv": table2_csv}[output](rows))
     if ap:
         for kind, values in ap.items():
@@ -165,10 +157,8 @@ def eval_perception(
     folds: Annotated[int, typer.Option(help="Cross-validation folds, grouped by scene.")] = 5,
 ) -> None:
     """NimbRo Picking's pixel-level and area-based box F1, informed and uninformed, with k-fold CV."""
-    db = common.database(common.settings())
-    with db.read_session() as session:
+    with common.session(write=False) as session:
         scores = common.run(evaluate_perception, session, _dataset_id(session, dataset), pred, kind, folds)
-    db.dispose()
     for name, table in (("pixel F1", scores.pixel), ("box F1", scores.box)):
         typer.echo(
             f"{name}: " + ", ".join(f"{m} {f.f1:.3f} (P {f.precision:.3f}, R {f.recall:.3f})" for m, f in table.items())

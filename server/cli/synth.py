@@ -47,26 +47,20 @@ def _region(text: str | None, option: str) -> dict[str, object] | None:
 @products_app.command("list")
 def list_() -> None:
     """List the catalog's products."""
-    db = common.database(common.settings())
-    with db.read_session() as session:
+    with common.session(write=False) as session:
         rows, count = list_products(session, 0, 1000)
         for p in rows:
             size = " × ".join(f"{v:g}" for v in p.size_mm.values())
             faces = ", ".join(sorted(p.textures)) or "—"
             typer.echo(f"{p.id:>4}  {p.slug:<20} {p.shape.value:<9} {size:<18} mm  {p.brand_text!r}  faces: {faces}")
-    db.dispose()
     typer.echo(f"{count} product(s)")
 
 
 @products_app.command("demo")
 def demo() -> None:
     """Add the 20 built-in demo products (drawn faces, one brand name each, EAN-13 barcodes)."""
-    s = common.settings()
-    common.upgrade(s)
-    db = common.database(s)
-    with db.write_session() as session:
-        products = common.run(install_demo_catalog, session, common.blobs(s))
-    db.dispose()
+    with common.session(write=True) as session:
+        products = common.run(install_demo_catalog, session, common.blobs(common.settings()))
     typer.echo(f"{len(products)} demo product(s) in the catalog")
 
 
@@ -107,13 +101,9 @@ def add(
         )
     except ValidationError as exc:
         raise common.invalid(exc) from None
-    s = common.settings()
-    common.upgrade(s)
-    db = common.database(s)
-    with db.write_session() as session:
-        product = common.run(add_product_from_photos, session, common.blobs(s), data, photos)
+    with common.session(write=True) as session:
+        product = common.run(add_product_from_photos, session, common.blobs(common.settings()), data, photos)
         typer.echo(f"added {product.slug} (id {product.id}) with faces {', '.join(sorted(product.textures))}")
-    db.dispose()
 
 
 @app.command()

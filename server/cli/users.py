@@ -26,12 +26,8 @@ def create(
         data = UserCreate(name=name, role=role, password=password)
     except ValidationError as exc:
         raise common.invalid(exc) from None
-    s = common.settings()
-    common.upgrade(s)
-    db = common.database(s)
-    with db.write_session() as session:
+    with common.session(write=True) as session:
         created = common.run(create_user, session, data)
-    db.dispose()
     typer.echo(f"user:      {created.user.name} ({created.user.role.value})")
     typer.echo(f"password:  {created.password}")
     typer.echo(f"API token: {created.token}  (shown once; store it now)")
