@@ -10,7 +10,7 @@ from typing import Any
 from server.db.engine import Database
 from server.db.enums import JobStatus
 from server.services import jobs
-from server.services.errors import ServiceError
+from server.services.errors import Cancelled, ServiceError
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +35,7 @@ def start_job(db: Database, job_id: int, work: Work) -> threading.Thread:
         try:
             report(0.0, "started")
             result = work(report)
-        except JobCancelled:
+        except (JobCancelled, Cancelled):
             _finish(db, job_id, JobStatus.cancelled, "cancelled", None)
         except ServiceError as exc:
             _finish(db, job_id, JobStatus.failed, exc.message, None)

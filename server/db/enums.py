@@ -82,6 +82,13 @@ class LabelStatus(enum.StrEnum):
     rejected = "rejected"
 
 
+class ModelKind(enum.StrEnum):
+    """What a pre-labeller model segments."""
+
+    object = "object"
+    brandname = "brandname"
+
+
 class HistoryAction(enum.StrEnum):
     create = "create"
     update = "update"

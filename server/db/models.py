@@ -22,6 +22,7 @@ from server.db.enums import (
     LabelKind,
     LabelSource,
     LabelStatus,
+    ModelKind,
     ProductShape,
     ReviewStatus,
     Role,
@@ -218,3 +219,27 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
     finished_at: Mapped[datetime | None] = mapped_column(default=None)
+
+
+class PrelabelModel(Base):
+    """A trained (or imported) pre-labeller checkpoint with what trained it and how well it did.
+
+    ``config`` is the net's architecture and input contract (``labeling.prelabel.nets.NetConfig``);
+    ``trained_on`` lists the label ids of the training targets, ``metrics`` the held-out IoU and timings.
+    """
+
+    __tablename__ = "prelabel_models"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(128))
+    kind: Mapped[ModelKind] = mapped_column(str_enum(ModelKind, "model_kind"))
+    dataset_id: Mapped[int | None] = mapped_column(
+        ForeignKey("datasets.id", ondelete="SET NULL"), default=None, index=True
+    )
+    checkpoint_blob: Mapped[str] = mapped_column(String(64))
+    config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    trained_on: Mapped[list[int]] = mapped_column(JSON, default=list)
+    metrics: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="SET NULL"), default=None)
+    created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)

@@ -46,3 +46,10 @@ class PermissionDenied(ServiceError):
 
 class Unauthenticated(ServiceError):
     """No valid credentials (HTTP 401)."""
+
+
+class Cancelled(ServiceError):
+    """Long work stopped because its job's cancel was requested."""
+
+    def __init__(self, message: str = "cancelled") -> None:
+        super().__init__(message)

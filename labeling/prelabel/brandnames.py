@@ -1,0 +1,105 @@
+"""The rotation-variant brand-name segmenter's inference (brand-name paper, Sec. III-B).
+
+The net is trained on upright brand names only (long side within ±45° of the image horizontal), so a brand name
+fires in the one or two of the four 90° rotations that bring it near upright. Each rotation's prediction is
+rotated back; every connected area of one class is a candidate; where candidates of the same product overlap
+(a brand name near ±45° shows in two rotations) the larger is kept. What remains is the affordance map: brand-name
+masks with their rotated rectangle (long-side angle in the original image).
+
+The combination depends on the set of the four rotated predictions only, so a view rotated by 90° yields exactly
+the same masks rotated.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+from numpy.typing import NDArray
+
+from labeling.geometry import RotatedRect
+from labeling.masks import mask_rotated_rect
+from labeling.prelabel.inputs import gray_input
+from labeling.prelabel.nets import UNet
+from labeling.prelabel.training import bf16_available
+
+MIN_AREA_PX = 30  # smaller areas are speckle, not a ≥ 1.5 cm brand name
+
+
+@dataclass(frozen=True)
+class BrandMask:
+    """One segmented brand name: output class (1-based into ``config.classes``), its product, mask, score, rect."""
+
+    cls: int
+    product: str
+    mask: NDArray[np.bool_]
+    score: float
+    rect: RotatedRect
+
+
+def _probabilities(net: UNet, gray_inputs: Sequence[NDArray[np.float32]], size: tuple[int, int]) -> NDArray[np.float32]:
+    x = torch.from_numpy(np.stack(gray_inputs))
+    with torch.inference_mode():
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16_available()):
+            logits = net(x).float()
+        full = F.interpolate(logits, size=(size[1], size[0]), mode="bilinear", align_corners=False)
+        return np.asarray(torch.softmax(full, dim=1).numpy(), dtype=np.float32)
+
+
+def rotation_predictions(net: UNet, colour: NDArray[np.uint8]) -> list[NDArray[np.float32]]:
+    """Class probabilities ``(K + 1, H, W)`` for each of the 4 rotations, rotated back into the view's frame.
+
+    Rotation ``k`` turns the view by ``k`` × 90° counter-clockwise (``np.rot90``) before the net sees it.
+    """
+    rotated = [np.ascontiguousarray(np.rot90(colour, k)) for k in range(4)]
+    out: list[NDArray[np.float32]] = [np.empty(0, np.float32)] * 4
+    for ks in ((0, 2), (1, 3)):  # same shape, one batch
+        size = (rotated[ks[0]].shape[1], rotated[ks[0]].shape[0])
+        probs = _probabilities(net, [gray_input(rotated[k], net.config.scale) for k in ks], size)
+        for k, p in zip(ks, probs, strict=True):
+            out[k] = np.ascontiguousarray(np.rot90(p, -k, axes=(1, 2)))
+    return out
+
+
+def _candidates(prob: NDArray[np.float32], classes: tuple[str, ...]) -> list[tuple[int, NDArray[np.bool_], float]]:
+    best = prob.argmax(axis=0)
+    found = []
+    for cls in np.unique(best):
+        if cls == 0:
+            continue
+        count, components, stats, _ = cv2.connectedComponentsWithStats((best == cls).astype(np.uint8), connectivity=8)
+        for c in range(1, count):
+            if stats[c, cv2.CC_STAT_AREA] >= MIN_AREA_PX and int(cls) <= len(classes):
+                mask = components == c
+                found.append((int(cls), mask, float(prob[cls][mask].mean())))
+    return found
+
+
+def segment_brandnames(net: UNet, colour: NDArray[np.uint8]) -> list[BrandMask]:
+    """Brand-name masks of an RGB view by 4-rotation inference, larger mask kept where rotations overlap."""
+    classes = net.config.classes
+    candidates = [c for prob in rotation_predictions(net, colour) for c in _candidates(prob, classes)]
+    candidates.sort(key=lambda c: (-int(c[1].sum()), c[0], -c[2]))
+    kept: list[tuple[int, NDArray[np.bool_], float]] = []
+    for cls, mask, score in candidates:
+        if any(k_cls == cls and np.logical_and(mask, k_mask).any() for k_cls, k_mask, _ in kept):
+            continue
+        kept.append((cls, mask, score))
+    out = []
+    for cls, mask, score in kept:
+        rect = mask_rotated_rect(mask)
+        if rect is not None:
+            out.append(BrandMask(cls, classes[cls - 1], mask, score, rect))
+    return out
+
+
+def class_map(masks: Sequence[BrandMask], shape: tuple[int, int], catalog_index: dict[str, int]) -> NDArray[np.uint8]:
+    """A ``uint8`` map of the view (0 background, else the product's 1-based catalog index), as `eval` reads."""
+    out = np.zeros(shape, np.uint8)
+    for m in sorted(masks, key=lambda m: -int(m.mask.sum())):  # smaller masks drawn last stay visible
+        out[m.mask] = catalog_index[m.product]
+    return out

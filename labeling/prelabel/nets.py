@@ -1,0 +1,92 @@
+"""A compact U-Net: ``levels`` stride-2 poolings, ``base`` channels doubling per level, logits out.
+
+Used for both pre-labellers: the object FCN (colour + depth channels, one logit: object vs background) and the
+brand-name FCN (grayscale, one map per product plus background). Inputs of any size are padded to a multiple of
+``2**levels`` and the logits cropped back, so the net is fully convolutional.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Architecture and input contract of a pre-labeller network.
+
+    ``kind`` is ``object`` or ``brandname``; ``scale`` is the factor from view pixels to network pixels
+    (0.25: a 640 × 480 view is seen at 160 × 120); ``classes`` names the output maps after the first
+    (background) one for the brand-name net: product slugs in output order.
+    """
+
+    kind: str
+    in_channels: int
+    out_channels: int
+    base: int = 16
+    levels: int = 4
+    scale: float = 0.25
+    uses_depth: bool = False
+    classes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["classes"] = list(self.classes)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> NetConfig:
+        fields = dict(data)
+        fields["classes"] = tuple(fields.get("classes", ()))
+        return cls(**fields)
+
+
+def _block(cin: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, padding=1, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+        nn.Conv2d(cout, cout, 3, padding=1, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+    )
+
+
+class UNet(nn.Module):
+    def __init__(self, config: NetConfig) -> None:
+        super().__init__()
+        self.config = config
+        widths = [config.base * 2**i for i in range(config.levels + 1)]
+        self.down = nn.ModuleList([_block(config.in_channels, widths[0])])
+        self.down.extend(_block(widths[i], widths[i + 1]) for i in range(config.levels))
+        self.up = nn.ModuleList(
+            nn.ConvTranspose2d(widths[i + 1], widths[i], 2, stride=2) for i in reversed(range(config.levels))
+        )
+        self.merge = nn.ModuleList(_block(2 * widths[i], widths[i]) for i in reversed(range(config.levels)))
+        self.head = nn.Conv2d(widths[0], config.out_channels, 1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        height, width = x.shape[-2:]
+        step = 2**self.config.levels
+        x = F.pad(x, (0, -width % step, 0, -height % step))
+        skips = []
+        for i, block in enumerate(self.down):
+            x = block(x if i == 0 else F.max_pool2d(x, 2))
+            skips.append(x)
+        skips.pop()
+        for up, merge in zip(self.up, self.merge, strict=True):
+            x = merge(torch.cat([up(x), skips.pop()], dim=1))
+        out: Tensor = self.head(x)
+        return out[..., :height, :width]
+
+
+def build(config: NetConfig) -> UNet:
+    if config.kind not in ("object", "brandname"):
+        raise ValueError(f"kind: must be object or brandname, got {config.kind!r}")
+    if config.in_channels < 1 or config.out_channels < 1 or config.base < 1 or not 1 <= config.levels <= 6:
+        raise ValueError("channels, base and levels (1–6) must be positive")
+    return UNet(config)

@@ -1,0 +1,198 @@
+"""Training a pre-labeller on a dataset's labelled views, as a job: load, train, score on held-out views, register.
+
+No transaction is held while training: the views are read first, the model is written at the end.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sqlalchemy import select
+
+from labeling.masks import iou, polygon_mask
+from labeling.prelabel.brandnames import segment_brandnames
+from labeling.prelabel.inputs import class_target, coverage, gray_input, object_input
+from labeling.prelabel.nets import NetConfig, UNet
+from labeling.prelabel.objects import ViewImages, predict_objects
+from labeling.prelabel.training import Sample, TrainingCancelled, TrainOptions, train
+from server.blobs import BlobStore
+from server.db.engine import Database
+from server.db.enums import LabelKind, ModelKind
+from server.db.models import Product, User
+from server.services.datasets import get_dataset
+from server.services.errors import Cancelled, InvalidInput
+from server.services.prelabel_data import ViewRef, labelled_views, load_images
+from server.services.prelabel_models import register_model
+
+log = logging.getLogger(__name__)
+Report = Callable[[float, str], bool]
+
+OBJECT_SCALE = 0.25  # 640 × 480 seen at 160 × 120
+BRAND_SCALE = 0.5  # brand names are ~15 px high at full resolution: keep 7
+MIN_HOLDOUT_VIEWS = 5  # below this many labelled views every view trains
+
+
+@dataclass(frozen=True)
+class TrainRequest:
+    """What to train. ``epochs`` overrides ``steps`` (optimiser steps of ``batch_size`` views); ``holdout`` is the
+    fraction of labelled views kept out of training to score the model; ``max_views`` caps the training views."""
+
+    dataset_id: int
+    kind: ModelKind = ModelKind.object
+    epochs: int | None = None
+    steps: int = 500
+    batch_size: int = 8
+    holdout: float = 0.1
+    max_views: int | None = None
+    seed: int = 0
+    depth: bool = True
+    name: str | None = None
+
+    def check(self) -> None:
+        if self.epochs is not None and self.epochs < 1:
+            raise InvalidInput("epochs", "must be at least 1")
+        if self.steps < 1:
+            raise InvalidInput("steps", "must be at least 1")
+        if not 1 <= self.batch_size <= 64:
+            raise InvalidInput("batch_size", "must lie in [1, 64]")
+        if not 0.0 <= self.holdout < 1.0:
+            raise InvalidInput("holdout", "is a fraction in [0, 1)")
+        if self.max_views is not None and self.max_views < 1:
+            raise InvalidInput("max_views", "must be at least 1")
+
+
+def _mask(polygon: list[list[list[float]]], ref: ViewRef) -> NDArray[np.bool_]:
+    return polygon_mask([[(x, y) for x, y in part] for part in polygon], ref.width, ref.height)
+
+
+def _truth(ref: ViewRef, kind: LabelKind) -> NDArray[np.bool_]:
+    mask = np.zeros((ref.height, ref.width), bool)
+    for label in ref.labels:
+        if label.kind is kind and (kind is LabelKind.object or label.meets_criterion):
+            mask |= _mask(label.polygon, ref)
+    return mask
+
+
+def _brand_masks(ref: ViewRef, classes: tuple[str, ...]) -> list[tuple[int, NDArray[np.bool_]]]:
+    index = {slug: i + 1 for i, slug in enumerate(classes)}
+    return [
+        (index[label.product], _mask(label.polygon, ref))
+        for label in ref.labels
+        if label.kind is LabelKind.brandname and label.meets_criterion and label.product in index
+    ]
+
+
+def _split(refs: list[ViewRef], request: TrainRequest) -> tuple[list[ViewRef], list[ViewRef]]:
+    rng = np.random.default_rng(request.seed)
+    order = [refs[i] for i in rng.permutation(len(refs))]
+    held = round(request.holdout * len(order)) if len(order) >= MIN_HOLDOUT_VIEWS else 0
+    held_out, rest = order[:held], order[held:]
+    if request.max_views is not None:
+        rest = rest[: request.max_views]
+    return rest, held_out
+
+
+def _heldout_iou(net: UNet, kind: ModelKind, views: list[tuple[ViewRef, Any, Any]]) -> float | None:
+    scores = []
+    for ref, colour, depth in views:
+        if kind is ModelKind.object:
+            found = predict_objects(net, [ViewImages(colour, depth, len(ref.objects) or None)])[0]
+            truth = _truth(ref, LabelKind.object)
+        else:
+            found = segment_brandnames(net, colour)  # type: ignore[assignment]
+            truth = _truth(ref, LabelKind.brandname)
+        pred = np.zeros_like(truth)
+        for m in found:
+            pred |= m.mask
+        if truth.any() or pred.any():
+            scores.append(iou(pred, truth))
+    return float(np.mean(scores)) if scores else None
+
+
+def train_model(
+    db: Database,
+    blobs: BlobStore,
+    request: TrainRequest,
+    user_id: int | None,
+    report: Report,
+    job_id: int | None = None,
+) -> dict[str, Any]:
+    """Train, score on the held-out views and register a model; returns the job result (model id, metrics)."""
+    request.check()
+    start = time.perf_counter()
+    kinds = (LabelKind.object,) if request.kind is ModelKind.object else (LabelKind.brandname, LabelKind.object)
+    with db.read_session() as session:
+        dataset = get_dataset(session, request.dataset_id)
+        refs = labelled_views(session, dataset.id, kinds)
+        slugs = tuple(session.scalars(select(Product.slug).order_by(Product.id)))
+        dataset_name = dataset.name
+    if not refs:
+        raise InvalidInput(
+            "dataset_id", f"dataset {dataset_name!r} has no accepted or synthetic {request.kind.value} labels"
+        )
+    train_refs, held_refs = _split(refs, request)
+    uses_depth = request.kind is ModelKind.object and request.depth and all(r.depth_blob for r in train_refs)
+    if request.kind is ModelKind.object:
+        config = NetConfig("object", 4 if uses_depth else 3, 1, scale=OBJECT_SCALE, uses_depth=uses_depth)
+    else:
+        config = NetConfig("brandname", 1, len(slugs) + 1, levels=5, scale=BRAND_SCALE, classes=slugs)
+    samples = []
+    loaded = list(load_images(blobs, train_refs + held_refs, uses_depth))
+    for i, (ref, colour, depth) in enumerate(loaded[: len(train_refs)]):
+        if config.kind == "object":
+            inputs = object_input(colour, depth, config.scale, uses_depth)
+            target = coverage(_truth(ref, LabelKind.object), config.scale)[None]
+        else:
+            inputs = gray_input(colour, config.scale)
+            target = class_target(_brand_masks(ref, slugs), len(slugs), (ref.height, ref.width), config.scale)
+        samples.append(Sample(inputs, target))
+        if i % 20 == 0 and not report(0.05 * i / len(train_refs), f"loaded {i}/{len(train_refs)} views"):
+            raise Cancelled()
+    options = TrainOptions(epochs=request.epochs, steps=request.steps, batch_size=request.batch_size, seed=request.seed)
+    try:
+        result = train(config, samples, options, lambda f, m: report(0.05 + 0.9 * f, m))
+    except TrainingCancelled:
+        raise Cancelled() from None
+    report(0.96, f"scoring on {len(held_refs)} held-out views")
+    heldout = _heldout_iou(result.net, request.kind, loaded[len(train_refs) :])
+    metrics = {
+        "heldout_iou": heldout,
+        "heldout_views": [r.id for r in held_refs],
+        "train_views": [r.id for r in train_refs],
+        "train_seconds": round(result.seconds, 2),
+        "total_seconds": round(time.perf_counter() - start, 2),
+        "steps": result.steps,
+        "final_loss": round(result.losses[-1], 5),
+        "uses_depth": uses_depth,
+    }
+    trained_on = sorted({label.id for r in train_refs for label in r.labels if label.kind in kinds})
+    name = request.name or f"{request.kind.value} on {dataset_name} ({len(train_refs)} views)"
+    with db.write_session() as session:
+        user = session.get(User, user_id) if user_id is not None else None
+        model = register_model(
+            session,
+            blobs,
+            result.net,
+            name,
+            dataset_id=request.dataset_id,
+            trained_on=trained_on,
+            metrics=metrics,
+            job_id=job_id,
+            user=user,
+        )
+        model_id = model.id
+    log.info(
+        "model %d trained on %d views in %.1f s, held-out IoU %s", model_id, len(train_refs), result.seconds, heldout
+    )
+    return {
+        "model_id": model_id,
+        "heldout_iou": heldout,
+        "train_views": len(train_refs),
+        "train_seconds": metrics["train_seconds"],
+    }
