@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from labeling.geometry import RotatedRect
 from labeling.masks import mask_rotated_rect
 from labeling.prelabel.inputs import gray_input
-from labeling.prelabel.nets import UNet
+from labeling.prelabel.nets import UNet, for_inference
 from labeling.prelabel.training import bf16_available
 
 MIN_AREA_PX = 30  # smaller areas are speckle, not a ≥ 1.5 cm brand name
@@ -45,7 +45,7 @@ def _probabilities(net: UNet, gray_inputs: Sequence[NDArray[np.float32]], size: 
     x = torch.from_numpy(np.stack(gray_inputs))
     with torch.inference_mode():
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16_available()):
-            logits = net(x).float()
+            logits = for_inference(net)(x).float()
         full = F.interpolate(logits, size=(size[1], size[0]), mode="bilinear", align_corners=False)
         return np.asarray(torch.softmax(full, dim=1).numpy(), dtype=np.float32)
 

@@ -34,7 +34,9 @@ def depth_channel(depth_mm: NDArray[np.uint16]) -> Array:
     valid = depth > 0
     if not valid.any():
         return np.zeros(depth.shape, np.float32)
-    median = float(np.median(depth[valid]))
+    sample = depth[::4, ::4]  # the median of every 16th pixel: as good, 10× cheaper
+    sample = sample[sample > 0]
+    median = float(np.median(sample)) if sample.size else float(np.median(depth[valid]))
     return np.where(valid, np.clip((depth - median) / DEPTH_SPAN_MM, -DEPTH_CLIP, DEPTH_CLIP), 0.0).astype(np.float32)
 
 

@@ -1,7 +1,7 @@
 """Object pre-labelling: predict an object mask per view, keep one connected area per object.
 
-The logits are upsampled bilinearly to the view's full resolution before thresholding, which puts the outline
-between network pixels (4 view pixels apart at scale 0.25) instead of on their staircase.
+The logits are upsampled bilinearly to the view's full resolution before thresholding at 0 (probability 0.5),
+which puts the outline between network pixels (4 view pixels apart at scale 0.25) instead of on their staircase.
 """
 
 from __future__ import annotations
@@ -12,14 +12,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 from numpy.typing import NDArray
 
 from labeling.prelabel.inputs import object_input
-from labeling.prelabel.nets import UNet
+from labeling.prelabel.nets import UNet, for_inference
 from labeling.prelabel.training import bf16_available
 
-THRESHOLD = 0.5
 MIN_AREA_FRACTION = 0.002  # areas under 0.2% of the view are noise, not objects
 
 
@@ -28,6 +26,7 @@ class ViewImages:
     colour: NDArray[np.uint8]
     depth_mm: NDArray[np.uint16] | None = None
     objects: int | None = None  # how many objects the scene holds, when known
+    inputs: NDArray[np.float32] | None = None  # the net's input, when already prepared (e.g. in a loader thread)
 
 
 @dataclass(frozen=True)
@@ -38,23 +37,23 @@ class ObjectMask:
     score: float
 
 
-def probabilities(net: UNet, inputs: Sequence[NDArray[np.float32]], size: tuple[int, int]) -> torch.Tensor:
-    """Foreground probability ``(N, H, W)`` at view resolution ``size`` = (width, height) for a batch of inputs."""
+def logits(net: UNet, inputs: Sequence[NDArray[np.float32]]) -> NDArray[np.float32]:
+    """Object logits ``(N, h, w)`` at network resolution for a batch of same-sized inputs."""
     x = torch.from_numpy(np.stack(inputs))
     with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16_available()):
-        logits = net(x).float()
-    with torch.inference_mode():
-        full = F.interpolate(logits[:, :1], size=(size[1], size[0]), mode="bilinear", align_corners=False)
-        return torch.sigmoid(full[:, 0])
+        out = for_inference(net)(x).float()
+    return np.ascontiguousarray(out[:, 0].numpy())
 
 
-def instances(prob: NDArray[np.float32], objects: int | None) -> list[ObjectMask]:
-    """Connected areas of ``prob > 0.5``: the largest ``objects`` of them (all when unknown), largest first."""
-    fg = (prob > THRESHOLD).astype(np.uint8)
+def instances(logit: NDArray[np.float32], size: tuple[int, int], objects: int | None) -> list[ObjectMask]:
+    """Connected areas where the logit upsampled to ``size`` = (width, height) is > 0 (probability > 0.5): the
+    largest ``objects`` of them (all when unknown), largest first."""
+    full = cv2.resize(logit, size, interpolation=cv2.INTER_LINEAR)  # half-pixel centres, as the coverage target
+    fg = (full > 0).astype(np.uint8)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
     if count <= 1:
         return []
-    min_area = MIN_AREA_FRACTION * prob.size
+    min_area = MIN_AREA_FRACTION * full.size
     order = [1 + int(i) for i in np.argsort(-stats[1:, cv2.CC_STAT_AREA])]
     keep = [c for c in order if stats[c, cv2.CC_STAT_AREA] >= min_area]
     if objects is not None:
@@ -62,11 +61,12 @@ def instances(prob: NDArray[np.float32], objects: int | None) -> list[ObjectMask
     out = []
     for c in keep:
         mask = labels == c
-        out.append(ObjectMask(mask, float(prob[mask].mean())))
+        score = float(np.mean(1.0 / (1.0 + np.exp(-full[mask]))))
+        out.append(ObjectMask(mask, score))
     return out
 
 
-def predict_objects(net: UNet, views: Sequence[ViewImages], batch_size: int = 16) -> list[list[ObjectMask]]:
+def predict_objects(net: UNet, views: Sequence[ViewImages], batch_size: int = 32) -> list[list[ObjectMask]]:
     """Object masks per view (the paper keeps the largest connected area per object)."""
     config = net.config
     results: list[list[ObjectMask]] = []
@@ -79,10 +79,13 @@ def predict_objects(net: UNet, views: Sequence[ViewImages], batch_size: int = 16
         found: dict[int, list[ObjectMask]] = {}
         for size, members in by_size.items():
             inputs = [
-                object_input(chunk[i].colour, chunk[i].depth_mm, config.scale, config.uses_depth) for i in members
+                v.inputs
+                if v.inputs is not None
+                else object_input(v.colour, v.depth_mm, config.scale, config.uses_depth)
+                for v in (chunk[i] for i in members)
             ]
-            prob = probabilities(net, inputs, size).numpy()
+            batch = logits(net, inputs)
             for k, i in enumerate(members):
-                found[i] = instances(prob[k], chunk[i].objects)
+                found[i] = instances(batch[k], size, chunk[i].objects)
         results.extend(found[i] for i in range(len(chunk)))
     return results

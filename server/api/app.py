@@ -13,7 +13,7 @@ from fastapi.staticfiles import StaticFiles
 import web
 from server.api import browse, errors, pages
 from server.api.limits import BodySizeLimit
-from server.api.routes import datasets, exports, jobs, labels, products, scenes, users, views
+from server.api.routes import datasets, exports, jobs, labels, prelabel, products, scenes, users, views
 from server.blobs import BlobStore
 from server.db.engine import Database
 from server.services.jobs import fail_interrupted_jobs
@@ -49,7 +49,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
     app.state.blobs = BlobStore(settings.resolved_blob_dir)
 
     api = APIRouter(prefix=API_PREFIX, responses=errors.DOCUMENTED)
-    for module in (users, products, datasets, scenes, views, labels, jobs, exports):
+    for module in (users, products, datasets, scenes, views, labels, jobs, exports, prelabel):
         api.include_router(module.router)
     app.include_router(api)
     app.include_router(pages.router)

@@ -10,6 +10,7 @@ import typer
 from server.cli import common
 from server.cli.datasets import eval_app, export, import_app
 from server.cli.db import app as db_app
+from server.cli.prelabel import app as prelabel_app
 from server.cli.synth import app as synth_app
 from server.cli.users import app as users_app
 from server.cli.views import app as views_app
@@ -24,6 +25,7 @@ app.add_typer(synth_app, name="synth")
 app.command("export")(export)
 app.add_typer(import_app, name="import")
 app.add_typer(eval_app, name="eval")
+app.add_typer(prelabel_app, name="prelabel")
 
 
 @app.callback()

@@ -8,10 +8,10 @@ of that kind at all, whatever its status, so a re-run never stacks drafts and a 
 from __future__ import annotations
 
 from collections import defaultdict, deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -125,22 +125,30 @@ def decode_depth(data: bytes) -> NDArray[np.uint16]:
     return np.asarray(depth, dtype=np.uint16)
 
 
-def load_images(
-    blobs: BlobStore, refs: Sequence[ViewRef], with_depth: bool, threads: int = 2
-) -> Iterator[tuple[ViewRef, NDArray[np.uint8], NDArray[np.uint16] | None]]:
-    """Decode the views' images in ``threads`` threads (OpenCV releases the GIL), in order, a bounded window ahead."""
+A = TypeVar("A")
+B = TypeVar("B")
+Loaded = tuple[ViewRef, NDArray[np.uint8], NDArray[np.uint16] | None]
 
-    def one(ref: ViewRef) -> tuple[ViewRef, NDArray[np.uint8], NDArray[np.uint16] | None]:
-        colour = decode_colour(blobs.get(ref.colour_blob))
-        depth = decode_depth(blobs.get(ref.depth_blob)) if with_depth and ref.depth_blob else None
-        return ref, colour, depth
 
+def prefetch(fn: Callable[[A], B], items: Sequence[A], threads: int = 2) -> Iterator[B]:
+    """``fn`` over ``items`` in ``threads`` threads, in order, at most a bounded window ahead of the consumer."""
     window = 8 * threads
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        pending: deque[Future[tuple[ViewRef, NDArray[np.uint8], NDArray[np.uint16] | None]]] = deque()
-        for ref in refs:
-            pending.append(pool.submit(one, ref))
+        pending: deque[Future[B]] = deque()
+        for item in items:
+            pending.append(pool.submit(fn, item))
             if len(pending) >= window:
                 yield pending.popleft().result()
         while pending:
             yield pending.popleft().result()
+
+
+def load_view(blobs: BlobStore, ref: ViewRef, with_depth: bool) -> Loaded:
+    colour = decode_colour(blobs.get(ref.colour_blob))
+    depth = decode_depth(blobs.get(ref.depth_blob)) if with_depth and ref.depth_blob else None
+    return ref, colour, depth
+
+
+def load_images(blobs: BlobStore, refs: Sequence[ViewRef], with_depth: bool, threads: int = 2) -> Iterator[Loaded]:
+    """Decode the views' images in threads (OpenCV releases the GIL), in order."""
+    return prefetch(lambda ref: load_view(blobs, ref, with_depth), refs, threads)

@@ -19,6 +19,7 @@ from sqlalchemy import select
 
 from labeling.masks import mask_polygon
 from labeling.prelabel.brandnames import class_map, segment_brandnames
+from labeling.prelabel.inputs import object_input
 from labeling.prelabel.nets import UNet
 from labeling.prelabel.objects import ViewImages, predict_objects
 from server.blobs import BlobStore
@@ -29,7 +30,7 @@ from server.schemas.labels import LabelFields
 from server.services.datasets import get_dataset
 from server.services.errors import Cancelled, InvalidInput
 from server.services.labels import add_label
-from server.services.prelabel_data import ViewRef, decode_colour, load_images, unlabelled_views
+from server.services.prelabel_data import ViewRef, decode_colour, load_view, prefetch, unlabelled_views
 from server.services.prelabel_models import load_net
 
 log = logging.getLogger(__name__)
@@ -56,10 +57,9 @@ def _polygon(mask: NDArray[np.bool_]) -> list[list[list[float]]]:
     return [[[x, y] for x, y in part] for part in mask_polygon(mask, TOLERANCE_PX, min_area_px=4.0)]
 
 
-def _object_drafts(net: UNet, loaded: Sequence[tuple[ViewRef, Any, Any]]) -> list[list[Draft]]:
-    views = [ViewImages(colour, depth, len(ref.objects) or None) for ref, colour, depth in loaded]
+def _object_drafts(net: UNet, loaded: Sequence[tuple[ViewRef, ViewImages]]) -> list[list[Draft]]:
     out = []
-    for (ref, _, _), found in zip(loaded, predict_objects(net, views), strict=True):
+    for (ref, _), found in zip(loaded, predict_objects(net, [v for _, v in loaded]), strict=True):
         single = ref.objects[0] if len(ref.objects) == 1 else None
         drafts: list[Draft] = []
         for i, m in enumerate(found):
@@ -72,15 +72,15 @@ def _object_drafts(net: UNet, loaded: Sequence[tuple[ViewRef, Any, Any]]) -> lis
 
 
 def _brand_drafts(
-    net: UNet, loaded: Sequence[tuple[ViewRef, Any, Any]], product_ids: dict[str, int]
+    net: UNet, loaded: Sequence[tuple[ViewRef, ViewImages]], product_ids: dict[str, int]
 ) -> list[list[Draft]]:
     out = []
-    for ref, colour, _ in loaded:
+    for ref, view in loaded:
         instance_of: dict[int, int] = {}
         for instance, product_id in ref.objects:  # a brand draft names the scene's instance of its product
             instance_of.setdefault(product_id, instance)
         drafts: list[Draft] = []
-        for m in segment_brandnames(net, colour):
+        for m in segment_brandnames(net, view.colour):
             product = product_ids.get(m.product)
             polygon = _polygon(m.mask)
             if polygon:
@@ -91,14 +91,14 @@ def _brand_drafts(
 
 
 def _write(
-    db: Database, chunk: Sequence[tuple[ViewRef, Any, Any]], drafts: list[list[Draft]], user_id: int | None
+    db: Database, chunk: Sequence[tuple[ViewRef, ViewImages]], drafts: list[list[Draft]], user_id: int | None
 ) -> int:
     written = 0
     with db.write_session() as session:
         user = session.get(User, user_id) if user_id is not None else None
         if user is None:
             raise InvalidInput("user", "a pre-labelling run needs the user it writes drafts for")
-        for (ref, _, _), view_drafts in zip(chunk, drafts, strict=True):
+        for (ref, _), view_drafts in zip(chunk, drafts, strict=True):
             view = session.get(View, ref.id)
             if view is None:  # deleted while we predicted
                 continue
@@ -138,7 +138,14 @@ def prelabel_dataset(
     total = len(refs)
     views = labels = 0
     report(0.0, f"{total} views to pre-label")
-    for chunk in _chunks(load_images(blobs, refs, net.config.uses_depth), CHUNK):
+    config = net.config
+
+    def load(ref: ViewRef) -> tuple[ViewRef, ViewImages]:  # runs in a loader thread, ahead of the net
+        _, colour, depth = load_view(blobs, ref, config.uses_depth)
+        prepared = object_input(colour, depth, config.scale, config.uses_depth) if kind is LabelKind.object else None
+        return ref, ViewImages(colour, depth, len(ref.objects) or None, prepared)
+
+    for chunk in _chunks(prefetch(load, refs), CHUNK):
         drafts = _object_drafts(net, chunk) if kind is LabelKind.object else _brand_drafts(net, chunk, product_ids)
         labels += _write(db, chunk, drafts, user_id)
         views += len(chunk)
