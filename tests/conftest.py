@@ -31,6 +31,7 @@ from server.db.enums import Role
 from server.schemas.users import UserCreate
 from server.services.users import create_user
 from server.settings import Settings
+from tests.synthetic import Rendered, render, write_dataset
 
 PG_URL = os.environ.get("TEXTPNP_TEST_POSTGRES_URL")
 BACKENDS = ["sqlite", "postgresql"] if PG_URL else ["sqlite"]
@@ -318,3 +319,39 @@ def textpnp(tmp_path: Path, db_url: str) -> Run:
         return done
 
     return run
+
+
+@pytest.fixture(scope="session")
+def single_scenes(tmp_path_factory: pytest.TempPathFactory) -> Rendered:
+    """6 scenes × 6 views of one demo product each, rendered once per session."""
+    return render(tmp_path_factory.mktemp("single-scenes"), scenes=6, views=6, objects=1, seed=11)
+
+
+@pytest.fixture
+def single_dataset(database: Database, blobs: BlobStore, single_scenes: Rendered) -> int:
+    """The session's single-object scenes written into this test's database as dataset ``single``."""
+    return write_dataset(database, blobs, single_scenes, "single")
+
+
+@pytest.fixture(scope="session")
+def object_checkpoint(tmp_path_factory: pytest.TempPathFactory, single_scenes: Rendered) -> bytes:
+    """An object pre-labeller trained once per session (through the training service) on the single scenes."""
+    from server.db.enums import ModelKind
+    from server.db.models import PrelabelModel
+    from server.services.prelabel_train import TrainRequest, train_model
+
+    root = tmp_path_factory.mktemp("object-model")
+    url = f"sqlite:///{root / 'train.db'}"
+    migrate.upgrade(url)
+    db = Database(url)
+    blobs = BlobStore(root / "blobs")
+    with db.write_session() as session:
+        create_user(session, UserCreate(name="admin", role=Role.admin, password="admin-password"))
+    dataset_id = write_dataset(db, blobs, single_scenes, "single")
+    result = train_model(db, blobs, TrainRequest(dataset_id, ModelKind.object, steps=120), None, lambda f, m: True)
+    with db.read_session() as session:
+        model = session.get(PrelabelModel, result["model_id"])
+        assert model is not None
+        blob = blobs.get(model.checkpoint_blob)
+    db.dispose()
+    return blob

@@ -52,7 +52,7 @@ def from_bytes(blob: bytes, expect_kind: str | None = None) -> UNet:
         raise CheckpointError(f"checkpoint: version {data.get('version')!r} is not supported (expected {VERSION})")
     config = _config(data)
     if expect_kind is not None and config.kind != expect_kind:
-        raise CheckpointError(f"checkpoint: is a {config.kind} model, expected {expect_kind}")
+        raise CheckpointError(f"checkpoint: holds a {config.kind} model, expected {expect_kind}")
     try:
         net = build(config)
     except ValueError as exc:

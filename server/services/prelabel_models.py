@@ -43,7 +43,7 @@ def load_net(session: Session, blobs: BlobStore, model_id: int, expect_kind: Mod
     """Load a registered model's net (eval mode) through the same checks as an imported checkpoint."""
     model = get_model(session, model_id)
     if expect_kind is not None and model.kind is not expect_kind:
-        raise InvalidInput("model_id", f"model {model_id} is a {model.kind.value} model, expected {expect_kind.value}")
+        raise InvalidInput("model_id", f"model {model_id} is of kind {model.kind.value}, expected {expect_kind.value}")
     if not blobs.exists(model.checkpoint_blob):
         raise InvalidInput("model_id", f"model {model_id}: its checkpoint blob is missing from the blob store")
     return check_net(blobs.get(model.checkpoint_blob), model.kind, "model_id")

@@ -34,7 +34,9 @@ log = logging.getLogger(__name__)
 Report = Callable[[float, str], bool]
 
 OBJECT_SCALE = 0.25  # 640 × 480 seen at 160 × 120
+OBJECT_BASE = 12  # as accurate as 16 base channels here (IoU 0.970 both, 50 labels), 1.5× faster
 BRAND_SCALE = 0.5  # brand names are ~15 px high at full resolution: keep 7
+BRAND_BASE = 8  # 21 maps at 320 × 240 through /32: 16 base channels cost 1.1 s a step on 2 cores
 MIN_HOLDOUT_VIEWS = 5  # below this many labelled views every view trains
 
 
@@ -139,9 +141,11 @@ def train_model(
     train_refs, held_refs = _split(refs, request)
     uses_depth = request.kind is ModelKind.object and request.depth and all(r.depth_blob for r in train_refs)
     if request.kind is ModelKind.object:
-        config = NetConfig("object", 4 if uses_depth else 3, 1, scale=OBJECT_SCALE, uses_depth=uses_depth)
+        config = NetConfig(
+            "object", 4 if uses_depth else 3, 1, base=OBJECT_BASE, scale=OBJECT_SCALE, uses_depth=uses_depth
+        )
     else:
-        config = NetConfig("brandname", 1, len(slugs) + 1, levels=5, scale=BRAND_SCALE, classes=slugs)
+        config = NetConfig("brandname", 1, len(slugs) + 1, base=BRAND_BASE, levels=5, scale=BRAND_SCALE, classes=slugs)
     samples = []
     loaded = list(load_images(blobs, train_refs + held_refs, uses_depth))
     for i, (ref, colour, depth) in enumerate(loaded[: len(train_refs)]):

@@ -1,0 +1,144 @@
+"""Pre-labeller services on a rendered single-object dataset: training records what trained it, runs store
+drafts on unlabelled views only, resume after a cancel, and refuse bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sqlalchemy import select
+
+from labeling.masks import iou, polygon_mask
+from server.blobs import BlobStore
+from server.db.engine import Database
+from server.db.enums import DatasetKind, LabelKind, LabelSource, LabelStatus, ModelKind, Role
+from server.db.models import Label, PrelabelModel, SceneObject, User, View
+from server.schemas.datasets import DatasetCreate
+from server.services import prelabel_run
+from server.services.datasets import create_dataset
+from server.services.errors import Cancelled, InvalidInput
+from server.services.labels import delete_label
+from server.services.prelabel_models import import_model, load_net
+from server.services.prelabel_run import prelabel_dataset
+from server.services.prelabel_train import TrainRequest, train_model
+
+
+def _admin(database: Database) -> int:
+    with database.read_session() as session:
+        return int(session.scalar(select(User.id).where(User.role == Role.admin).order_by(User.id)) or 0)
+
+
+def _always(fraction: float, message: str) -> bool:
+    return True
+
+
+def _unlabel(database: Database, every: int) -> dict[int, np.ndarray]:
+    """Delete the object labels of every ``every``-th view; returns those views' ground-truth masks."""
+    truth: dict[int, np.ndarray] = {}
+    with database.write_session() as session:
+        user = session.get(User, _admin(database))
+        assert user is not None
+        views = session.scalars(select(View).order_by(View.id)).all()
+        for view in views[::every]:
+            for label in session.scalars(select(Label).where(Label.view_id == view.id, Label.kind == LabelKind.object)):
+                mask = polygon_mask(label.polygon, view.width, view.height)
+                truth[view.id] = truth[view.id] | mask if view.id in truth else mask
+                delete_label(session, label.id, user)
+    return truth
+
+
+def test_training_registers_a_model_with_its_labels_and_heldout_iou(
+    database: Database, blobs: BlobStore, single_dataset: int
+) -> None:
+    seen: list[float] = []
+    request = TrainRequest(single_dataset, ModelKind.object, steps=12, holdout=0.2)
+    result = train_model(database, blobs, request, _admin(database), lambda f, m: seen.append(f) or True)
+    assert seen == sorted(seen) and seen[-1] > 0.9
+    with database.read_session() as session:
+        model = session.get(PrelabelModel, result["model_id"])
+        assert model is not None and model.kind is ModelKind.object and model.dataset_id == single_dataset
+        train_views, held = set(model.metrics["train_views"]), set(model.metrics["heldout_views"])
+        assert len(held) == round(0.2 * 36) and not train_views & held and len(train_views) == 36 - len(held)
+        expected = session.scalars(
+            select(Label.id).where(Label.view_id.in_(train_views), Label.kind == LabelKind.object).order_by(Label.id)
+        ).all()
+        assert model.trained_on == list(expected)
+        assert 0.0 <= model.metrics["heldout_iou"] <= 1.0
+        assert model.metrics["uses_depth"] is True and model.config["in_channels"] == 4
+        assert load_net(session, blobs, model.id).config.kind == "object"
+
+
+def test_training_without_labels_is_refused(database: Database, blobs: BlobStore, single_dataset: int) -> None:
+    with database.write_session() as session:
+        empty = create_dataset(session, DatasetCreate(name="empty", kind=DatasetKind.real_train)).id
+    with pytest.raises(InvalidInput) as err:
+        train_model(database, blobs, TrainRequest(empty), _admin(database), _always)
+    assert err.value.field == "dataset_id" and "no accepted or synthetic object labels" in err.value.message
+    with pytest.raises(InvalidInput) as bad:
+        train_model(database, blobs, TrainRequest(single_dataset, holdout=1.5), _admin(database), _always)
+    assert bad.value.field == "holdout"
+    with database.read_session() as session:
+        assert session.scalars(select(PrelabelModel)).all() == []
+
+
+def test_run_drafts_unlabelled_views_only_and_resumes(
+    database: Database, blobs: BlobStore, single_dataset: int, object_checkpoint: bytes
+) -> None:
+    truth = _unlabel(database, every=2)
+    with database.write_session() as session:
+        model = import_model(session, blobs, object_checkpoint, "session model", None)
+    result = prelabel_dataset(database, blobs, single_dataset, model.id, _admin(database), _always)
+    assert result["views"] == len(truth) == 18
+    with database.read_session() as session:
+        drafts = session.scalars(select(Label).where(Label.source == LabelSource.prelabel)).all()
+        assert {d.view_id for d in drafts} == set(truth)
+        assert all(d.status is LabelStatus.draft and d.kind is LabelKind.object for d in drafts)
+        assert all(d.score is not None and 0.5 <= d.score <= 1.0 for d in drafts)
+        products = dict(session.execute(select(SceneObject.scene_id, SceneObject.product_id)).all())
+        scene_of = dict(session.execute(select(View.id, View.scene_id)).all())
+        assert all(d.product_id == products[scene_of[d.view_id]] for d in drafts)
+        views = {v.id: v for v in session.scalars(select(View))}
+        scores = [
+            iou(polygon_mask(d.polygon, views[d.view_id].width, views[d.view_id].height), truth[d.view_id])
+            for d in drafts
+        ]
+    assert np.mean(scores) > 0.8, scores
+    again = prelabel_dataset(database, blobs, single_dataset, model.id, _admin(database), _always)
+    assert again["views"] == 0 and again["labels"] == 0
+
+
+def test_cancelled_run_keeps_finished_chunks_and_resumes(
+    database: Database, blobs: BlobStore, single_dataset: int, object_checkpoint: bytes, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    truth = _unlabel(database, every=3)
+    monkeypatch.setattr(prelabel_run, "CHUNK", 5)
+    with database.write_session() as session:
+        model = import_model(session, blobs, object_checkpoint, "session model", None)
+    calls: list[str] = []
+
+    def stop_after_first_chunk(fraction: float, message: str) -> bool:
+        calls.append(message)
+        return len(calls) < 2
+
+    with pytest.raises(Cancelled, match="cancelled after 5 of 12 views"):
+        prelabel_dataset(database, blobs, single_dataset, model.id, _admin(database), stop_after_first_chunk)
+    with database.read_session() as session:
+        done = set(session.scalars(select(Label.view_id).where(Label.source == LabelSource.prelabel)))
+    assert len(done) == 5 and done < set(truth)
+    rest = prelabel_dataset(database, blobs, single_dataset, model.id, _admin(database), _always)
+    assert rest["views"] == len(truth) - 5
+    with database.read_session() as session:
+        assert set(session.scalars(select(Label.view_id).where(Label.source == LabelSource.prelabel))) == set(truth)
+
+
+def test_a_model_of_the_wrong_kind_or_missing_is_refused(
+    database: Database, blobs: BlobStore, single_dataset: int, object_checkpoint: bytes
+) -> None:
+    with database.write_session() as session:
+        model = import_model(session, blobs, object_checkpoint, "session model", None)
+    with database.read_session() as session:
+        with pytest.raises(InvalidInput, match="is of kind object, expected brandname"):
+            load_net(session, blobs, model.id, ModelKind.brandname)
+    from server.services.errors import NotFound
+
+    with pytest.raises(NotFound):
+        prelabel_dataset(database, blobs, single_dataset, 999, _admin(database), _always)
