@@ -25,7 +25,7 @@ from server.blobs import BlobStore
 from server.db import migrate
 from server.db.engine import Database
 from server.db.enums import LabelKind, LabelSource, Role
-from server.db.models import Label, View
+from server.db.models import Label, User, View
 from server.schemas.users import UserCreate
 from server.services.labels import delete_label
 from server.services.prelabel_run import prelabel_dataset
@@ -50,8 +50,6 @@ def _masks(db: Database, source: LabelSource) -> Masks:
 
 def _drop_labels(db: Database, view_ids: set[int], user_id: int, source: LabelSource | None = None) -> None:
     with db.write_session() as session:
-        from server.db.models import User
-
         user = session.get(User, user_id)
         assert user is not None
         stmt = select(Label.id).where(Label.view_id.in_(view_ids), Label.kind == LabelKind.object)
@@ -100,8 +98,8 @@ def main() -> None:
                 f"mean IoU {labelled} labels: {np.mean(scores):.4f} (min {np.min(scores):.3f}, "
                 f"held-out {trained['heldout_iou']:.4f}, trained on {trained['train_views']} views)"
             )
-            print(f"train time {labelled} labels: {trained['train_seconds']:.1f} s")
-            print(f"prelabel views/s ({run['views']} views, {run['labels']} drafts): {run['views_per_s']:.1f}")
+            print(f"train time: {trained['train_seconds']:.1f} s ({labelled} labels)")
+            print(f"prelabel views/s: {run['views_per_s']:.1f} ({run['views']} views, {run['labels']} drafts stored)")
         db.dispose()
 
 

@@ -26,7 +26,7 @@ DEFAULT_TOLERANCE_PX = 1.0
 MITRE = 2  # shapely JOIN_STYLE.mitre: keeps pixel corners square
 
 
-def polygon_rle(parts: Sequence[Sequence[Point]], width: int, height: int) -> RLE:
+def polygon_rle(parts: Sequence[Sequence[Point | Sequence[float]]], width: int, height: int) -> RLE:
     """Run-length encoding (COCO, counts as str) of the union of the parts."""
     flat = [[float(c) for point in part for c in point] for part in parts]
     rle = mask_utils.merge(mask_utils.frPyObjects(flat, height, width))
@@ -51,7 +51,7 @@ def rle_mask(rle: RLE) -> Mask:
     return decoded
 
 
-def polygon_mask(parts: Sequence[Sequence[Point]], width: int, height: int) -> Mask:
+def polygon_mask(parts: Sequence[Sequence[Point | Sequence[float]]], width: int, height: int) -> Mask:
     """Rasterise a polygon exactly as pycocotools does."""
     return rle_mask(polygon_rle(parts, width, height))
 

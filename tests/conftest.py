@@ -57,7 +57,9 @@ class FreshDb:
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
     if "fresh_db" in metafunc.fixturenames:
-        metafunc.parametrize("fresh_db", BACKENDS, indirect=True)
+        # sqlite_only: the database is only where the command stores its result; one backend is enough
+        backends = ["sqlite"] if metafunc.definition.get_closest_marker("sqlite_only") else BACKENDS
+        metafunc.parametrize("fresh_db", backends, indirect=True)
 
 
 def _seed_users(url: str) -> Tokens:

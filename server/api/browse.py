@@ -14,6 +14,7 @@ from server.api.deps import SessionDep, SettingsDep
 from server.api.pages import page_user, templates, to_login
 from server.db.enums import Environment, LabelKind, ReviewStatus, Role, Subset
 from server.services import datasets as dataset_svc
+from server.services import prelabel_models as model_svc
 from server.services import products as product_svc
 from server.services import scenes as scene_svc
 from server.services import views as view_svc
@@ -62,8 +63,11 @@ def dataset_page(
         **STATES.get(state or "", {}),  # type: ignore[arg-type]
     )
     rows, count = view_svc.list_views(session, page * PAGE, PAGE, filters)
+    models, _ = model_svc.list_models(session, 0, 100)
     context = {
         "user": user,
+        "reviewer": user is not None and has_role(user, Role.reviewer),
+        "models": models,
         "dataset": dataset,
         "stats": dataset_svc.dataset_stats(session, dataset_id),
         "views": view_svc.views_out(session, rows),

@@ -90,7 +90,13 @@ def train(
         name=name,
     )
     common.run(request.check)
-    params = {"dataset": dataset, "kind": kind.value, "epochs": epochs, "steps": steps, "max_views": max_views}
+    params = {
+        "dataset": dataset,
+        "dataset_id": request.dataset_id,
+        "kind": kind.value,
+        "epochs": epochs,
+        "steps": steps,
+    }
     result = _as_job(
         db, "prelabel-train", params, lambda job, user, report: train_model(db, blobs, request, user, report, job)
     )
@@ -115,7 +121,7 @@ def run_(
     common.upgrade(s)
     db, blobs = common.database(s), common.blobs(s)
     dataset_id = _dataset_id(db, dataset)
-    params = {"dataset": dataset, "model_id": model, "limit": limit}
+    params = {"dataset": dataset, "dataset_id": dataset_id, "model_id": model, "limit": limit}
     result = _as_job(
         db,
         "prelabel-run",

@@ -69,22 +69,18 @@ class TrainRequest:
             raise InvalidInput("max_views", "must be at least 1")
 
 
-def _mask(polygon: list[list[list[float]]], ref: ViewRef) -> NDArray[np.bool_]:
-    return polygon_mask([[(x, y) for x, y in part] for part in polygon], ref.width, ref.height)
-
-
 def _truth(ref: ViewRef, kind: LabelKind) -> NDArray[np.bool_]:
     mask = np.zeros((ref.height, ref.width), bool)
     for label in ref.labels:
         if label.kind is kind and (kind is LabelKind.object or label.meets_criterion):
-            mask |= _mask(label.polygon, ref)
+            mask |= polygon_mask(label.polygon, ref.width, ref.height)
     return mask
 
 
 def _brand_masks(ref: ViewRef, classes: tuple[str, ...]) -> list[tuple[int, NDArray[np.bool_]]]:
     index = {slug: i + 1 for i, slug in enumerate(classes)}
     return [
-        (index[label.product], _mask(label.polygon, ref))
+        (index[label.product], polygon_mask(label.polygon, ref.width, ref.height))
         for label in ref.labels
         if label.kind is LabelKind.brandname and label.meets_criterion and label.product in index
     ]

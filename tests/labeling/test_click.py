@@ -26,7 +26,7 @@ def test_click_on_a_rendered_object_outlines_it(single_scenes: Rendered) -> None
             truth = np.zeros((h, w), bool)
             for kind, _, polygon, _ in view.labels:
                 if kind == "object":
-                    truth |= polygon_mask([[(x, y) for x, y in part] for part in polygon], w, h)
+                    truth |= polygon_mask(polygon, w, h)
             if truth.sum() < 800:  # barely in view: nothing sensible to click on
                 continue
             k = view.intrinsics

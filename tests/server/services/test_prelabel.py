@@ -15,7 +15,7 @@ from server.db.models import Label, PrelabelModel, SceneObject, User, View
 from server.schemas.datasets import DatasetCreate
 from server.services import prelabel_run
 from server.services.datasets import create_dataset
-from server.services.errors import Cancelled, InvalidInput
+from server.services.errors import Cancelled, InvalidInput, NotFound
 from server.services.labels import delete_label
 from server.services.prelabel_models import import_model, load_net
 from server.services.prelabel_run import prelabel_dataset
@@ -50,8 +50,13 @@ def test_training_registers_a_model_with_its_labels_and_heldout_iou(
     database: Database, blobs: BlobStore, single_dataset: int
 ) -> None:
     seen: list[float] = []
+
+    def report(fraction: float, message: str) -> bool:
+        seen.append(fraction)
+        return True
+
     request = TrainRequest(single_dataset, ModelKind.object, steps=12, holdout=0.2)
-    result = train_model(database, blobs, request, _admin(database), lambda f, m: seen.append(f) or True)
+    result = train_model(database, blobs, request, _admin(database), report)
     assert seen == sorted(seen) and seen[-1] > 0.9
     with database.read_session() as session:
         model = session.get(PrelabelModel, result["model_id"])
@@ -135,10 +140,7 @@ def test_a_model_of_the_wrong_kind_or_missing_is_refused(
 ) -> None:
     with database.write_session() as session:
         model = import_model(session, blobs, object_checkpoint, "session model", None)
-    with database.read_session() as session:
-        with pytest.raises(InvalidInput, match="is of kind object, expected brandname"):
-            load_net(session, blobs, model.id, ModelKind.brandname)
-    from server.services.errors import NotFound
-
+    with database.read_session() as session, pytest.raises(InvalidInput, match="is of kind object, expected brandname"):
+        load_net(session, blobs, model.id, ModelKind.brandname)
     with pytest.raises(NotFound):
         prelabel_dataset(database, blobs, single_dataset, 999, _admin(database), _always)

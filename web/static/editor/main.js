@@ -222,6 +222,25 @@ function addPart(points, addTo) {
   select(key);
 }
 
+// One click proposes the object's outline (RGB-D components, GrabCut without depth): a draft to adjust.
+async function clickSegment(pt) {
+  stage.classList.add("busy");
+  try {
+    const response = await fetch(`/api/v1/views/${view.id}/click-segment`, {
+      method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify({ x: pt[0], y: pt[1] }),
+    });
+    const data = await response.json();
+    if (!response.ok) { setSaveState("error", data.detail); return; }
+    const key = store.newKey();
+    store.apply(new Map([[key, { kind: ui.defaults.kind, product_id: ui.defaults.product_id, instance: ui.defaults.instance,
+      polygon: data.polygon, source: "prelabel", status: "draft" }]]));
+    select(key);
+    setTool("select");
+  } finally {
+    stage.classList.remove("busy");
+  }
+}
+
 // ---------- pointer interaction ----------
 let frame = null;
 function onFrame(fn) {
@@ -258,6 +277,10 @@ stage.addEventListener("pointerdown", (e) => {
       ui.drawing.points.push(pt);
       rubber();
     }
+    return;
+  }
+  if (ui.tool === "click") {
+    clickSegment(pt);
     return;
   }
   if (ui.tool === "rect") {
@@ -471,6 +494,7 @@ window.addEventListener("keydown", async (e) => {
     case "v": case "V": setTool("select"); break;
     case "p": case "P": case "n": case "N": setTool("polygon"); break;
     case "r": case "R": setTool("rect"); break;
+    case "c": case "C": setTool("click"); break;
     case "1": setProperty({ kind: "object" }); break;
     case "2": setProperty({ kind: "brandname" }); break;
     case "3": setProperty({ kind: "barcode" }); break;
