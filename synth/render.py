@@ -9,6 +9,7 @@ green = 1 object surface, 2 brand name, 3 barcode; the tote and the background a
 from __future__ import annotations
 
 import os
+import types
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +22,19 @@ from PIL import Image
 np.infty = np.inf  # type: ignore[attr-defined]  # pyrender 0.1.45 still uses the alias numpy 2 removed
 
 import pyrender  # noqa: E402
-from OpenGL.GL import GL_MULTISAMPLE, glDisable  # noqa: E402
+from OpenGL.GL import (  # noqa: E402
+    GL_COLOR_BUFFER_BIT,
+    GL_DRAW_FRAMEBUFFER,
+    GL_LINEAR,
+    GL_MULTISAMPLE,
+    GL_READ_FRAMEBUFFER,
+    GL_RGB,
+    GL_UNSIGNED_BYTE,
+    glBindFramebuffer,
+    glBlitFramebuffer,
+    glDisable,
+    glReadPixels,
+)
 from pyrender import renderer as _pyrender_renderer  # noqa: E402
 
 GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -189,6 +202,19 @@ def tote_mesh(
     return pyrender.Mesh.from_trimesh(mesh, material=material, smooth=False)
 
 
+def _read_colour_only(renderer: Any, scene: Any, flags: Any) -> tuple[NDArray[np.uint8], None]:
+    """pyrender's main-framebuffer read without the depth buffer: code passes need no depth, and reading and
+    linearising it took most of a code pass's read-back."""
+    width, height = renderer._main_fb_dims
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, renderer._main_fb)
+    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_LINEAR)
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
+    buf = glReadPixels(0, 0, width, height, GL_RGB, GL_UNSIGNED_BYTE)
+    colour = np.frombuffer(buf, dtype=np.uint8).reshape((height, width, 3))
+    return np.flip(colour, axis=0), None
+
+
 def _render_codes(offscreen: Any, scene: Any) -> NDArray[np.uint8]:
     """A FLAT render without multisampling, so that every pixel holds one code and edges blend none.
 
@@ -240,29 +266,32 @@ class SceneRenderer:
             self.code_nodes[p.instance] = self.code.add(code, pose=p.T_world_obj)
         self.light = pyrender.DirectionalLight(color=np.asarray(light_rgb), intensity=light_intensity)
         self.look.add(self.light, pose=np.eye(4))
-        self._offscreen: Any = None
+        self._offscreen: dict[str, Any] = {}
 
-    def _renderer(self, width: int, height: int) -> Any:
-        # One GL context for both scenes: pyrender binds meshes to the context that first drew them.
-        if self._offscreen is None:
-            self._offscreen = pyrender.OffscreenRenderer(width, height)
-        elif (self._offscreen.viewport_width, self._offscreen.viewport_height) != (width, height):
-            self._offscreen.viewport_width, self._offscreen.viewport_height = width, height
-        return self._offscreen
+    def _renderer(self, scene: str, width: int, height: int) -> Any:
+        # One renderer (GL context) per scene: a pyrender renderer keeps only the last scene's meshes and textures
+        # uploaded, so one renderer alternating between the look and code scenes re-uploaded both every pass.
+        offscreen = self._offscreen.get(scene)
+        if offscreen is None:
+            offscreen = self._offscreen[scene] = pyrender.OffscreenRenderer(width, height)
+            if scene == "code":
+                offscreen._renderer._read_main_framebuffer = types.MethodType(_read_colour_only, offscreen._renderer)
+        elif (offscreen.viewport_width, offscreen.viewport_height) != (width, height):
+            offscreen.viewport_width, offscreen.viewport_height = width, height
+        return offscreen
 
     def _set_camera(self, scene: Any, cam: Camera) -> Any:
         camera = pyrender.IntrinsicsCamera(cam.fx, cam.fy, cam.cx, cam.cy, znear=50.0, zfar=5000.0)
         return scene.add(camera, pose=cam.T_world_cam @ GL_FROM_CV)
 
     def render(self, cam: Camera) -> Frame:
-        renderer = self._renderer(cam.width, cam.height)
         node = self._set_camera(self.look, cam)
         for light_node in self.look.light_nodes:
             self.look.set_pose(light_node, cam.T_world_cam @ GL_FROM_CV)
-        colour, depth = renderer.render(self.look)
+        colour, depth = self._renderer("look", cam.width, cam.height).render(self.look)
         self.look.remove_node(node)
         node = self._set_camera(self.code, cam)
-        code = _render_codes(renderer, self.code)
+        code = _render_codes(self._renderer("code", cam.width, cam.height), self.code)
         self.code.remove_node(node)
         return Frame(np.ascontiguousarray(colour), np.round(depth).astype(np.uint16), code)
 
@@ -273,13 +302,24 @@ class SceneRenderer:
         for n in hidden + tote:
             n.mesh.is_visible = False
         node = self._set_camera(self.code, cam)
-        code = _render_codes(self._renderer(cam.width, cam.height), self.code)
+        code = _render_codes(self._renderer("code", cam.width, cam.height), self.code)
         self.code.remove_node(node)
         for n in hidden + tote:
             n.mesh.is_visible = True
         return code
 
     def close(self) -> None:
-        if self._offscreen is not None:
-            self._offscreen.delete()
-            self._offscreen = None
+        # The renderers share EGL's default display and pyrender's delete() terminates it; so the contexts are
+        # destroyed first and the display is terminated once, by the last delete().
+        from OpenGL.EGL import eglDestroyContext
+
+        renderers = list(self._offscreen.values())
+        self._offscreen.clear()
+        for offscreen in renderers[:-1]:
+            platform = offscreen._platform
+            platform.make_current()
+            offscreen._renderer.delete()
+            eglDestroyContext(platform._egl_display, platform._egl_context)
+            platform._egl_context = platform._egl_display = None
+        for offscreen in renderers[-1:]:
+            offscreen.delete()
