@@ -8,6 +8,7 @@ from pathlib import Path
 from PIL import Image
 from sqlalchemy import func, select
 
+from server.db import migrate
 from server.db.engine import Database
 from server.db.models import Label, View
 from server.services.users import user_for_token
@@ -37,9 +38,11 @@ def test_users_create_bad_input_is_one_line_and_nonzero(textpnp: Run) -> None:
 
 
 def test_db_commands(textpnp: Run) -> None:
-    assert re.search(r"^0001 \(head is 0001\)", textpnp("db", "current").stdout)
+    head = migrate.head()
+    assert head == "0002"  # the newest script in migrations/versions
+    assert re.search(rf"^{head} \(head is {head}\)", textpnp("db", "current").stdout)
     assert "base (empty)" in textpnp("db", "downgrade", "base").stdout
-    assert "0001" in textpnp("db", "upgrade").stdout
+    assert head in textpnp("db", "upgrade").stdout
 
 
 def _image_folder(root: Path, scenes: int, views: int) -> Path:
