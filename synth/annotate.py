@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -14,6 +15,7 @@ from labeling.masks import mask_polygon, mask_rotated_rect
 from synth.render import CODE_BARCODE, CODE_BRAND, Camera, SceneRenderer
 
 MARGIN = 0.5  # the enlarged canvas adds half the image size on every side
+OCCLUSION_TOLERANCE_MM = 5.0  # a neighbour closer than the object by more than this hides part of it
 
 
 @dataclass(frozen=True)
@@ -46,10 +48,41 @@ def _touches_border(mask: NDArray[np.bool_]) -> bool:
     return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
 
 
-def full_masks(renderer: SceneRenderer, cam: Camera, instance: int) -> dict[str, NDArray[np.bool_]]:
+def unoccluded(visible: NDArray[np.bool_], depth_mm: NDArray[np.uint16]) -> bool:
+    """Whether nothing in front hides part of the instance whose visible mask is ``visible``.
+
+    Anything hiding part of it borders its visible area and lies in front of it: so when every pixel just outside
+    the area is farther than the nearest-to-far inside neighbour (less a tolerance for the support it stands on,
+    which meets it at equal depth), the instance is whole and rendering it alone would give the same masks.
+    """
+    kernel = np.ones((3, 3), np.uint8)
+    ring = cv2.dilate(visible.astype(np.uint8), kernel).astype(bool) & ~visible
+    depth = depth_mm.astype(np.float32)
+    depth[depth == 0] = np.inf  # nothing rendered: infinitely far
+    inside = np.where(visible, depth, -np.inf).astype(np.float32)
+    farthest_inside = cv2.dilate(inside, kernel)
+    return not bool(np.any(depth[ring] < farthest_inside[ring] - OCCLUSION_TOLERANCE_MM))
+
+
+def full_masks(
+    renderer: SceneRenderer,
+    cam: Camera,
+    instance: int,
+    visible: dict[str, NDArray[np.bool_]] | None = None,
+    depth_mm: NDArray[np.uint16] | None = None,
+) -> dict[str, NDArray[np.bool_]]:
     """The instance's masks rendered alone: on the view's own canvas when its silhouette fits inside, else on
     the enlarged canvas (so that what the border cuts off still counts). Most objects in a tote fit, and the
-    enlarged canvas costs four times the pixels and a framebuffer switch."""
+    enlarged canvas costs four times the pixels and a framebuffer switch. Given the view's ``visible`` masks and
+    depth, an instance that nothing hides and the border does not cut is not rendered again: its visible masks
+    are its full masks."""
+    if (
+        visible is not None
+        and depth_mm is not None
+        and not _touches_border(visible["object"])
+        and unoccluded(visible["object"], depth_mm)
+    ):
+        return visible
     alone = masks_of(renderer.render_alone(instance, cam), instance)
     if _touches_border(alone["object"]):
         alone = masks_of(renderer.render_alone(instance, enlarged(cam)), instance)
@@ -57,15 +90,23 @@ def full_masks(renderer: SceneRenderer, cam: Camera, instance: int) -> dict[str,
 
 
 def annotate(
-    renderer: SceneRenderer, cam: Camera, code: NDArray[np.uint8], instances: list[int], tolerance_px: float = 1.0
+    renderer: SceneRenderer,
+    cam: Camera,
+    code: NDArray[np.uint8],
+    instances: list[int],
+    tolerance_px: float = 1.0,
+    depth_mm: NDArray[np.uint16] | None = None,
 ) -> list[AutoLabel]:
-    """Labels of every visible instance in a view; brand names failing the criterion are kept, flagged."""
+    """Labels of every visible instance in a view; brand names failing the criterion are kept, flagged.
+
+    With the view's ``depth_mm``, instances that nothing hides skip their render-alone pass (see :func:`unoccluded`).
+    """
     labels = []
     for instance in instances:
         visible = masks_of(code, instance)
         if not visible["object"].any():
             continue
-        alone = full_masks(renderer, cam, instance)
+        alone = full_masks(renderer, cam, instance, visible, depth_mm)
         for kind, mask in visible.items():
             pixels = int(mask.sum())
             full = int(alone[kind].sum())

@@ -30,7 +30,7 @@ from server.schemas.scenes import SceneCreate, SceneObjectIn
 from server.schemas.views import Intrinsics, ViewMeta
 from server.services.datasets import create_dataset, dataset_by_name
 from server.services.errors import InvalidInput
-from server.services.labels import add_label
+from server.services.labels import add_labels
 from server.services.scenes import create_scene
 from server.services.views import create_view
 
@@ -134,7 +134,7 @@ def render_scene(number: int, request: GenerateRequest, catalog: list[CatalogPro
     try:
         for index, cam in enumerate(view_sphere(request.views)):
             frame = renderer.render(cam)
-            labels = annotate(renderer, cam, frame.code, [o.instance for o in spec.objects])
+            labels = annotate(renderer, cam, frame.code, [o.instance for o in spec.objects], depth_mm=frame.depth_mm)
             views.append(
                 ViewResult(
                     index=index,
@@ -202,28 +202,21 @@ def write_scene(session: Session, blobs: BlobStore, dataset_id: int, result: Sce
                     parent_view_id=row.id,
                 )
                 children.append(create_view(session, blobs, child, png, view.depth_png, commit=False))
+            fields = [
+                LabelFields(
+                    kind=LabelKind(kind),
+                    product_id=product_ids[slug_of[instance]],
+                    instance=instance,
+                    polygon=polygon,
+                    source=LabelSource.synthetic,
+                    visible_fraction=round(visible, 4),
+                )
+                for kind, instance, polygon, visible in view.labels
+            ]
             for target in children:
-                for kind, instance, polygon, visible in view.labels:
-                    fields = LabelFields(
-                        kind=LabelKind(kind),
-                        product_id=product_ids[slug_of[instance]],
-                        instance=instance,
-                        polygon=polygon,
-                        source=LabelSource.synthetic,
-                        visible_fraction=round(visible, 4),
-                    )
-                    try:
-                        with session.begin_nested():
-                            add_label(session, target, fields, user)
-                    except InvalidInput as exc:
-                        log.warning(
-                            "%s view %d: %s label of instance %d left out: %s",
-                            result.name,
-                            view.index,
-                            kind,
-                            instance,
-                            exc.message,
-                        )
+                _, problems = add_labels(session, target, fields, user)
+                for problem in problems:
+                    log.warning("%s view %d: a label left out: %s", result.name, view.index, problem.message)
             written += len(children)
         session.commit()
     except BaseException:

@@ -24,9 +24,13 @@ np.infty = np.inf  # type: ignore[attr-defined]  # pyrender 0.1.45 still uses th
 import pyrender  # noqa: E402
 from OpenGL.GL import (  # noqa: E402
     GL_COLOR_BUFFER_BIT,
+    GL_DEPTH_BUFFER_BIT,
+    GL_DEPTH_COMPONENT,
     GL_DRAW_FRAMEBUFFER,
+    GL_FLOAT,
     GL_LINEAR,
     GL_MULTISAMPLE,
+    GL_NEAREST,
     GL_READ_FRAMEBUFFER,
     GL_RGB,
     GL_UNSIGNED_BYTE,
@@ -215,6 +219,24 @@ def _read_colour_only(renderer: Any, scene: Any, flags: Any) -> tuple[NDArray[np
     return np.flip(colour, axis=0), None
 
 
+def _read_colour_and_depth(renderer: Any, scene: Any, flags: Any) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+    """pyrender's main-framebuffer read with the depth linearised in one vectorised expression (pyrender's own
+    boolean-indexed version costs several ms a view); depth in scene units, 0 where nothing was drawn."""
+    width, height = renderer._main_fb_dims
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, renderer._main_fb)
+    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_LINEAR)
+    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_DEPTH_BUFFER_BIT, GL_NEAREST)
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
+    buf = np.frombuffer(glReadPixels(0, 0, width, height, GL_DEPTH_COMPONENT, GL_FLOAT), dtype=np.float32)
+    ndc = 2.0 * buf.reshape((height, width))[::-1] - 1.0
+    near, far = scene.main_camera_node.camera.znear, scene.main_camera_node.camera.zfar
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.where(ndc >= 1.0, 0.0, 2.0 * near * far / (far + near - ndc * (far - near))).astype(np.float32)
+    colour = np.frombuffer(glReadPixels(0, 0, width, height, GL_RGB, GL_UNSIGNED_BYTE), dtype=np.uint8)
+    return colour.reshape((height, width, 3))[::-1], depth
+
+
 def _render_codes(offscreen: Any, scene: Any) -> NDArray[np.uint8]:
     """A FLAT render without multisampling, so that every pixel holds one code and edges blend none.
 
@@ -274,8 +296,8 @@ class SceneRenderer:
         offscreen = self._offscreen.get(scene)
         if offscreen is None:
             offscreen = self._offscreen[scene] = pyrender.OffscreenRenderer(width, height)
-            if scene == "code":
-                offscreen._renderer._read_main_framebuffer = types.MethodType(_read_colour_only, offscreen._renderer)
+            read = _read_colour_only if scene == "code" else _read_colour_and_depth
+            offscreen._renderer._read_main_framebuffer = types.MethodType(read, offscreen._renderer)
         elif (offscreen.viewport_width, offscreen.viewport_height) != (width, height):
             offscreen.viewport_width, offscreen.viewport_height = width, height
         return offscreen

@@ -108,11 +108,11 @@ def _bump_view(session: Session, view_id: int, expected: int | None = None) -> i
     return int(session.scalar(select(View.labels_revision).where(View.id == view_id)) or 0)
 
 
-def _new_label(session: Session, view: View, data: LabelFields, user: User, field: str) -> Label:
+def _build_label(view: View, data: LabelFields, user: User, field: str) -> Label:
     parts = checked_polygon(data.polygon, view.width, view.height, f"{field}polygon")
     _check_status(user, data.status, f"{field}status")
     now = _now()
-    label = Label(
+    return Label(
         view_id=view.id,
         kind=data.kind,
         product_id=data.product_id,
@@ -128,6 +128,10 @@ def _new_label(session: Session, view: View, data: LabelFields, user: User, fiel
         updated_at=now,
         **geometry_fields(parts, data.visible_fraction),
     )
+
+
+def _new_label(session: Session, view: View, data: LabelFields, user: User, field: str) -> Label:
+    label = _build_label(view, data, user, field)
     session.add(label)
     session.flush()
     _record(session, label, HistoryAction.create, user, SNAPSHOT_FIELDS)
@@ -139,6 +143,27 @@ def add_label(session: Session, view: View, data: LabelFields, user: User, field
     label = _new_label(session, view, data, user, field)
     _bump_view(session, view.id)
     return label
+
+
+def add_labels(
+    session: Session, view: View, data: Sequence[LabelFields], user: User
+) -> tuple[list[Label], list[InvalidInput]]:
+    """Add many labels to ``view`` inside the caller's transaction (generators, pre-labeller): one flush and one
+    label-set revision bump for all; no commit. A label that fails validation is left out and returned with
+    its problem (field ``labels[i].…``), so the others still go in."""
+    labels, problems = [], []
+    for i, item in enumerate(data):
+        try:
+            labels.append(_build_label(view, item, user, f"labels[{i}]."))
+        except InvalidInput as exc:
+            problems.append(exc)
+    if labels:
+        session.add_all(labels)
+        session.flush()
+        for label in labels:
+            _record(session, label, HistoryAction.create, user, SNAPSHOT_FIELDS)
+        _bump_view(session, view.id)
+    return labels, problems
 
 
 def create_label(session: Session, data: LabelCreate, user: User) -> tuple[Label, int]:

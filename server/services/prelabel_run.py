@@ -29,7 +29,7 @@ from server.db.models import Product, Scene, User, View
 from server.schemas.labels import LabelFields
 from server.services.datasets import get_dataset
 from server.services.errors import Cancelled, InvalidInput
-from server.services.labels import add_label
+from server.services.labels import add_labels
 from server.services.prelabel_data import ViewRef, decode_colour, load_view, prefetch, unlabelled_views
 from server.services.prelabel_models import load_net
 
@@ -102,8 +102,8 @@ def _write(
             view = session.get(View, ref.id)
             if view is None:  # deleted while we predicted
                 continue
-            for kind, product, instance, polygon, score in view_drafts:
-                fields = LabelFields(
+            fields = [
+                LabelFields(
                     kind=kind,
                     product_id=product,
                     instance=instance,
@@ -112,8 +112,12 @@ def _write(
                     status=LabelStatus.draft,
                     score=round(min(max(score, 0.0), 1.0), 4),
                 )
-                add_label(session, view, fields, user)
-                written += 1
+                for kind, product, instance, polygon, score in view_drafts
+            ]
+            added, problems = add_labels(session, view, fields, user)
+            for problem in problems:
+                log.warning("view %d: a draft left out: %s", view.id, problem.message)
+            written += len(added)
         session.commit()
     return written
 

@@ -150,3 +150,56 @@ def test_a_brand_cut_by_the_image_border_counts_as_partly_hidden(aurora: DemoPro
     assert 0.4 < labels["object"].visible_fraction < 0.6
     _, inside = render_one(placed(aurora))
     assert inside["object"].visible_fraction == pytest.approx(1.0, abs=0.01)
+
+
+def test_skipping_render_alone_for_unoccluded_instances_changes_no_label() -> None:
+    """With the view's depth, instances nothing hides are not rendered alone again: labels must not change."""
+    from synth.scene import ProductShape, sample_scene
+    from synth.views import view_sphere
+
+    products = [demo_product(i) for i in (0, 3, 7, 11, 14, 16, 19)]
+    shapes = [ProductShape(p.slug, p.shape, p.size_mm, dict(p.brand_region.as_dict())) for p in products]
+    spec = sample_scene(shapes, np.random.default_rng(8), 7, TOTE, brand_down=0.3)
+    by_slug = {p.slug: p for p in products}
+    objects = [
+        Placed(
+            o.instance,
+            by_slug[o.slug].shape,
+            by_slug[o.slug].size_mm,
+            by_slug[o.slug].faces,
+            by_slug[o.slug].brand_region.as_dict(),
+            by_slug[o.slug].barcode_region.as_dict(),
+            o.T_world_obj,
+        )
+        for o in spec.objects
+    ]
+    renderer = SceneRenderer(objects, TOTE, spec.light_rgb, spec.light_intensity)
+    skipped = compared = 0
+    try:
+        for cam in view_sphere()[::9]:
+            frame = renderer.render(cam)
+            instances = [o.instance for o in spec.objects]
+            calls = {"n": 0}
+            original = renderer.render_alone
+
+            def counting(instance: int, camera: object, original=original, calls=calls):  # type: ignore[no-untyped-def]
+                calls["n"] += 1
+                return original(instance, camera)
+
+            renderer.render_alone = counting  # type: ignore[method-assign]
+            fast = annotate(renderer, cam, frame.code, instances, depth_mm=frame.depth_mm)
+            fast_calls = calls["n"]
+            calls["n"] = 0
+            full = annotate(renderer, cam, frame.code, instances)
+            renderer.render_alone = original  # type: ignore[method-assign]
+            skipped += calls["n"] - fast_calls
+            assert [(lb.kind, lb.instance, lb.parts, lb.pixels) for lb in fast] == [
+                (lb.kind, lb.instance, lb.parts, lb.pixels) for lb in full
+            ]
+            for a, b in zip(fast, full, strict=True):
+                assert abs(a.visible_fraction - b.visible_fraction) < 0.02, (a.kind, a.instance)
+                assert a.meets_criterion == b.meets_criterion
+                compared += 1
+    finally:
+        renderer.close()
+    assert compared > 20 and skipped > 0
