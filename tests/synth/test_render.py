@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from unittest.mock import patch
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,8 @@ from synth.annotate import annotate, masks_of
 from synth.poses import brand_rotation, half_height, resting_pose
 from synth.products import PX_PER_MM, DemoProduct, demo_product
 from synth.render import Placed, SceneRenderer
-from synth.views import straight_down
+from synth.scene import ProductShape, SceneSpec, sample_scene
+from synth.views import straight_down, view_sphere
 
 TOTE = (400.0, 300.0, 150.0)
 CAMERA_HEIGHT = 400.0
@@ -97,19 +100,13 @@ def test_same_scene_renders_identically(aurora: DemoProduct) -> None:
     )
 
 
-def test_preview_of_a_settled_scene_for_the_readme() -> None:
-    """A settled three-object scene from the view sphere, its labels drawn over it (the README's picture)."""
-    from pathlib import Path
-
-    from synth.preview import compose
-    from synth.scene import ProductShape, sample_scene
-    from synth.views import view_sphere
-
-    products = [demo_product(i) for i in (0, 14, 5)]
+def settled_scene(indices: tuple[int, ...], seed: int, brand_down: float = 0.3) -> tuple[SceneSpec, SceneRenderer]:
+    """Demo products ``indices`` dropped and settled in the tote, with a renderer of the scene."""
+    products = [demo_product(i) for i in indices]
     shapes = [ProductShape(p.slug, p.shape, p.size_mm, dict(p.brand_region.as_dict())) for p in products]
-    spec = sample_scene(shapes, np.random.default_rng(3), 3, TOTE, brand_down=0.3)
+    spec = sample_scene(shapes, np.random.default_rng(seed), len(indices), TOTE, brand_down=brand_down)
     by_slug = {p.slug: p for p in products}
-    placed_objects = [
+    objects = [
         Placed(
             o.instance,
             by_slug[o.slug].shape,
@@ -121,8 +118,17 @@ def test_preview_of_a_settled_scene_for_the_readme() -> None:
         )
         for o in spec.objects
     ]
+    return spec, SceneRenderer(objects, TOTE, spec.light_rgb, spec.light_intensity)
+
+
+def test_preview_of_a_settled_scene_for_the_readme() -> None:
+    """A settled three-object scene from the view sphere, its labels drawn over it (the README's picture)."""
+    from pathlib import Path
+
+    from synth.preview import compose
+
+    spec, renderer = settled_scene((0, 14, 5), seed=3)
     assert all(abs(o.T_world_obj[2, 3]) < TOTE[2] for o in spec.objects)  # settled inside the tote
-    renderer = SceneRenderer(placed_objects, TOTE, spec.light_rgb, spec.light_intensity)
     cam = view_sphere()[47]
     frame = renderer.render(cam)
     labels = annotate(renderer, cam, frame.code, [1, 2, 3])
@@ -154,45 +160,17 @@ def test_a_brand_cut_by_the_image_border_counts_as_partly_hidden(aurora: DemoPro
 
 def test_skipping_render_alone_for_unoccluded_instances_changes_no_label() -> None:
     """With the view's depth, instances nothing hides are not rendered alone again: labels must not change."""
-    from synth.scene import ProductShape, sample_scene
-    from synth.views import view_sphere
-
-    products = [demo_product(i) for i in (0, 3, 7, 11, 14, 16, 19)]
-    shapes = [ProductShape(p.slug, p.shape, p.size_mm, dict(p.brand_region.as_dict())) for p in products]
-    spec = sample_scene(shapes, np.random.default_rng(8), 7, TOTE, brand_down=0.3)
-    by_slug = {p.slug: p for p in products}
-    objects = [
-        Placed(
-            o.instance,
-            by_slug[o.slug].shape,
-            by_slug[o.slug].size_mm,
-            by_slug[o.slug].faces,
-            by_slug[o.slug].brand_region.as_dict(),
-            by_slug[o.slug].barcode_region.as_dict(),
-            o.T_world_obj,
-        )
-        for o in spec.objects
-    ]
-    renderer = SceneRenderer(objects, TOTE, spec.light_rgb, spec.light_intensity)
+    spec, renderer = settled_scene((0, 3, 7, 11, 14, 16, 19), seed=8)
     skipped = compared = 0
     try:
         for cam in view_sphere()[::9]:
             frame = renderer.render(cam)
             instances = [o.instance for o in spec.objects]
-            calls = {"n": 0}
-            original = renderer.render_alone
-
-            def counting(instance: int, camera: object, original=original, calls=calls):  # type: ignore[no-untyped-def]
-                calls["n"] += 1
-                return original(instance, camera)
-
-            renderer.render_alone = counting  # type: ignore[method-assign]
-            fast = annotate(renderer, cam, frame.code, instances, depth_mm=frame.depth_mm)
-            fast_calls = calls["n"]
-            calls["n"] = 0
-            full = annotate(renderer, cam, frame.code, instances)
-            renderer.render_alone = original  # type: ignore[method-assign]
-            skipped += calls["n"] - fast_calls
+            with patch.object(renderer, "render_alone", wraps=renderer.render_alone) as alone:
+                fast = annotate(renderer, cam, frame.code, instances, depth_mm=frame.depth_mm)
+                fast_calls = alone.call_count
+                full = annotate(renderer, cam, frame.code, instances)
+                skipped += alone.call_count - 2 * fast_calls
             assert [(lb.kind, lb.instance, lb.parts, lb.pixels) for lb in fast] == [
                 (lb.kind, lb.instance, lb.parts, lb.pixels) for lb in full
             ]
