@@ -147,9 +147,10 @@ def predict(
     from server.services.prelabel_run import brand_maps
 
     s = common.settings()
+    common.upgrade(s)
     db, blobs = common.database(s), common.blobs(s)
     dataset_id = _dataset_id(db, dataset)
-    params = {"dataset": dataset, "model_id": model, "out": str(out)}
+    params = {"dataset": dataset, "dataset_id": dataset_id, "model_id": model, "out": str(out)}
     result = _as_job(
         db, "prelabel-predict", params, lambda _, __, report: brand_maps(db, blobs, dataset_id, model, out, report)
     )
