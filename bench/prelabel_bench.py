@@ -18,20 +18,16 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from demo_db import demo_db
 from sqlalchemy import select
 
 from labeling.masks import iou, polygon_mask
-from server.blobs import BlobStore
-from server.db import migrate
 from server.db.engine import Database
-from server.db.enums import LabelKind, LabelSource, Role
+from server.db.enums import LabelKind, LabelSource
 from server.db.models import Label, User, View
-from server.schemas.users import UserCreate
 from server.services.labels import delete_label
 from server.services.prelabel_run import prelabel_dataset
 from server.services.prelabel_train import TrainRequest, train_model
-from server.services.users import create_user
-from synth.catalog import install_demo_catalog
 from synth.generate import GenerateRequest, generate
 
 Masks = dict[int, np.ndarray]
@@ -69,14 +65,10 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING)
     print(f"cores: {os.cpu_count()}")
     with tempfile.TemporaryDirectory() as tmp:
-        url = f"sqlite:///{tmp}/prelabel.db"
-        migrate.upgrade(url)
-        db = Database(url)
-        blobs = BlobStore(Path(tmp) / "blobs")
+        db, blobs, user_id = demo_db(Path(tmp), "prelabel")
         with db.write_session() as session:
-            user = create_user(session, UserCreate(name="bench", role=Role.admin, password="bench-password")).user
-            user_id = user.id
-            install_demo_catalog(session, blobs)
+            user = session.get(User, user_id)
+            assert user is not None
             request = GenerateRequest("single", args.scenes, args.views, 1, augment=False, seed=3, workers=2)
             dataset_id = generate(session, blobs, request, user).dataset_id
         truth = _masks(db, LabelSource.synthetic)

@@ -15,13 +15,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from server.blobs import BlobStore
-from server.db import migrate
-from server.db.engine import Database
-from server.db.enums import Role
-from server.schemas.users import UserCreate
-from server.services.users import create_user
-from synth.catalog import install_demo_catalog
+from demo_db import demo_db
+
+from server.db.models import User
 from synth.generate import GenerateRequest, generate
 
 PAPER_SCENES, PAPER_VIEWS, PAPER_AUGMENTED = 200, 54, 4
@@ -35,13 +31,11 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING)
     print(f"cores: {os.cpu_count()}")
     with tempfile.TemporaryDirectory() as tmp:
-        url = f"sqlite:///{tmp}/synth.db"
-        migrate.upgrade(url)
-        db = Database(url)
-        blobs = BlobStore(Path(tmp) / "blobs")
-        with db.write_session() as session:
-            user = create_user(session, UserCreate(name="bench", role=Role.admin, password="bench-password")).user
-            install_demo_catalog(session, blobs)
+        db, blobs, user_id = demo_db(Path(tmp), "synth")
+        with db.read_session() as session:
+            user = session.get(User, user_id)
+            assert user is not None
+            session.expunge(user)
         rates: dict[tuple[int, int], float] = {}
         for objects in (1, 3, 7):
             for workers in (1, 2):
@@ -59,9 +53,9 @@ def main() -> None:
             request = GenerateRequest("augmented", args.scenes, args.views, 3, augment=True, workers=2)
             start = time.perf_counter()
             generate(session, blobs, request, user)
-            per_scene = (time.perf_counter() - start) / args.scenes
+            per_view = (time.perf_counter() - start) / (args.scenes * args.views)  # a base view and its 4 children
         db.dispose()
-    projected_min = PAPER_SCENES * per_scene / 60
+    projected_min = PAPER_SCENES * PAPER_VIEWS * per_view / 60
     print(f"projected 43,200-image virtual set (3 objects, 2 workers, with augmentation): {projected_min:.1f} min")
 
 
