@@ -142,9 +142,8 @@ def train_model(
         )
     else:
         config = NetConfig("brandname", 1, len(slugs) + 1, base=BRAND_BASE, levels=5, scale=BRAND_SCALE, classes=slugs)
-    samples = []
-    loaded = list(load_images(blobs, train_refs + held_refs, uses_depth))
-    for i, (ref, colour, depth) in enumerate(loaded[: len(train_refs)]):
+    samples = []  # streamed: only the network-sized inputs and targets are kept, not the decoded views
+    for i, (ref, colour, depth) in enumerate(load_images(blobs, train_refs, uses_depth)):
         if config.kind == "object":
             inputs = object_input(colour, depth, config.scale, uses_depth)
             target = coverage(_truth(ref, LabelKind.object), config.scale)[None]
@@ -160,7 +159,7 @@ def train_model(
     except TrainingCancelled:
         raise Cancelled() from None
     report(0.96, f"scoring on {len(held_refs)} held-out views")
-    heldout = _heldout_iou(result.net, request.kind, loaded[len(train_refs) :])
+    heldout = _heldout_iou(result.net, request.kind, list(load_images(blobs, held_refs, uses_depth)))
     metrics = {
         "heldout_iou": heldout,
         "heldout_views": [r.id for r in held_refs],
