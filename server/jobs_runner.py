@@ -18,15 +18,11 @@ Report = Callable[[float, str], bool]
 Work = Callable[[Report], dict[str, Any]]
 
 
-class JobCancelled(Exception):
-    pass
-
-
 def run_job(
     db: Database, job_id: int, work: Work, on_progress: Callable[[float, str], None] | None = None
 ) -> tuple[JobStatus, Any]:
     """Run ``work(report)`` now. ``report(progress, message)`` records progress in [0, 1] in its own short
-    transaction and returns False once a cancel was requested (``work`` then raises JobCancelled or Cancelled).
+    transaction and returns False once a cancel was requested (``work`` then raises Cancelled).
     ``work`` must not hold a write transaction while it reports. Returns the finished job's status and result;
     a KeyboardInterrupt cancels the job and is raised again."""
 
@@ -40,7 +36,7 @@ def run_job(
     try:
         report(0.0, "started")
         result = work(report)
-    except (JobCancelled, Cancelled) as exc:
+    except Cancelled as exc:
         _finish(db, job_id, JobStatus.cancelled, str(exc) or "cancelled", None)
         return JobStatus.cancelled, None
     except KeyboardInterrupt:

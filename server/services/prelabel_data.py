@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from sqlalchemy import and_, exists, func, or_, select
+from sqlalchemy import and_, exists, or_, select
 from sqlalchemy.orm import Session
 
 from server.blobs import BlobStore
@@ -95,18 +95,6 @@ def unlabelled_views(session: Session, dataset_id: int, kind: LabelKind, limit: 
     has = exists().where(Label.view_id == View.id, Label.kind == kind)
     refs = _refs(session, and_(View.scene_id.in_(select(Scene.id).where(Scene.dataset_id == dataset_id)), ~has))
     return refs[:limit] if limit is not None else refs
-
-
-def count_views(session: Session, dataset_id: int) -> int:
-    return int(
-        session.scalar(
-            select(func.count())
-            .select_from(View)
-            .join(Scene, Scene.id == View.scene_id)
-            .where(Scene.dataset_id == dataset_id)
-        )
-        or 0
-    )
 
 
 def decode_colour(data: bytes, field_name: str = "colour") -> NDArray[np.uint8]:

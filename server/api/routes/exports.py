@@ -6,12 +6,12 @@ from fastapi.responses import FileResponse
 from labeling.formats.export import ExportCancelled
 from labeling.formats.model import categories_for
 from server.api.deps import BlobsDep, CurrentUser, Reader, SessionDep, SettingsDep
-from server.jobs_runner import JobCancelled, Report, start_job
+from server.jobs_runner import Report, start_job
 from server.schemas.exports import CategoryOut, ExportIn
 from server.schemas.jobs import JobOut
 from server.services import exports as svc
 from server.services import jobs
-from server.services.errors import Conflict
+from server.services.errors import Cancelled, Conflict
 
 router = APIRouter(prefix="/exports", tags=["exports"])
 
@@ -58,7 +58,7 @@ def create_export(
             try:
                 manifest = svc.run_export(read, blobs, export, target, progress)
             except ExportCancelled:
-                raise JobCancelled from None
+                raise Cancelled() from None
         return {"file": target.name, "manifest": manifest}
 
     start_job(db, job.id, work)
