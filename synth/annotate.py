@@ -14,8 +14,8 @@ from labeling.geometry import Parts
 from labeling.masks import mask_polygon, mask_rotated_rect
 from synth.render import CODE_BARCODE, CODE_BRAND, Camera, SceneRenderer
 
-MARGIN = 0.5  # the enlarged canvas adds half the image size on every side
 OCCLUSION_TOLERANCE_MM = 5.0  # a neighbour closer than the object by more than this hides part of it
+KINDS = ("object", "brandname", "barcode")
 
 
 @dataclass(frozen=True)
@@ -39,11 +39,6 @@ def masks_of(code: NDArray[np.uint8], instance: int) -> dict[str, NDArray[np.boo
     }
 
 
-def enlarged(cam: Camera) -> Camera:
-    mx, my = round(cam.width * MARGIN), round(cam.height * MARGIN)
-    return Camera(cam.fx, cam.fy, cam.cx + mx, cam.cy + my, cam.width + 2 * mx, cam.height + 2 * my, cam.T_world_cam)
-
-
 def _touches_border(mask: NDArray[np.bool_]) -> bool:
     return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
 
@@ -64,29 +59,28 @@ def unoccluded(visible: NDArray[np.bool_], depth_mm: NDArray[np.uint16]) -> bool
     return not bool(np.any(depth[ring] < farthest_inside[ring] - OCCLUSION_TOLERANCE_MM))
 
 
-def full_masks(
+def full_pixels(
     renderer: SceneRenderer,
     cam: Camera,
     instance: int,
     visible: dict[str, NDArray[np.bool_]] | None = None,
     depth_mm: NDArray[np.uint16] | None = None,
-) -> dict[str, NDArray[np.bool_]]:
-    """The instance's masks rendered alone: on the view's own canvas when its silhouette fits inside, else on
-    the enlarged canvas (so that what the border cuts off still counts). Most objects in a tote fit, and the
-    enlarged canvas costs four times the pixels and a framebuffer switch. Given the view's ``visible`` masks and
-    depth, an instance that nothing hides and the border does not cut is not rendered again: its visible masks
-    are its full masks."""
+) -> dict[str, int]:
+    """Pixels of the instance's object, brand-name and barcode masks rendered alone on the enlarged canvas.
+
+    Given the instance's ``visible`` masks and the depth of the same window (both cropped so that the silhouette
+    touches the crop's edge only where it touches the image's border), an instance that nothing hides and the
+    border does not cut is not rendered again: its visible masks are its full masks.
+    """
     if (
         visible is not None
         and depth_mm is not None
         and not _touches_border(visible["object"])
         and unoccluded(visible["object"], depth_mm)
     ):
-        return visible
+        return {kind: int(mask.sum()) for kind, mask in visible.items()}
     alone = masks_of(renderer.render_alone(instance, cam), instance)
-    if _touches_border(alone["object"]):
-        alone = masks_of(renderer.render_alone(instance, enlarged(cam)), instance)
-    return alone
+    return {kind: int(mask.sum()) for kind, mask in alone.items()}
 
 
 def annotate(
@@ -97,25 +91,32 @@ def annotate(
     tolerance_px: float = 1.0,
     depth_mm: NDArray[np.uint16] | None = None,
 ) -> list[AutoLabel]:
-    """Labels of every visible instance in a view; brand names failing the criterion are kept, flagged.
+    """Labels of every visible instance in a view (polygons in the view's pixels); brand names failing the
+    criterion are kept, flagged.
 
-    With the view's ``depth_mm``, instances that nothing hides skip their render-alone pass (see :func:`unoccluded`).
+    Each instance is worked on in its window (its projected bounding box), not the whole image. With the view's
+    ``depth_mm``, instances that nothing hides skip their render-alone pass (see :func:`unoccluded`).
     """
     labels = []
     for instance in instances:
-        visible = masks_of(code, instance)
+        window = renderer.window(instance, cam)
+        if window is None:
+            continue
+        x0, y0, x1, y1 = window
+        visible = masks_of(code[y0:y1, x0:x1], instance)
         if not visible["object"].any():
             continue
-        alone = full_masks(renderer, cam, instance, visible, depth_mm)
-        for kind, mask in visible.items():
+        depth = depth_mm[y0:y1, x0:x1] if depth_mm is not None else None
+        full = full_pixels(renderer, cam, instance, visible, depth)
+        for kind in KINDS:
+            mask = visible[kind]
             pixels = int(mask.sum())
-            full = int(alone[kind].sum())
             if pixels == 0:
                 continue
-            parts = mask_polygon(mask, tolerance_px=tolerance_px)
+            parts = [[(x + x0, y + y0) for x, y in part] for part in mask_polygon(mask, tolerance_px=tolerance_px)]
             if not parts:
                 continue
-            fraction = min(1.0, pixels / full) if full else 0.0
+            fraction = min(1.0, pixels / full[kind]) if full[kind] else 0.0
             rect = mask_rotated_rect(mask) if kind == "brandname" else None
             angle = rect.angle_deg if rect else None
             ok = kind != "brandname" or (angle is not None and meets_brandname_criterion(angle, fraction))

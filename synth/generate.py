@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session
 from server.blobs import BlobStore
 from server.db.enums import BrandFacing, DatasetKind, Environment, LabelKind, LabelSource, ViewStatus
 from server.db.models import Product, Scene, User
+from server.png import encode_png
 from server.schemas.datasets import DatasetCreate
 from server.schemas.labels import LabelFields
 from server.schemas.scenes import SceneCreate, SceneObjectIn
@@ -86,12 +87,6 @@ def scene_name(number: int) -> str:
     return f"scene-{number:05d}"
 
 
-def _png(array: np.ndarray[Any, Any]) -> bytes:
-    out = io.BytesIO()
-    Image.fromarray(array).save(out, format="PNG", compress_level=1)
-    return out.getvalue()
-
-
 _faces_cache: dict[str, Image.Image] = {}
 
 
@@ -140,13 +135,13 @@ def render_scene(number: int, request: GenerateRequest, catalog: list[CatalogPro
                     index=index,
                     T_world_cam=cam.T_world_cam.tolist(),
                     intrinsics={"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy},
-                    colour_png=_png(frame.colour),
-                    depth_png=_png(frame.depth_mm),
+                    colour_png=encode_png(frame.colour),
+                    depth_png=encode_png(frame.depth_mm),
                     labels=[
                         (lb.kind, lb.instance, [[list(p) for p in part] for part in lb.parts], lb.visible_fraction)
                         for lb in labels
                     ],
-                    augmented=[(name, _png(img)) for name, img in augmentations(frame.colour, rng)]
+                    augmented=[(name, encode_png(img)) for name, img in augmentations(frame.colour, rng)]
                     if request.augment
                     else [],
                 )

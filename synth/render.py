@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import types
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
@@ -28,20 +29,27 @@ from OpenGL.GL import (  # noqa: E402
     GL_DEPTH_COMPONENT,
     GL_DRAW_FRAMEBUFFER,
     GL_FLOAT,
-    GL_LINEAR,
     GL_MULTISAMPLE,
     GL_NEAREST,
     GL_READ_FRAMEBUFFER,
     GL_RGB,
+    GL_SCISSOR_TEST,
     GL_UNSIGNED_BYTE,
     glBindFramebuffer,
     glBlitFramebuffer,
     glDisable,
+    glEnable,
     glReadPixels,
+    glScissor,
 )
 from pyrender import renderer as _pyrender_renderer  # noqa: E402
+from pyrender.shader_program import ShaderProgramCache  # noqa: E402
 
+SHADERS = Path(__file__).parent / "shaders"  # the look pass's diffuse shader (see mesh.frag there)
 GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
+MARGIN = 0.5  # the enlarged canvas of the render-alone passes adds half the image size on every side
+WINDOW_PAD_PX = 2  # around a projected bounding box: the rasteriser lights pixels whose centres fall inside
+Window = tuple[int, int, int, int]  # x0, y0, x1, y1 in pixels of a canvas, origin top left, ends exclusive
 NEAREST = 9728  # GL_NEAREST
 CODE_OBJECT, CODE_BRAND, CODE_BARCODE = 1, 2, 3
 
@@ -70,6 +78,45 @@ class Placed:
     brand_region: dict[str, Any] | None
     barcode_region: dict[str, Any] | None
     T_world_obj: NDArray[np.float64]
+
+
+def enlarged(cam: Camera) -> Camera:
+    """The camera on a canvas enlarged by ``MARGIN`` on every side (same pose and focal length)."""
+    mx, my = round(cam.width * MARGIN), round(cam.height * MARGIN)
+    return Camera(cam.fx, cam.fy, cam.cx + mx, cam.cy + my, cam.width + 2 * mx, cam.height + 2 * my, cam.T_world_cam)
+
+
+def central_window(cam: Camera) -> Window:
+    """Where the view's own canvas lies inside its enlarged canvas."""
+    mx, my = round(cam.width * MARGIN), round(cam.height * MARGIN)
+    return mx, my, mx + cam.width, my + cam.height
+
+
+def bounding_corners(shape: str, size_mm: dict[str, float]) -> NDArray[np.float64]:
+    """The 8 corners (mm, object frame) of a product's bounding box; a cylinder's axis is its z."""
+    if shape == "box":
+        half = np.array([size_mm["width"], size_mm["depth"], size_mm["height"]]) / 2
+    else:
+        half = np.array([size_mm["radius"], size_mm["radius"], size_mm["height"] / 2])
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+    return signs * half
+
+
+def projected_window(corners_world: NDArray[np.float64], cam: Camera) -> Window | None:
+    """The pixel box holding everything inside the convex hull of ``corners_world`` (mm) as ``cam`` sees it,
+    clipped to the canvas; None when nothing of it is in the image. A point at or behind the camera gives the
+    whole canvas (a perspective projection keeps convex hulls convex only in front of the camera)."""
+    T_cam_world = np.linalg.inv(cam.T_world_cam)
+    pts = corners_world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    if np.any(pts[:, 2] <= 1.0):
+        return 0, 0, cam.width, cam.height
+    u = cam.fx * pts[:, 0] / pts[:, 2] + cam.cx
+    v = cam.fy * pts[:, 1] / pts[:, 2] + cam.cy
+    x0 = max(0, int(np.floor(u.min())) - WINDOW_PAD_PX)
+    y0 = max(0, int(np.floor(v.min())) - WINDOW_PAD_PX)
+    x1 = min(cam.width, int(np.ceil(u.max())) + WINDOW_PAD_PX)
+    y1 = min(cam.height, int(np.ceil(v.max())) + WINDOW_PAD_PX)
+    return (x0, y0, x1, y1) if x0 < x1 and y0 < y1 else None
 
 
 def _quad(corners: NDArray[np.float64]) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.uint32]]:
@@ -206,16 +253,16 @@ def tote_mesh(
     return pyrender.Mesh.from_trimesh(mesh, material=material, smooth=False)
 
 
-def _read_colour_only(renderer: Any, scene: Any, flags: Any) -> tuple[NDArray[np.uint8], None]:
-    """pyrender's main-framebuffer read without the depth buffer: code passes need no depth, and reading and
-    linearising it took most of a code pass's read-back."""
-    width, height = renderer._main_fb_dims
+def _read_code_window(renderer: Any, scene: Any, flags: Any) -> tuple[NDArray[np.uint8], None]:
+    """pyrender's main-framebuffer read for the code passes: colour only (they need no depth, and reading and
+    linearising it took most of a code pass's read-back), and only the scissor window the pass drew in."""
+    x, y, w, h = renderer.code_window  # GL window coordinates: origin bottom left
     glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, renderer._main_fb)
-    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_LINEAR)
+    glBlitFramebuffer(x, y, x + w, y + h, x, y, x + w, y + h, GL_COLOR_BUFFER_BIT, GL_NEAREST)
     glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
-    buf = glReadPixels(0, 0, width, height, GL_RGB, GL_UNSIGNED_BYTE)
-    colour = np.frombuffer(buf, dtype=np.uint8).reshape((height, width, 3))
+    buf = glReadPixels(x, y, w, h, GL_RGB, GL_UNSIGNED_BYTE)
+    colour = np.frombuffer(buf, dtype=np.uint8).reshape((h, w, 3))
     return np.flip(colour, axis=0), None
 
 
@@ -225,7 +272,7 @@ def _read_colour_and_depth(renderer: Any, scene: Any, flags: Any) -> tuple[NDArr
     width, height = renderer._main_fb_dims
     glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, renderer._main_fb)
-    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_LINEAR)
+    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_NEAREST)
     glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_DEPTH_BUFFER_BIT, GL_NEAREST)
     glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
     buf = np.frombuffer(glReadPixels(0, 0, width, height, GL_DEPTH_COMPONENT, GL_FLOAT), dtype=np.float32)
@@ -237,8 +284,9 @@ def _read_colour_and_depth(renderer: Any, scene: Any, flags: Any) -> tuple[NDArr
     return colour.reshape((height, width, 3))[::-1], depth
 
 
-def _render_codes(offscreen: Any, scene: Any) -> NDArray[np.uint8]:
-    """A FLAT render without multisampling, so that every pixel holds one code and edges blend none.
+def _render_codes(offscreen: Any, scene: Any, window: Window) -> NDArray[np.uint8]:
+    """A FLAT render without multisampling, so that every pixel holds one code and edges blend none, of the
+    canvas's ``window`` only (a scissor: what lies outside is neither cleared, drawn nor read back).
 
     pyrender turns GL_MULTISAMPLE on for every pass but its segmentation pass (which draws one flat colour per
     node, not textures), and the state outlives the pass; so the FLAT pass runs here with that glEnable turned
@@ -252,6 +300,12 @@ def _render_codes(offscreen: Any, scene: Any) -> NDArray[np.uint8]:
         else:
             original(cap)
 
+    x0, y0, x1, y1 = window
+    gl_window = (x0, offscreen.viewport_height - y1, x1 - x0, y1 - y0)
+    offscreen._renderer.code_window = gl_window
+    offscreen._platform.make_current()
+    glEnable(GL_SCISSOR_TEST)
+    glScissor(*gl_window)
     _pyrender_renderer.glEnable = enable
     try:
         code, _ = offscreen.render(scene, flags=pyrender.RenderFlags.FLAT)
@@ -268,7 +322,13 @@ class Frame:
 
 
 class SceneRenderer:
-    """One pyrender scene of a tote and placed products, rendered from many cameras."""
+    """One pyrender scene of a tote and placed products, rendered from many cameras.
+
+    The code passes draw on the enlarged canvas of the view's camera (see :func:`enlarged`), scissored to the
+    window they need: the view's own canvas for the code image, an instance's projected bounding box for its
+    render-alone pass. One framebuffer size serves both, so no pass re-allocates one, and a pass costs what its
+    window holds rather than the whole canvas.
+    """
 
     def __init__(
         self,
@@ -282,10 +342,13 @@ class SceneRenderer:
         self.look.add(tote_mesh(tote_mm))
         self.code_nodes: dict[int, Any] = {}
         self.code.add(tote_mesh(tote_mm, rgb=(0.0, 0.0, 0.0)), name="tote")  # code 0: occludes, labels nothing
+        self._corners: dict[int, NDArray[np.float64]] = {}
         for p in placed:
             look, code = product_meshes(p)
             self.look.add(look, pose=p.T_world_obj)
             self.code_nodes[p.instance] = self.code.add(code, pose=p.T_world_obj)
+            corners = bounding_corners(p.shape, p.size_mm)
+            self._corners[p.instance] = corners @ p.T_world_obj[:3, :3].T + p.T_world_obj[:3, 3]
         self.light = pyrender.DirectionalLight(color=np.asarray(light_rgb), intensity=light_intensity)
         self.look.add(self.light, pose=np.eye(4))
         self._offscreen: dict[str, Any] = {}
@@ -296,8 +359,10 @@ class SceneRenderer:
         offscreen = self._offscreen.get(scene)
         if offscreen is None:
             offscreen = self._offscreen[scene] = pyrender.OffscreenRenderer(width, height)
-            read = _read_colour_only if scene == "code" else _read_colour_and_depth
+            read = _read_code_window if scene == "code" else _read_colour_and_depth
             offscreen._renderer._read_main_framebuffer = types.MethodType(read, offscreen._renderer)
+            if scene == "look":
+                offscreen._renderer._program_cache = ShaderProgramCache(shader_dir=str(SHADERS))
         elif (offscreen.viewport_width, offscreen.viewport_height) != (width, height):
             offscreen.viewport_width, offscreen.viewport_height = width, height
         return offscreen
@@ -306,29 +371,44 @@ class SceneRenderer:
         camera = pyrender.IntrinsicsCamera(cam.fx, cam.fy, cam.cx, cam.cy, znear=50.0, zfar=5000.0)
         return scene.add(camera, pose=cam.T_world_cam @ GL_FROM_CV)
 
+    def _codes(self, cam: Camera, window: Window) -> NDArray[np.uint8]:
+        """The code pass of ``window`` of the enlarged canvas of ``cam``."""
+        big = enlarged(cam)
+        node = self._set_camera(self.code, big)
+        try:
+            return _render_codes(self._renderer("code", big.width, big.height), self.code, window)
+        finally:
+            self.code.remove_node(node)
+
     def render(self, cam: Camera) -> Frame:
         node = self._set_camera(self.look, cam)
         for light_node in self.look.light_nodes:
             self.look.set_pose(light_node, cam.T_world_cam @ GL_FROM_CV)
         colour, depth = self._renderer("look", cam.width, cam.height).render(self.look)
         self.look.remove_node(node)
-        node = self._set_camera(self.code, cam)
-        code = _render_codes(self._renderer("code", cam.width, cam.height), self.code)
-        self.code.remove_node(node)
+        code = self._codes(cam, central_window(cam))
         return Frame(np.ascontiguousarray(colour), np.round(depth).astype(np.uint16), code)
 
+    def window(self, instance: int, cam: Camera) -> Window | None:
+        """The pixel box of ``cam``'s canvas that holds all of the instance's silhouette (None: off the image)."""
+        return projected_window(self._corners[instance], cam)
+
     def render_alone(self, instance: int, cam: Camera) -> NDArray[np.uint8]:
-        """The code pass of one instance with everything else hidden (for BOP-style visible fractions)."""
+        """The code pass of one instance with everything else hidden, on the enlarged canvas (BOP-style: what
+        the view's border cuts off still counts), cropped to the instance's window there."""
+        big = enlarged(cam)
+        window = self.window(instance, big)
+        if window is None:
+            return np.zeros((0, 0, 3), dtype=np.uint8)
         hidden = [n for i, n in self.code_nodes.items() if i != instance]
         tote = [n for n in self.code.mesh_nodes if n.name == "tote"]
         for n in hidden + tote:
             n.mesh.is_visible = False
-        node = self._set_camera(self.code, cam)
-        code = _render_codes(self._renderer("code", cam.width, cam.height), self.code)
-        self.code.remove_node(node)
-        for n in hidden + tote:
-            n.mesh.is_visible = True
-        return code
+        try:
+            return self._codes(cam, window)
+        finally:
+            for n in hidden + tote:
+                n.mesh.is_visible = True
 
     def close(self) -> None:
         # The renderers share EGL's default display and pyrender's delete() terminates it; so the contexts are
