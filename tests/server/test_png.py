@@ -6,13 +6,14 @@ import io
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from PIL import Image
 
 from server.images import decode_colour, decode_depth
 from server.png import encode_png
 
 
-def decoded(data: bytes) -> np.ndarray:  # type: ignore[type-arg]
+def decoded(data: bytes) -> NDArray[np.generic]:
     return np.asarray(Image.open(io.BytesIO(data)))
 
 
@@ -28,7 +29,7 @@ def decoded(data: bytes) -> np.ndarray:  # type: ignore[type-arg]
 )
 def test_round_trip_is_exact(shape: tuple[int, ...], dtype: type) -> None:
     rng = np.random.default_rng(1)
-    image = rng.integers(0, np.iinfo(dtype).max, shape, endpoint=True).astype(dtype)
+    image: NDArray[np.generic] = rng.integers(0, np.iinfo(dtype).max, shape, endpoint=True).astype(dtype)
     assert np.array_equal(decoded(encode_png(image)), image)
 
 
@@ -56,6 +57,6 @@ def test_a_rendered_frame_compresses() -> None:
         (np.zeros((0, 4), dtype=np.uint8), "no pixels"),
     ],
 )
-def test_unsupported_arrays_are_refused_with_the_reason(image: np.ndarray, problem: str) -> None:  # type: ignore[type-arg]
+def test_unsupported_arrays_are_refused_with_the_reason(image: NDArray[np.generic], problem: str) -> None:
     with pytest.raises(ValueError, match=problem):
         encode_png(image)
