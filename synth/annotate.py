@@ -12,7 +12,9 @@ from numpy.typing import NDArray
 from labeling.criteria import meets_brandname_criterion
 from labeling.geometry import Parts
 from labeling.masks import mask_polygon, mask_rotated_rect
-from synth.render import CODE_BARCODE, CODE_BRAND, Camera, SceneRenderer
+from synth.camera import Camera
+from synth.meshes import CODE_BARCODE, CODE_BRAND
+from synth.render import SceneRenderer
 
 OCCLUSION_TOLERANCE_MM = 5.0  # a neighbour closer than the object by more than this hides part of it
 KINDS = ("object", "brandname", "barcode")
