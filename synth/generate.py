@@ -31,7 +31,7 @@ from server.schemas.scenes import SceneCreate, SceneObjectIn
 from server.schemas.views import Intrinsics, ViewMeta
 from server.services.datasets import create_dataset, dataset_by_name
 from server.services.errors import InvalidInput
-from server.services.labels import add_labels
+from server.services.labels import add_shared_labels
 from server.services.scenes import create_scene
 from server.services.views import create_view
 
@@ -67,7 +67,7 @@ class CatalogProduct:
 class ViewResult:
     index: int
     T_world_cam: list[list[float]]
-    intrinsics: dict[str, float]
+    intrinsics: dict[str, float]  # fx, fy, cx, cy, width, height (px)
     colour_png: bytes
     depth_png: bytes
     labels: list[tuple[str, int, list[list[list[float]]], float]]  # kind, instance, polygon, visible fraction
@@ -134,7 +134,14 @@ def render_scene(number: int, request: GenerateRequest, catalog: list[CatalogPro
                 ViewResult(
                     index=index,
                     T_world_cam=cam.T_world_cam.tolist(),
-                    intrinsics={"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy},
+                    intrinsics={
+                        "fx": cam.fx,
+                        "fy": cam.fy,
+                        "cx": cam.cx,
+                        "cy": cam.cy,
+                        "width": cam.width,
+                        "height": cam.height,
+                    },
                     colour_png=encode_png(frame.colour),
                     depth_png=encode_png(frame.depth_mm),
                     labels=[
@@ -184,7 +191,8 @@ def write_scene(session: Session, blobs: BlobStore, dataset_id: int, result: Sce
                 intrinsics=Intrinsics(**view.intrinsics),
                 T_world_cam=view.T_world_cam,
             )
-            row = create_view(session, blobs, meta, view.colour_png, view.depth_png, commit=False)
+            size = (int(view.intrinsics["width"]), int(view.intrinsics["height"]))
+            row = create_view(session, blobs, meta, view.colour_png, view.depth_png, commit=False, encoded_size=size)
             children = [row]
             for k, (name, png) in enumerate(view.augmented):
                 child = ViewMeta(
@@ -196,7 +204,9 @@ def write_scene(session: Session, blobs: BlobStore, dataset_id: int, result: Sce
                     augmentation=name,
                     parent_view_id=row.id,
                 )
-                children.append(create_view(session, blobs, child, png, view.depth_png, commit=False))
+                children.append(
+                    create_view(session, blobs, child, png, view.depth_png, commit=False, encoded_size=size)
+                )
             fields = [
                 LabelFields(
                     kind=LabelKind(kind),
@@ -208,10 +218,9 @@ def write_scene(session: Session, blobs: BlobStore, dataset_id: int, result: Sce
                 )
                 for kind, instance, polygon, visible in view.labels
             ]
-            for target in children:
-                _, problems = add_labels(session, target, fields, user)
-                for problem in problems:
-                    log.warning("%s view %d: a label left out: %s", result.name, view.index, problem.message)
+            _, problems = add_shared_labels(session, children, fields, user)
+            for problem in problems:
+                log.warning("%s view %d: a label left out: %s", result.name, view.index, problem.message)
             written += len(children)
         session.commit()
     except BaseException:

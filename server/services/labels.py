@@ -111,6 +111,10 @@ def _bump_view(session: Session, view_id: int, expected: int | None = None) -> i
 def _build_label(view: View, data: LabelFields, user: User, field: str) -> Label:
     parts = checked_polygon(data.polygon, view.width, view.height, f"{field}polygon")
     _check_status(user, data.status, f"{field}status")
+    return _label_row(view, data, user, parts, geometry_fields(parts, data.visible_fraction))
+
+
+def _label_row(view: View, data: LabelFields, user: User, parts: Parts, geometry: dict[str, Any]) -> Label:
     now = _now()
     return Label(
         view_id=view.id,
@@ -126,7 +130,7 @@ def _build_label(view: View, data: LabelFields, user: User, field: str) -> Label
         revision=1,
         created_at=now,
         updated_at=now,
-        **geometry_fields(parts, data.visible_fraction),
+        **geometry,
     )
 
 
@@ -151,18 +155,37 @@ def add_labels(
     """Add many labels to ``view`` inside the caller's transaction (generators, pre-labeller): one flush and one
     label-set revision bump for all; no commit. A label that fails validation is left out and returned with
     its problem (field ``labels[i].…``), so the others still go in."""
-    labels, problems = [], []
+    return add_shared_labels(session, [view], data, user)
+
+
+def add_shared_labels(
+    session: Session, views: Sequence[View], data: Sequence[LabelFields], user: User
+) -> tuple[list[Label], list[InvalidInput]]:
+    """:func:`add_labels` with the same labels on several views of one size (a rendered view and its augmented
+    copies): each label is checked and its geometry computed once, then written to every view."""
+    if not views:
+        return [], []
+    size = (views[0].width, views[0].height)
+    if any((v.width, v.height) != size for v in views):
+        raise InvalidInput("views", f"views sharing labels must have one size, {size[0]} × {size[1]} like the first")
+    checked, problems = [], []
     for i, item in enumerate(data):
+        field = f"labels[{i}]."
         try:
-            labels.append(_build_label(view, item, user, f"labels[{i}]."))
+            parts = checked_polygon(item.polygon, size[0], size[1], f"{field}polygon")
+            _check_status(user, item.status, f"{field}status")
         except InvalidInput as exc:
             problems.append(exc)
+            continue
+        checked.append((item, parts, geometry_fields(parts, item.visible_fraction)))
+    labels = [_label_row(view, item, user, parts, geometry) for view in views for item, parts, geometry in checked]
     if labels:
         session.add_all(labels)
         session.flush()
         for label in labels:
             _record(session, label, HistoryAction.create, user, SNAPSHOT_FIELDS)
-        _bump_view(session, view.id)
+        for view in views:
+            _bump_view(session, view.id)
     return labels, problems
 
 

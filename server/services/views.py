@@ -40,10 +40,14 @@ def create_view(
     depth: bytes | None = None,
     *,
     commit: bool = True,
+    encoded_size: tuple[int, int] | None = None,
 ) -> View:
     """Create a view from its images: colour PNG/JPEG, optional 16-bit depth PNG in mm.
 
     A ``missing`` view (a capture the hardware lost) has no images; its size comes from the intrinsics.
+    ``encoded_size`` (width, height px) is for callers that encoded both images themselves as PNG from arrays
+    of that size (the synthetic generator): they are not decoded again to be checked, which was most of the
+    cost of writing a rendered view. Uploads never pass it.
     """
     scene = session.get(Scene, meta.scene_id)
     if scene is None:
@@ -55,9 +59,11 @@ def create_view(
             if meta.intrinsics.width is None or meta.intrinsics.height is None:
                 raise InvalidInput("intrinsics.width", "a missing view needs intrinsics.width and .height")
             width, height, colour_format = meta.intrinsics.width, meta.intrinsics.height, None
+        elif colour is None:
+            raise InvalidInput("colour", "is required (a PNG or JPEG image)")
+        elif encoded_size is not None:
+            (width, height), colour_format = encoded_size, "png"
         else:
-            if colour is None:
-                raise InvalidInput("colour", "is required (a PNG or JPEG image)")
             decoded = decode_colour(colour)
             width, height, colour_format = decoded.width, decoded.height, decoded.format
             if depth is not None:
