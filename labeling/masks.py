@@ -101,7 +101,7 @@ def mask_polygon(mask: Mask, tolerance_px: float = DEFAULT_TOLERANCE_PX, min_are
     for contour, (_, _, _, parent) in zip(contours, hierarchy[0], strict=True):
         # Simplify the centre line first: a staircase edge's centres lie on the true edge, its outline does not.
         pts = contour.reshape(-1, 2).astype(np.float64) + 0.5
-        if len(np.unique(pts, axis=0)) < 3:
+        if len(pts) < 3:  # fewer distinct points end in the zero-area branch below (np.unique was slow)
             centre: BaseGeometry = _point_or_line(pts)
         else:
             centre = ShapelyPolygon(pts).simplify(tolerance_px, preserve_topology=True)

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from labeling.criteria import meets_brandname_criterion
 from labeling.geometry import Parts
 from labeling.masks import mask_polygon, mask_rotated_rect
-from synth.camera import Camera
+from synth.camera import Camera, Window
 from synth.meshes import CODE_BARCODE, CODE_BRAND
 from synth.render import SceneRenderer
 
@@ -61,28 +61,8 @@ def unoccluded(visible: NDArray[np.bool_], depth_mm: NDArray[np.uint16]) -> bool
     return not bool(np.any(depth[ring] < farthest_inside[ring] - OCCLUSION_TOLERANCE_MM))
 
 
-def full_pixels(
-    renderer: SceneRenderer,
-    cam: Camera,
-    instance: int,
-    visible: dict[str, NDArray[np.bool_]] | None = None,
-    depth_mm: NDArray[np.uint16] | None = None,
-) -> dict[str, int]:
-    """Pixels of the instance's object, brand-name and barcode masks rendered alone on the enlarged canvas.
-
-    Given the instance's ``visible`` masks and the depth of the same window (both cropped so that the silhouette
-    touches the crop's edge only where it touches the image's border), an instance that nothing hides and the
-    border does not cut is not rendered again: its visible masks are its full masks.
-    """
-    if (
-        visible is not None
-        and depth_mm is not None
-        and not _touches_border(visible["object"])
-        and unoccluded(visible["object"], depth_mm)
-    ):
-        return {kind: int(mask.sum()) for kind, mask in visible.items()}
-    alone = masks_of(renderer.render_alone(instance, cam), instance)
-    return {kind: int(mask.sum()) for kind, mask in alone.items()}
+def _pixels(masks: dict[str, NDArray[np.bool_]]) -> dict[str, int]:
+    return {kind: int(mask.sum()) for kind, mask in masks.items()}
 
 
 def annotate(
@@ -94,12 +74,15 @@ def annotate(
     depth_mm: NDArray[np.uint16] | None = None,
 ) -> list[AutoLabel]:
     """Labels of every visible instance in a view (polygons in the view's pixels); brand names failing the
-    criterion are kept, flagged.
+    criterion are kept, flagged. Visible fractions are over the instance's silhouette rendered alone.
 
-    Each instance is worked on in its window (its projected bounding box), not the whole image. With the view's
-    ``depth_mm``, instances that nothing hides skip their render-alone pass (see :func:`unoccluded`).
+    Each instance is worked on in its window (its projected bounding box), not the whole image: its masks
+    touch the window's edge only where they touch the image's border. With the view's ``depth_mm``, an instance
+    that nothing hides (see :func:`unoccluded`) and the border does not cut is not rendered alone again: its
+    visible masks are its full masks.
     """
-    labels = []
+    seen: dict[int, tuple[Window, dict[str, NDArray[np.bool_]]]] = {}
+    full: dict[int, dict[str, int]] = {}
     for instance in instances:
         window = renderer.window(instance, cam)
         if window is None:
@@ -108,8 +91,17 @@ def annotate(
         visible = masks_of(code[y0:y1, x0:x1], instance)
         if not visible["object"].any():
             continue
-        depth = depth_mm[y0:y1, x0:x1] if depth_mm is not None else None
-        full = full_pixels(renderer, cam, instance, visible, depth)
+        seen[instance] = (window, visible)
+        if (
+            depth_mm is not None
+            and not _touches_border(visible["object"])
+            and unoccluded(visible["object"], depth_mm[y0:y1, x0:x1])
+        ):
+            full[instance] = _pixels(visible)
+    alone = renderer.render_alone([i for i in seen if i not in full], cam)
+    full.update({i: _pixels(masks_of(crop, i)) for i, crop in alone.items()})
+    labels = []
+    for instance, ((x0, y0, _, _), visible) in seen.items():
         for kind in KINDS:
             mask = visible[kind]
             pixels = int(mask.sum())
@@ -118,7 +110,8 @@ def annotate(
             parts = [[(x + x0, y + y0) for x, y in part] for part in mask_polygon(mask, tolerance_px=tolerance_px)]
             if not parts:
                 continue
-            fraction = min(1.0, pixels / full[kind]) if full[kind] else 0.0
+            whole = full[instance][kind]
+            fraction = min(1.0, pixels / whole) if whole else 0.0
             rect = mask_rotated_rect(mask) if kind == "brandname" else None
             angle = rect.angle_deg if rect else None
             ok = kind != "brandname" or (angle is not None and meets_brandname_criterion(angle, fraction))

@@ -47,7 +47,6 @@ from OpenGL.GL import (  # noqa: E402
     glGenFramebuffers,
     glGenRenderbuffers,
     glPixelStorei,
-    glReadPixels,
     glRenderbufferStorage,
     glScissor,
 )
@@ -94,9 +93,15 @@ def _read_code_window(renderer: Any, scene: Any, flags: Any) -> tuple[NDArray[np
     x, y, w, h = renderer.code_window  # GL window coordinates: origin bottom left
     glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
     colour = np.empty((h, w, 3), dtype=np.uint8)
-    glPixelStorei(GL_PACK_ALIGNMENT, 1)
-    _raw_read_pixels(x, y, w, h, GL_RGB, GL_UNSIGNED_BYTE, colour.ctypes.data_as(ctypes.c_void_p))
+    _read_into(x, y, colour, GL_RGB, GL_UNSIGNED_BYTE)
     return colour[::-1], None
+
+
+def _read_into(x: int, y: int, out: NDArray[Any], fmt: int, kind: int) -> None:
+    """glReadPixels straight into ``out`` (rows bottom first): PyOpenGL's wrapper allocated and copied a
+    buffer of its own every call, about a millisecond and a half a read."""
+    glPixelStorei(GL_PACK_ALIGNMENT, 1)
+    _raw_read_pixels(x, y, out.shape[1], out.shape[0], fmt, kind, out.ctypes.data_as(ctypes.c_void_p))
 
 
 def _read_colour_and_depth(renderer: Any, scene: Any, flags: Any) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
@@ -108,13 +113,15 @@ def _read_colour_and_depth(renderer: Any, scene: Any, flags: Any) -> tuple[NDArr
     glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_NEAREST)
     glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_DEPTH_BUFFER_BIT, GL_NEAREST)
     glBindFramebuffer(GL_READ_FRAMEBUFFER, renderer._main_fb)
-    buf = np.frombuffer(glReadPixels(0, 0, width, height, GL_DEPTH_COMPONENT, GL_FLOAT), dtype=np.float32)
-    ndc = 2.0 * buf.reshape((height, width))[::-1] - 1.0
+    buf = np.empty((height, width), dtype=np.float32)
+    _read_into(0, 0, buf, GL_DEPTH_COMPONENT, GL_FLOAT)
+    ndc = 2.0 * buf[::-1] - 1.0
     near, far = scene.main_camera_node.camera.znear, scene.main_camera_node.camera.zfar
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = np.where(ndc >= 1.0, 0.0, 2.0 * near * far / (far + near - ndc * (far - near))).astype(np.float32)
-    colour = np.frombuffer(glReadPixels(0, 0, width, height, GL_RGB, GL_UNSIGNED_BYTE), dtype=np.uint8)
-    return colour.reshape((height, width, 3))[::-1], depth
+    colour = np.empty((height, width, 3), dtype=np.uint8)
+    _read_into(0, 0, colour, GL_RGB, GL_UNSIGNED_BYTE)
+    return colour[::-1], depth
 
 
 def render_codes(offscreen: Any, scene: Any, window: Window) -> NDArray[np.uint8]:

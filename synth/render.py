@@ -6,6 +6,7 @@ green = 1 object surface, 2 brand name, 3 barcode; the tote and the background a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,6 +18,20 @@ from synth.gl import GL_FROM_CV, context, forget_scene, pyrender, render_codes
 from synth.meshes import Placed, bounding_corners, product_meshes, tote_mesh
 
 __all__ = ["Camera", "Frame", "Placed", "SceneRenderer"]
+
+
+def disjoint_groups(windows: dict[int, Window]) -> list[list[int]]:
+    """The keys of ``windows`` in groups whose windows overlap pairwise nowhere (first fit, in key order)."""
+    groups: list[list[int]] = []
+    for key in sorted(windows):
+        x0, y0, x1, y1 = windows[key]
+        for group in groups:
+            if all(x1 <= w[0] or w[2] <= x0 or y1 <= w[1] or w[3] <= y0 for w in (windows[k] for k in group)):
+                group.append(key)
+                break
+        else:
+            groups.append([key])
+    return groups
 
 
 @dataclass(frozen=True)
@@ -46,7 +61,7 @@ class SceneRenderer:
         self.code = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 1.0], ambient_light=[1.0, 1.0, 1.0])
         self.look.add(tote_mesh(tote_mm))
         self.code_nodes: dict[int, Any] = {}
-        self.code.add(tote_mesh(tote_mm, rgb=(0.0, 0.0, 0.0)), name="tote")  # code 0: occludes, labels nothing
+        self._tote_node = self.code.add(tote_mesh(tote_mm, rgb=(0.0, 0.0, 0.0)))  # code 0: occludes, labels nothing
         self._corners: dict[int, NDArray[np.float64]] = {}
         for p in placed:
             look, code = product_meshes(p)
@@ -57,25 +72,27 @@ class SceneRenderer:
         self.light = pyrender.DirectionalLight(color=np.asarray(light_rgb), intensity=light_intensity)
         self.look.add(self.light, pose=np.eye(4))
 
-    def _set_camera(self, scene: Any, cam: Camera) -> Any:
+    def _set_camera(self, scene: Any, cam: Camera) -> None:
+        # One camera node per scene, moved from view to view: adding and removing a node every pass cost more.
         camera = pyrender.IntrinsicsCamera(cam.fx, cam.fy, cam.cx, cam.cy, znear=50.0, zfar=5000.0)
-        return scene.add(camera, pose=cam.T_world_cam @ GL_FROM_CV)
+        pose = cam.T_world_cam @ GL_FROM_CV
+        if scene.main_camera_node is None:
+            scene.add(camera, pose=pose)
+        else:
+            scene.main_camera_node.camera = camera
+            scene.set_pose(scene.main_camera_node, pose)
 
     def _codes(self, cam: Camera, window: Window) -> NDArray[np.uint8]:
         """The code pass of ``window`` of the enlarged canvas of ``cam``."""
         big = enlarged(cam)
-        node = self._set_camera(self.code, big)
-        try:
-            return render_codes(context("code", big.width, big.height), self.code, window)
-        finally:
-            self.code.remove_node(node)
+        self._set_camera(self.code, big)
+        return render_codes(context("code", big.width, big.height), self.code, window)
 
     def render(self, cam: Camera) -> Frame:
-        node = self._set_camera(self.look, cam)
+        self._set_camera(self.look, cam)
         for light_node in self.look.light_nodes:
             self.look.set_pose(light_node, cam.T_world_cam @ GL_FROM_CV)
         colour, depth = context("look", cam.width, cam.height).render(self.look)
-        self.look.remove_node(node)
         code = self._codes(cam, central_window(cam))
         return Frame(np.ascontiguousarray(colour), np.round(depth).astype(np.uint16), code)
 
@@ -83,22 +100,32 @@ class SceneRenderer:
         """The pixel box of ``cam``'s canvas that holds all of the instance's silhouette (None: off the image)."""
         return projected_window(self._corners[instance], cam)
 
-    def render_alone(self, instance: int, cam: Camera) -> NDArray[np.uint8]:
-        """The code pass of one instance with everything else hidden, on the enlarged canvas (BOP-style: what
-        the view's border cuts off still counts), cropped to the instance's window there."""
+    def render_alone(self, instances: Sequence[int], cam: Camera) -> dict[int, NDArray[np.uint8]]:
+        """Each instance's code pass with everything else hidden, on the enlarged canvas (BOP-style: what the
+        view's border cuts off still counts), cropped to the instance's window there; (0, 0, 3) when off it.
+
+        Instances whose windows do not overlap share a pass: nothing of one can hide any of the other, so the
+        pass gives each its silhouette alone, and a pass costs mostly its fixed overhead.
+        """
         big = enlarged(cam)
-        window = self.window(instance, big)
-        if window is None:
-            return np.zeros((0, 0, 3), dtype=np.uint8)
-        hidden = [n for i, n in self.code_nodes.items() if i != instance]
-        tote = [n for n in self.code.mesh_nodes if n.name == "tote"]
-        for n in hidden + tote:
-            n.mesh.is_visible = False
+        windows = {i: w for i in instances if (w := self.window(i, big)) is not None}
+        out = {i: np.zeros((0, 0, 3), dtype=np.uint8) for i in instances if i not in windows}
+        self._tote_node.mesh.is_visible = False
         try:
-            return self._codes(cam, window)
+            for group in disjoint_groups(windows):
+                for i, node in self.code_nodes.items():
+                    node.mesh.is_visible = i in group
+                x0, y0 = min(windows[i][0] for i in group), min(windows[i][1] for i in group)
+                x1, y1 = max(windows[i][2] for i in group), max(windows[i][3] for i in group)
+                code = self._codes(cam, (x0, y0, x1, y1))
+                for i in group:
+                    wx0, wy0, wx1, wy1 = windows[i]
+                    out[i] = code[wy0 - y0 : wy1 - y0, wx0 - x0 : wx1 - x0]
         finally:
-            for n in hidden + tote:
-                n.mesh.is_visible = True
+            self._tote_node.mesh.is_visible = True
+            for node in self.code_nodes.values():
+                node.mesh.is_visible = True
+        return out
 
     def close(self) -> None:
         """Free the GL copies of this scene's meshes and textures (the thread's contexts stay for the next)."""

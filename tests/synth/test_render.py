@@ -6,11 +6,13 @@ from unittest.mock import patch
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from synth.annotate import annotate, masks_of
+from synth.camera import Camera
 from synth.poses import brand_rotation, half_height, resting_pose
 from synth.products import PX_PER_MM, DemoProduct, demo_product
-from synth.render import Placed, SceneRenderer
+from synth.render import Placed, SceneRenderer, disjoint_groups
 from synth.scene import ProductShape, SceneSpec, sample_scene
 from synth.views import straight_down, view_sphere
 
@@ -162,15 +164,24 @@ def test_skipping_render_alone_for_unoccluded_instances_changes_no_label() -> No
     """With the view's depth, instances nothing hides are not rendered alone again: labels must not change."""
     spec, renderer = settled_scene((0, 3, 7, 11, 14, 16, 19), seed=8)
     skipped = compared = 0
+    rendered_alone: list[int] = []
+    original = renderer.render_alone
+
+    def counting(instances: list[int], cam: Camera) -> dict[int, NDArray[np.uint8]]:
+        rendered_alone.extend(instances)
+        return original(instances, cam)
+
     try:
         for cam in view_sphere()[::9]:
             frame = renderer.render(cam)
             instances = [o.instance for o in spec.objects]
-            with patch.object(renderer, "render_alone", wraps=renderer.render_alone) as alone:
+            with patch.object(renderer, "render_alone", counting):
+                rendered_alone.clear()
                 fast = annotate(renderer, cam, frame.code, instances, depth_mm=frame.depth_mm)
-                fast_calls = alone.call_count
+                fast_count = len(rendered_alone)
+                rendered_alone.clear()
                 full = annotate(renderer, cam, frame.code, instances)
-                skipped += alone.call_count - 2 * fast_calls
+                skipped += len(rendered_alone) - fast_count
             assert [(lb.kind, lb.instance, lb.parts, lb.pixels) for lb in fast] == [
                 (lb.kind, lb.instance, lb.parts, lb.pixels) for lb in full
             ]
@@ -181,3 +192,63 @@ def test_skipping_render_alone_for_unoccluded_instances_changes_no_label() -> No
     finally:
         renderer.close()
     assert compared > 20 and skipped > 0
+
+
+def test_instances_rendered_alone_together_match_each_rendered_by_itself() -> None:
+    """Instances whose windows do not overlap share a render-alone pass; the silhouettes must be the same."""
+    spec, renderer = settled_scene((0, 3, 7, 11, 14, 16, 19), seed=8)
+    instances = [o.instance for o in spec.objects]
+    shared = 0
+    try:
+        for cam in view_sphere()[::6]:
+            together = renderer.render_alone(instances, cam)
+            for instance in instances:
+                alone = renderer.render_alone([instance], cam)[instance]
+                assert np.array_equal(together[instance], alone), (instance, cam.T_world_cam[:3, 3])
+            big = Camera(cam.fx, cam.fy, cam.cx + 320, cam.cy + 240, 1280, 960, cam.T_world_cam)
+            windows = {i: w for i in instances if (w := renderer.window(i, big)) is not None}
+            shared += len(windows) - len(disjoint_groups(windows))
+    finally:
+        renderer.close()
+    assert shared > 0  # some views did share passes
+
+
+def test_disjoint_groups_never_put_overlapping_windows_together() -> None:
+    windows = {1: (0, 0, 10, 10), 2: (10, 0, 20, 10), 3: (5, 5, 15, 15), 4: (30, 30, 40, 40), 5: (9, 9, 11, 11)}
+    groups = disjoint_groups(windows)
+    assert sorted(k for g in groups for k in g) == [1, 2, 3, 4, 5]
+    for group in groups:
+        for a in group:
+            for b in group:
+                if a < b:
+                    wa, wb = windows[a], windows[b]
+                    assert wa[2] <= wb[0] or wb[2] <= wa[0] or wa[3] <= wb[1] or wb[3] <= wa[1], (a, b)
+    assert [1, 2, 4] in groups  # touching edges (ends are exclusive) do not overlap
+
+
+def test_a_scene_rendered_after_another_renders_as_when_fresh(aurora: DemoProduct) -> None:
+    """GL contexts are kept from scene to scene; a scene drawn after another must not see its meshes."""
+    cam = straight_down(CAMERA_HEIGHT)
+    first = SceneRenderer([placed(aurora, yaw=12)], TOTE)
+    before = first.render(cam)
+    other = SceneRenderer([placed(demo_product(14), x=60), placed(demo_product(3), x=-80, instance=2)], TOTE)
+    between = other.render(cam)
+    after = first.render(cam)
+    first.close()
+    other.close()
+    assert not np.array_equal(before.colour, between.colour)
+    assert np.array_equal(before.colour, after.colour) and np.array_equal(before.code, after.code)
+    assert np.array_equal(before.depth_mm, after.depth_mm)
+
+
+def test_code_pass_holds_each_instance_in_red() -> None:
+    """The instance comes from the code material's factor (instance / 255), not the texture: every instance
+    must come back as itself."""
+    spec, renderer = settled_scene((0, 3, 7, 11, 14, 16, 19), seed=8)
+    try:
+        frame = renderer.render(view_sphere()[0])
+    finally:
+        renderer.close()
+    reds = set(np.unique(frame.code[..., 0]).tolist())
+    assert reds <= {0, *[o.instance for o in spec.objects]} and len(reds) >= 4
+    assert set(np.unique(frame.code[..., 1]).tolist()) <= {0, 1, 2, 3}
