@@ -294,8 +294,13 @@ def _results(
     todo: list[int], request: GenerateRequest, catalog: list[CatalogProduct], blob_root: Path, executor: Executor | None
 ) -> Iterator[SceneResult]:
     if executor is None and request.workers <= 1:
-        for number in todo:
-            yield render_scene(number, request, catalog, blob_root)
+        from synth.gl import release_contexts
+
+        try:
+            for number in todo:
+                yield render_scene(number, request, catalog, blob_root)
+        finally:
+            release_contexts()  # this process goes on (a server, a test run): give back the GL memory
         return
     pool = executor or _executor(request.workers)
     try:
