@@ -1,9 +1,11 @@
 """Synthetic generation speed: fully annotated base views per second at 640 × 480 (render, code pass,
 visible fractions, polygons, PNG, written to the database), for 1, 3 and 7 objects with 1 and 2 workers, and
 the time for the paper's 43,200-image virtual set (200 scenes × 54 views × 4 augmentations) projected from a
-measured run. Target on a 2-core machine: ≥ 20 base views/s with 2 workers.
+measured run of ≥ 10 scenes. Target on a 2-core machine: ≥ 20 base views/s with 2 workers, the set in ≤ 15 min.
+For scale, BlenderProc's Cycles takes about 7.5 s per 640 × 480 frame on such a CPU (a quoted figure: BlenderProc
+is not installed here, so that ratio is against it, not a run of it).
 
-    python bench/synth_bench.py [--scenes 4] [--views 54]
+    python bench/synth_bench.py [--scenes 10] [--views 54]
 """
 
 from __future__ import annotations
@@ -21,11 +23,12 @@ from server.db.models import User
 from synth.generate import GenerateRequest, generate
 
 PAPER_SCENES, PAPER_VIEWS, PAPER_AUGMENTED = 200, 54, 4
+CYCLES_S_PER_FRAME = 7.5  # BlenderProc / Cycles at 640 × 480 on this kind of CPU (quoted in the issue)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenes", type=int, default=4)
+    parser.add_argument("--scenes", type=int, default=10)
     parser.add_argument("--views", type=int, default=54)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -57,6 +60,8 @@ def main() -> None:
         db.dispose()
     projected_min = PAPER_SCENES * PAPER_VIEWS * per_view / 60
     print(f"projected 43,200-image virtual set (3 objects, 2 workers, with augmentation): {projected_min:.1f} min")
+    best = rates[(3, 2)]
+    print(f"3 objects, 2 workers vs Cycles' quoted {CYCLES_S_PER_FRAME} s/frame: {best * CYCLES_S_PER_FRAME:.0f}x")
 
 
 if __name__ == "__main__":

@@ -189,17 +189,15 @@ def forget_scene(scenes: list[Any]) -> None:
 
 def release_contexts() -> None:
     """Destroy this thread's GL contexts (a later render makes new ones)."""
-    # The renderers share EGL's default display and pyrender's delete() terminates it; so the contexts are
-    # destroyed first and the display is terminated once, by the last delete().
+    # Not pyrender's delete(): it also terminates EGL's default display, which every thread's contexts share.
     from OpenGL.EGL import eglDestroyContext
 
     renderers = list(_contexts.offscreen.values())
     _contexts.offscreen.clear()
-    for offscreen in renderers[:-1]:
+    for offscreen in renderers:
         platform = offscreen._platform
         platform.make_current()
         offscreen._renderer.delete()
+        platform.make_uncurrent()
         eglDestroyContext(platform._egl_display, platform._egl_context)
         platform._egl_context = platform._egl_display = None
-    for offscreen in renderers[-1:]:
-        offscreen.delete()

@@ -252,3 +252,32 @@ def test_code_pass_holds_each_instance_in_red() -> None:
     reds = set(np.unique(frame.code[..., 0]).tolist())
     assert reds <= {0, *[o.instance for o in spec.objects]} and len(reds) >= 4
     assert set(np.unique(frame.code[..., 1]).tolist()) <= {0, 1, 2, 3}
+
+
+def test_a_thread_giving_back_its_contexts_leaves_the_others_working(aurora: DemoProduct) -> None:
+    """Contexts are per thread and share EGL's display: releasing one thread's must not end another's."""
+    import threading
+
+    from synth.gl import release_contexts
+
+    cam = straight_down(CAMERA_HEIGHT)
+    renderer = SceneRenderer([placed(aurora)], TOTE)
+    before = renderer.render(cam).colour
+    elsewhere: list[NDArray[np.uint8]] = []
+
+    def other_thread() -> None:
+        mine = SceneRenderer([placed(aurora)], TOTE)
+        elsewhere.append(mine.render(cam).colour)
+        mine.close()
+        release_contexts()
+
+    thread = threading.Thread(target=other_thread)
+    thread.start()
+    thread.join()
+    after = renderer.render(cam).colour
+    renderer.close()
+    release_contexts()
+    again = SceneRenderer([placed(aurora)], TOTE)
+    fresh = again.render(cam).colour
+    again.close()
+    assert np.array_equal(before, elsewhere[0]) and np.array_equal(before, after) and np.array_equal(before, fresh)
