@@ -89,6 +89,7 @@ class SceneRenderer:
         return render_codes(context("code", big.width, big.height), self.code, window)
 
     def render(self, cam: Camera) -> Frame:
+        """The view's colour (lit by a light at the camera), depth (mm along the optical axis) and code image."""
         self._set_camera(self.look, cam)
         for light_node in self.look.light_nodes:
             self.look.set_pose(light_node, cam.T_world_cam @ GL_FROM_CV)
