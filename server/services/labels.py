@@ -108,10 +108,16 @@ def _bump_view(session: Session, view_id: int, expected: int | None = None) -> i
     return int(session.scalar(select(View.labels_revision).where(View.id == view_id)) or 0)
 
 
-def _build_label(view: View, data: LabelFields, user: User, field: str) -> Label:
-    parts = checked_polygon(data.polygon, view.width, view.height, f"{field}polygon")
+def _checked(data: LabelFields, width: int, height: int, user: User, field: str) -> tuple[Parts, dict[str, Any]]:
+    """A new label's polygon checked against a width × height px image, its status against the user's role,
+    and the geometry stored with it."""
+    parts = checked_polygon(data.polygon, width, height, f"{field}polygon")
     _check_status(user, data.status, f"{field}status")
-    return _label_row(view, data, user, parts, geometry_fields(parts, data.visible_fraction))
+    return parts, geometry_fields(parts, data.visible_fraction)
+
+
+def _build_label(view: View, data: LabelFields, user: User, field: str) -> Label:
+    return _label_row(view, data, user, *_checked(data, view.width, view.height, user, field))
 
 
 def _label_row(view: View, data: LabelFields, user: User, parts: Parts, geometry: dict[str, Any]) -> Label:
@@ -170,14 +176,10 @@ def add_shared_labels(
         raise InvalidInput("views", f"views sharing labels must have one size, {size[0]} × {size[1]} like the first")
     checked, problems = [], []
     for i, item in enumerate(data):
-        field = f"labels[{i}]."
         try:
-            parts = checked_polygon(item.polygon, size[0], size[1], f"{field}polygon")
-            _check_status(user, item.status, f"{field}status")
+            checked.append((item, *_checked(item, size[0], size[1], user, f"labels[{i}].")))
         except InvalidInput as exc:
             problems.append(exc)
-            continue
-        checked.append((item, parts, geometry_fields(parts, item.visible_fraction)))
     labels = [_label_row(view, item, user, parts, geometry) for view in views for item, parts, geometry in checked]
     if labels:
         session.add_all(labels)
