@@ -12,9 +12,10 @@ import random
 
 from PIL import Image
 
+from labeling.vocabulary import Environment, LabelKind, LabelStatus, ViewStatus
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.enums import DatasetKind, Environment, LabelKind, LabelStatus, Role, ViewStatus
+from server.db.enums import DatasetKind, Role
 from server.schemas.datasets import DatasetCreate
 from server.schemas.labels import LabelCreate
 from server.schemas.scenes import SceneCreate

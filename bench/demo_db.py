@@ -9,8 +9,8 @@ from server.db import migrate
 from server.db.engine import Database
 from server.db.enums import Role
 from server.schemas.users import UserCreate
+from server.services.product_assets import install_demo_catalog
 from server.services.users import create_user
-from synth.catalog import install_demo_catalog
 
 
 def demo_db(folder: Path, name: str) -> tuple[Database, BlobStore, int]:

@@ -24,10 +24,11 @@ import httpx
 from catalog_seed import colour_png
 from playwright.sync_api import sync_playwright
 
+from labeling.vocabulary import Environment, LabelKind
 from server.blobs import BlobStore
 from server.db import migrate
 from server.db.engine import Database
-from server.db.enums import DatasetKind, Environment, LabelKind, Role
+from server.db.enums import DatasetKind, Role
 from server.schemas.datasets import DatasetCreate
 from server.schemas.labels import LabelFields
 from server.schemas.scenes import SceneCreate

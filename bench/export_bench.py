@@ -27,10 +27,11 @@ from catalog_seed import PAPER, colour_png, seed
 
 from labeling.formats.model import categories_for
 from labeling.masks import polygon_rle
+from labeling.vocabulary import Environment, LabelKind, LabelStatus, ProductShape, Subset
 from server.blobs import BlobStore
 from server.db import migrate
 from server.db.engine import Database
-from server.db.enums import DatasetKind, Environment, LabelKind, LabelStatus, ProductShape, Role, Subset
+from server.db.enums import DatasetKind, Role
 from server.schemas.datasets import DatasetCreate
 from server.schemas.labels import LabelCreate
 from server.schemas.products import ProductCreate

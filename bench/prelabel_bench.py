@@ -22,13 +22,14 @@ from demo_db import demo_db
 from sqlalchemy import select
 
 from labeling.masks import iou, polygon_mask
+from labeling.vocabulary import LabelKind, LabelSource
 from server.db.engine import Database
-from server.db.enums import LabelKind, LabelSource
 from server.db.models import Label, User, View
 from server.services.labels import delete_label
 from server.services.prelabel_run import prelabel_dataset
 from server.services.prelabel_train import TrainRequest, train_model
-from synth.generate import GenerateRequest, generate
+from server.services.synthetic import generate
+from synth.generate import GenerateRequest
 
 Masks = dict[int, np.ndarray]
 

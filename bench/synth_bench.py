@@ -20,7 +20,8 @@ from pathlib import Path
 from demo_db import demo_db
 
 from server.db.models import User
-from synth.generate import GenerateRequest, generate
+from server.services.synthetic import generate
+from synth.generate import GenerateRequest
 
 PAPER_SCENES, PAPER_VIEWS, PAPER_AUGMENTED = 200, 54, 4
 CYCLES_S_PER_FRAME = 7.5  # BlenderProc / Cycles at 640 × 480 on this kind of CPU (quoted in the issue)

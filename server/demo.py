@@ -9,10 +9,11 @@ from server.blobs import BlobStore
 from server.db.enums import Role
 from server.db.models import User
 from server.schemas.users import UserCreate, UserUpdate
+from server.services.product_assets import install_demo_catalog
 from server.services.security import new_password
+from server.services.synthetic import GenerateReport, generate
 from server.services.users import create_user, issue_api_token, update_user
-from synth.catalog import install_demo_catalog
-from synth.generate import GenerateReport, GenerateRequest, generate
+from synth.generate import GenerateRequest
 
 DEMO_DATASET = "demo"
 DEMO_REQUEST = GenerateRequest(DEMO_DATASET, scenes=3, views=8, objects=3, augment=False, seed=7)

@@ -16,8 +16,9 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from labeling.vocabulary import Environment
 from server.blobs import BlobStore
-from server.db.enums import DatasetKind, Environment
+from server.db.enums import DatasetKind
 from server.db.models import Scene, View
 from server.images import ImageError, decode_colour
 from server.schemas.datasets import DatasetCreate

@@ -9,6 +9,7 @@ the face's texture coordinates (u right, v down, in [0, 1]).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +18,7 @@ from PIL import Image, ImageDraw, ImageFont
 from synth.barcodes import check_digit, draw_ean13
 
 PX_PER_MM = 4
+BOX_FACES = frozenset({"front", "back", "left", "right", "top", "bottom"})
 MIN_BRAND_HEIGHT_MM = 15.0
 
 
@@ -176,6 +178,17 @@ def demo_product(i: int) -> DemoProduct:
 
 def demo_catalog() -> list[DemoProduct]:
     return [demo_product(i) for i in range(len(SPECS))]
+
+
+def required_faces(shape: str) -> frozenset[str]:
+    """The face textures a product of ``shape`` needs to be rendered (a cylinder's caps are optional)."""
+    return BOX_FACES if shape == "box" else frozenset({"wrap"})
+
+
+def grasp_offset(shape: str, size_mm: Mapping[str, float]) -> list[list[float]]:
+    """``T_brand_grasp``: the two-finger grasp centre behind the brand name, half the object deep (mm)."""
+    depth = size_mm["depth"] / 2 if shape == "box" else size_mm["radius"]
+    return [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, -depth], [0.0, 0.0, 0.0, 1.0]]
 
 
 def brand_height_mm(product: DemoProduct) -> float:

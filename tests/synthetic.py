@@ -14,13 +14,14 @@ from server.db.enums import DatasetKind, Role
 from server.db.models import User
 from server.schemas.datasets import DatasetCreate
 from server.services.datasets import create_dataset
-from synth.catalog import install_demo_catalog
-from synth.generate import GenerateRequest, SceneResult, load_catalog, render_scene, scene_name
+from server.services.product_assets import install_demo_catalog
+from server.services.synthetic import load_catalog, write_scene
+from synth.generate import GenerateRequest, SceneRecord, render_scene, scene_name
 
 
 @dataclass(frozen=True)
 class Rendered:
-    scenes: list[SceneResult]
+    scenes: list[SceneRecord]
     request: GenerateRequest
 
 
@@ -32,16 +33,14 @@ def render(root: Path, scenes: int, views: int, objects: int, seed: int, brand_d
     blobs = BlobStore(root / "blobs")
     with db.write_session() as session:
         install_demo_catalog(session, blobs)
-        catalog = load_catalog(session)
+        catalog = load_catalog(session, blobs)
     db.dispose()
     request = GenerateRequest("rendered", scenes, views, objects, augment=False, seed=seed, brand_down=brand_down)
-    return Rendered([render_scene(n, request, catalog, blobs.root) for n in range(scenes)], request)
+    return Rendered([render_scene(n, request, catalog) for n in range(scenes)], request)
 
 
 def write_dataset(database: Database, blobs: BlobStore, rendered: Rendered, name: str) -> int:
     """Install the demo catalog and write the rendered scenes as dataset ``name``; returns its id."""
-    from synth.generate import write_scene
-
     with database.write_session() as session:
         install_demo_catalog(session, blobs)
         user = session.scalar(select(User).where(User.role == Role.admin).order_by(User.id))

@@ -10,9 +10,10 @@ from fastapi.responses import HTMLResponse, Response
 
 from labeling.criteria import BRANDNAME_MAX_ABS_ANGLE_DEG, BRANDNAME_MIN_VISIBLE_FRACTION
 from labeling.geometry import NEAR_SQUARE_RATIO
+from labeling.vocabulary import Environment, LabelKind, Subset
 from server.api.deps import SessionDep, SettingsDep
 from server.api.pages import page_user, templates, to_login
-from server.db.enums import Environment, LabelKind, ReviewStatus, Role, Subset
+from server.db.enums import ReviewStatus, Role
 from server.services import datasets as dataset_svc
 from server.services import prelabel_models as model_svc
 from server.services import products as product_svc

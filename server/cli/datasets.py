@@ -13,8 +13,8 @@ from tqdm import tqdm
 from labeling.formats.export import FORMATS
 from labeling.formats.mapping import LabelMapping, MappingError
 from labeling.metrics.brandname import format_table2, table2_csv, table2_json
+from labeling.vocabulary import Environment, LabelKind, LabelStatus, Subset
 from server.cli import common
-from server.db.enums import Environment, LabelKind, LabelStatus, Subset
 from server.services.datasets import dataset_by_name
 from server.services.evaluation import evaluate_coco, evaluate_perception, evaluate_segmentation
 from server.services.exports import ExportRequest, run_export

@@ -9,11 +9,11 @@ from typing import Annotated
 import typer
 from pydantic import ValidationError
 
+from labeling.vocabulary import ProductShape
 from server.cli import common
-from server.db.enums import ProductShape
 from server.schemas.products import ProductCreate
+from server.services.product_assets import add_product_from_photos, install_demo_catalog
 from server.services.products import list_products
-from synth.catalog import add_product_from_photos, install_demo_catalog
 
 app = typer.Typer(
     help="Synthetic data: products (scene generation lands with the synthetic generator).", no_args_is_help=True
@@ -124,8 +124,8 @@ def generate(
     """Render annotated synthetic scenes into a dataset, resuming where a previous run stopped."""
     from tqdm import tqdm
 
+    from server.services.synthetic import generate as run_generate
     from synth.generate import GenerateRequest
-    from synth.generate import generate as run_generate
 
     request = GenerateRequest(dataset, scenes, views, objects, duplicates, brand_down, augment, seed, workers)
     s = common.settings()

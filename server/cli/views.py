@@ -8,8 +8,9 @@ from typing import Annotated
 import typer
 from tqdm import tqdm
 
+from labeling.vocabulary import Environment
 from server.cli import common
-from server.db.enums import DatasetKind, Environment
+from server.db.enums import DatasetKind
 from server.importer import ImportFailed, import_views
 
 app = typer.Typer(help="Views (camera images) of scenes.", no_args_is_help=True)

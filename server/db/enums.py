@@ -1,4 +1,4 @@
-"""The closed vocabularies of the data model, shared by models, schemas and services."""
+"""The server's own closed vocabularies (users, reviews, history, jobs); the domain's are in ``labeling.vocabulary``."""
 
 from __future__ import annotations
 
@@ -26,58 +26,8 @@ class DatasetKind(enum.StrEnum):
     other = "other"
 
 
-class Environment(enum.StrEnum):
-    real = "real"
-    virtual = "virtual"
-
-
-class Subset(enum.StrEnum):
-    """Benchmark test subsets of the brand-name paper (Table II/III)."""
-
-    single_1 = "single-1"
-    duplicated_2 = "duplicated-2"
-    multiple_2 = "multiple-2"
-    clutter_3 = "clutter-3"
-    clutter_5 = "clutter-5"
-    clutter_7 = "clutter-7"
-
-
-class BrandFacing(enum.StrEnum):
-    up = "up"
-    down = "down"
-
-
-class ProductShape(enum.StrEnum):
-    box = "box"
-    cylinder = "cylinder"
-
-
-class ViewStatus(enum.StrEnum):
-    ok = "ok"
-    missing = "missing"
-
-
 class ReviewStatus(enum.StrEnum):
     unreviewed = "unreviewed"
-    accepted = "accepted"
-    rejected = "rejected"
-
-
-class LabelKind(enum.StrEnum):
-    object = "object"
-    brandname = "brandname"
-    barcode = "barcode"
-
-
-class LabelSource(enum.StrEnum):
-    manual = "manual"
-    prelabel = "prelabel"
-    synthetic = "synthetic"
-    imported = "imported"
-
-
-class LabelStatus(enum.StrEnum):
-    draft = "draft"
     accepted = "accepted"
     rejected = "rejected"
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import io
 from pathlib import Path
 
@@ -12,9 +13,17 @@ from alembic.script import ScriptDirectory
 from sqlalchemy import create_engine, pool
 from sqlalchemy.engine import make_url
 
-import migrations
 
-MIGRATIONS_DIR = Path(migrations.__file__).parent
+def _migrations_dir() -> Path:
+    # The Alembic scripts sit above the server (their env.py imports the models), so the server locates them as
+    # files and never imports them: no cycle between the two packages.
+    spec = importlib.util.find_spec("migrations")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("the migrations package is not installed beside the server")
+    return Path(next(iter(spec.submodule_search_locations)))
+
+
+MIGRATIONS_DIR = _migrations_dir()
 
 
 def alembic_config(url: str) -> Config:

@@ -12,24 +12,18 @@ from typing import Any
 from sqlalchemy import JSON, Boolean, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
-from server.db.base import Base, str_enum, utcnow
-from server.db.enums import (
+from labeling.vocabulary import (
     BrandFacing,
-    DatasetKind,
     Environment,
-    HistoryAction,
-    JobStatus,
     LabelKind,
     LabelSource,
     LabelStatus,
-    ModelKind,
     ProductShape,
-    ReviewStatus,
-    Role,
     Subset,
-    TokenKind,
     ViewStatus,
 )
+from server.db.base import Base, str_enum, utcnow
+from server.db.enums import DatasetKind, HistoryAction, JobStatus, ModelKind, ReviewStatus, Role, TokenKind
 
 
 class User(Base):

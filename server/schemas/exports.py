@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from server.db.enums import Environment, LabelKind, LabelStatus, Subset
+from labeling.vocabulary import Environment, LabelKind, LabelStatus, Subset
 
 
 class ExportIn(BaseModel):

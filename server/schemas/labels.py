@@ -10,7 +10,8 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from server.db.enums import HistoryAction, LabelKind, LabelSource, LabelStatus
+from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
+from server.db.enums import HistoryAction
 
 POLYGON_DOC = "Parts, each a list of [x, y] points in pixels (origin top-left); at least 3 points a part."
 POLYGON_EXAMPLE = [[[100.0, 100.0], [300.0, 110.0], [298.0, 160.0], [98.0, 150.0]]]

@@ -6,7 +6,7 @@ from datetime import datetime
 
 from pydantic import BaseModel, Field, model_validator
 
-from server.db.enums import ProductShape
+from labeling.vocabulary import ProductShape
 from server.schemas.common import OrmModel
 
 SLUG_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"

@@ -6,7 +6,7 @@ from datetime import datetime
 
 from pydantic import BaseModel, Field
 
-from server.db.enums import BrandFacing, Environment, Subset
+from labeling.vocabulary import BrandFacing, Environment, Subset
 from server.schemas.common import OrmModel
 
 

@@ -6,7 +6,8 @@ from datetime import datetime
 
 from pydantic import BaseModel, Field
 
-from server.db.enums import ReviewStatus, ViewStatus
+from labeling.vocabulary import ViewStatus
+from server.db.enums import ReviewStatus
 
 
 class Intrinsics(BaseModel):

@@ -27,7 +27,7 @@ from labeling.metrics.brandname import Instance, SubsetRow, ViewCase, table2
 from labeling.metrics.coco_ap import coco_ap
 from labeling.metrics.nimbro import F1, CrossValidated, SegCase, box_f1, cross_validate, pixel_f1
 from labeling.splits import kfold_by_scene
-from server.db.enums import LabelKind, LabelStatus
+from labeling.vocabulary import LabelKind, LabelStatus
 from server.services.errors import InvalidInput
 from server.services.exports import ExportRequest, catalog_products, collect_views
 

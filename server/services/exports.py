@@ -19,8 +19,8 @@ from labeling.formats.export import FORMATS, write_export
 from labeling.formats.model import ExportLabel, ExportObject, ExportView
 from labeling.formats.sinks import open_sink
 from labeling.splits import SplitError, kfold_by_scene, parse_ratios, split_by_scene
+from labeling.vocabulary import Environment, LabelKind, LabelStatus, Subset, ViewStatus
 from server.blobs import BlobStore
-from server.db.enums import Environment, LabelKind, LabelStatus, Subset, ViewStatus
 from server.db.models import Dataset, Label, Product, Scene, SceneObject, View
 from server.services.errors import InvalidInput
 from server.services.queries import get_or_404

@@ -24,8 +24,9 @@ from labeling.formats.labelme import grouped, read_labelme
 from labeling.formats.mapping import LabelMapping, Target
 from labeling.formats.problems import Problems
 from labeling.geometry import GeometryError, Parts, validate_polygon
+from labeling.vocabulary import Environment, LabelKind, LabelSource, LabelStatus
 from server.blobs import BlobStore
-from server.db.enums import DatasetKind, Environment, LabelKind, LabelSource, LabelStatus
+from server.db.enums import DatasetKind
 from server.db.models import Product, Scene, User, View
 from server.images import ImageError, decode_colour
 from server.importer import default_intrinsics

@@ -16,7 +16,8 @@ from sqlalchemy.orm import Session
 
 from labeling.criteria import meets_brandname_criterion
 from labeling.geometry import Parts, polygon_area, polygon_bbox, polygon_rotated_rect
-from server.db.enums import HistoryAction, LabelKind, LabelSource, LabelStatus, Role
+from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
+from server.db.enums import HistoryAction, Role
 from server.db.models import Label, LabelRevision, Product, User, View
 from server.schemas.labels import (
     LabelCreate,

@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 from sqlalchemy import and_, exists, or_, select
 from sqlalchemy.orm import Session
 
+from labeling.vocabulary import LabelKind, LabelSource, LabelStatus, ViewStatus
 from server.blobs import BlobStore
-from server.db.enums import LabelKind, LabelSource, LabelStatus, ViewStatus
 from server.db.models import Label, Product, Scene, SceneObject, View
 from server.services.errors import InvalidInput
 

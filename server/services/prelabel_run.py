@@ -22,9 +22,10 @@ from labeling.prelabel.brandnames import class_map, segment_brandnames
 from labeling.prelabel.inputs import object_input
 from labeling.prelabel.nets import UNet
 from labeling.prelabel.objects import ViewImages, predict_objects
+from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.enums import LabelKind, LabelSource, LabelStatus, ModelKind
+from server.db.enums import ModelKind
 from server.db.models import Product, Scene, User, View
 from server.schemas.labels import LabelFields
 from server.services.datasets import get_dataset

@@ -21,9 +21,10 @@ from labeling.prelabel.inputs import class_target, coverage, gray_input, object_
 from labeling.prelabel.nets import NetConfig, UNet
 from labeling.prelabel.objects import ViewImages, predict_objects
 from labeling.prelabel.training import Sample, TrainingCancelled, TrainOptions, train
+from labeling.vocabulary import LabelKind
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.enums import LabelKind, ModelKind
+from server.db.enums import ModelKind
 from server.db.models import Product, User
 from server.services.datasets import get_dataset
 from server.services.errors import Cancelled, InvalidInput

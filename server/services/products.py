@@ -7,8 +7,8 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from labeling.vocabulary import ProductShape
 from server.blobs import BlobStore
-from server.db.enums import ProductShape
 from server.db.models import Label, Product, SceneObject
 from server.images import ImageError, decode_colour
 from server.schemas.products import FACES, SIZE_KEYS, ProductCreate, ProductUpdate, Region

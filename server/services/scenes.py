@@ -5,7 +5,7 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.db.enums import Environment, Subset
+from labeling.vocabulary import Environment, Subset
 from server.db.models import Dataset, Product, Scene, SceneObject
 from server.schemas.scenes import SceneCreate, SceneObjectIn, SceneUpdate
 from server.services.errors import Conflict, InvalidInput

@@ -9,8 +9,9 @@ from dataclasses import dataclass
 from sqlalchemy import Select, exists, func, select
 from sqlalchemy.orm import Session
 
+from labeling.vocabulary import Environment, LabelKind, LabelStatus, Subset, ViewStatus
 from server.blobs import BlobStore
-from server.db.enums import Environment, LabelKind, LabelStatus, ReviewStatus, Subset, ViewStatus
+from server.db.enums import ReviewStatus
 from server.db.models import Label, Scene, User, View
 from server.images import ImageError, decode_colour, decode_depth, depth_preview, make_thumbnail
 from server.schemas.views import Intrinsics, ViewMeta, ViewOut, ViewUpdate

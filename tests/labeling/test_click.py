@@ -24,9 +24,9 @@ def test_click_on_a_rendered_object_outlines_it(single_scenes: Rendered) -> None
             colour, depth = decode_colour(view.colour_png), decode_depth(view.depth_png)
             h, w = depth.shape
             truth = np.zeros((h, w), bool)
-            for kind, _, polygon, _ in view.labels:
-                if kind == "object":
-                    truth |= polygon_mask(polygon, w, h)
+            for label in view.labels:
+                if label.kind == "object":
+                    truth |= polygon_mask(label.parts, w, h)
             if truth.sum() < 800:  # barely in view: nothing sensible to click on
                 continue
             k = view.intrinsics

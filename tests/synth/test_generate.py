@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
+
 from sqlalchemy import func, select
 
 from server.db.engine import Database
-from server.db.models import Label, Scene, SceneObject, View
+from server.db.models import Dataset, Label, Product, Scene, SceneObject, View
 from tests.conftest import Run
 
 ARGS = ("--scenes", "2", "--views", "2", "--objects", "2", "--seed", "5")
@@ -137,3 +140,55 @@ def test_dask_cluster_gives_the_same_dataset_as_the_process_pool(textpnp: Run, d
     assert pool == dask and len(pool) == 4
     bad = textpnp("synth", "generate", "--dataset", "x", "--scheduler", "tcp://127.0.0.1:1", check=False)
     assert bad.returncode == 1 and "scheduler: cannot reach" in bad.stderr
+
+
+def _fingerprint(database: Database, dataset: str) -> str:
+    """sha256 over everything the generator stored for ``dataset``: scenes and objects, every view's images (by
+    digest), intrinsics and pose, and every label's kind, product, polygon, visible fraction, source and status
+    (not what the label service derives from them); products by slug, not id."""
+    with database.read_session() as session:
+        slug = dict(session.execute(select(Product.id, Product.slug)).all())
+        scenes = session.scalars(
+            select(Scene).join(Dataset, Dataset.id == Scene.dataset_id).where(Dataset.name == dataset)
+        ).all()
+        out: list[object] = []
+        for scene in sorted(scenes, key=lambda s: s.name):
+            objects = sorted(
+                (slug[o.product_id], o.instance, o.T_world_obj, o.brand_facing and o.brand_facing.value)
+                for o in scene.objects
+            )
+            out.append((scene.name, scene.seed, objects))
+            views = session.scalars(select(View).where(View.scene_id == scene.id).order_by(View.index)).all()
+            index_of = {v.id: v.index for v in views}
+            for v in views:
+                intrinsics = (v.width, v.height, v.fx, v.fy, v.cx, v.cy)
+                parent = index_of.get(v.parent_view_id) if v.parent_view_id else None
+                out.append((v.index, v.colour_blob, v.depth_blob, v.augmentation, parent, intrinsics, v.T_world_cam))
+                labels = session.scalars(select(Label).where(Label.view_id == v.id)).all()
+                out.append(
+                    sorted(
+                        (
+                            lb.kind.value,
+                            lb.instance,
+                            slug.get(lb.product_id) if lb.product_id else None,
+                            json.dumps(lb.polygon),
+                            lb.visible_fraction,
+                            lb.source.value,
+                            lb.status.value,
+                        )
+                        for lb in labels
+                    )
+                )
+    return hashlib.sha256(json.dumps(out).encode()).hexdigest()
+
+
+# What the generator wrote for this request before the pipelines were cut loose from the server (commit 9114915,
+# the last with synth importing server): the layering changed where things live, not one pixel or vertex.
+BEFORE_LAYERING = "12454e1c8647b38a5eeb26b8f1a5523ca23a4f3c964959e9209cb90e3a4c34a1"
+
+
+def test_a_seeded_dataset_is_what_it_was_before_the_layering(textpnp: Run, database: Database) -> None:
+    textpnp("synth", "products", "demo")
+    args = ("--scenes", "2", "--views", "3", "--objects", "3", "--seed", "11", "--brand-down", "0.5")
+    textpnp("synth", "generate", "--dataset", "g", *args)
+    assert _fingerprint(database, "g") == BEFORE_LAYERING

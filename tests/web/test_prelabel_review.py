@@ -10,9 +10,9 @@ from playwright.sync_api import expect
 from sqlalchemy import select
 
 from labeling.masks import iou, polygon_mask
+from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.enums import LabelKind, LabelSource, LabelStatus
 from server.db.models import Label, View
 from server.services.prelabel_models import import_model
 from tests.web.conftest import SCREENSHOTS, Login, click_at, open_editor, wait_saved

@@ -2,8 +2,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep
-from server.db.enums import LabelKind, LabelSource, LabelStatus
 from server.schemas.common import Page
 from server.schemas.labels import LabelCreate, LabelHistoryEntry, LabelOut, LabelUpdate, LabelWriteOut
 from server.services import labels as svc

@@ -2,8 +2,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from labeling.vocabulary import Environment, Subset
 from server.api.deps import AdminUser, CurrentUser, Limit, Offset, Reader, SessionDep
-from server.db.enums import Environment, Subset
 from server.schemas.common import Page
 from server.schemas.scenes import SceneCreate, SceneOut, SceneUpdate
 from server.services import scenes as svc

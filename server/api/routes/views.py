@@ -6,8 +6,9 @@ from typing import Annotated, Any
 from fastapi import APIRouter, File, Form, Request, Response, UploadFile
 from pydantic import ValidationError
 
+from labeling.vocabulary import Environment, LabelKind, Subset, ViewStatus
 from server.api.deps import AdminUser, BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SettingsDep
-from server.db.enums import Environment, LabelKind, ReviewStatus, Subset, ViewStatus
+from server.db.enums import ReviewStatus
 from server.schemas.common import Page
 from server.schemas.labels import LabelSetOut, LabelSetReplace
 from server.schemas.views import ReviewIn, ViewMeta, ViewOut, ViewUpdate

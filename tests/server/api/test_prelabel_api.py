@@ -11,8 +11,8 @@ from sqlalchemy import select
 from labeling.masks import iou, polygon_mask
 from labeling.prelabel.checkpoints import to_bytes
 from labeling.prelabel.nets import NetConfig, build
+from labeling.vocabulary import LabelKind, LabelSource
 from server.db.engine import Database
-from server.db.enums import LabelKind, LabelSource
 from server.db.models import Label, View
 from tests.conftest import Api
 

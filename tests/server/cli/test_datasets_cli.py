@@ -8,8 +8,8 @@ from pathlib import Path
 
 from sqlalchemy import select
 
+from labeling.vocabulary import ProductShape, Subset
 from server.db.engine import Database
-from server.db.enums import ProductShape, Subset
 from server.db.models import Scene
 from server.schemas.products import ProductCreate
 from server.schemas.scenes import SceneUpdate

@@ -8,8 +8,9 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
+from labeling.vocabulary import LabelKind, LabelSource
 from server.db.engine import Database
-from server.db.enums import LabelKind, LabelSource, ReviewStatus, Role
+from server.db.enums import ReviewStatus, Role
 from server.db.models import Label, User, View
 from server.schemas.views import ReviewIn
 from server.services.review import review_view

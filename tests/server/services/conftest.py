@@ -3,8 +3,8 @@ from __future__ import annotations
 import pytest
 from sqlalchemy import select
 
+from labeling.vocabulary import ProductShape
 from server.db.engine import Database
-from server.db.enums import ProductShape
 from server.db.models import User
 from server.schemas.products import ProductCreate
 from server.services.products import create_product

@@ -17,9 +17,9 @@ from sqlalchemy import func, select
 from labeling.formats.mapping import LabelMapping
 from labeling.masks import mask_rle, polygon_rle, rle_area, rle_bbox
 from labeling.metrics.coco_ap import coco_ap
+from labeling.vocabulary import LabelStatus
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.enums import LabelStatus
 from server.db.models import Label, User, View
 from server.services.datasets import dataset_by_name
 from server.services.exports import ExportRequest, run_export

@@ -8,9 +8,10 @@ import pytest
 from sqlalchemy import select
 
 from labeling.masks import iou, polygon_mask
+from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.enums import DatasetKind, LabelKind, LabelSource, LabelStatus, ModelKind, Role
+from server.db.enums import DatasetKind, ModelKind, Role
 from server.db.models import Label, PrelabelModel, SceneObject, User, View
 from server.schemas.datasets import DatasetCreate
 from server.services import prelabel_run

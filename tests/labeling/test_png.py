@@ -9,8 +9,8 @@ import pytest
 from numpy.typing import NDArray
 from PIL import Image
 
+from labeling.png import encode_png
 from server.images import decode_colour, decode_depth
-from server.png import encode_png
 
 
 def decoded(data: bytes) -> NDArray[np.generic]:

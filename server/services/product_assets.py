@@ -1,5 +1,5 @@
-"""Putting products into the catalog through the product services: the 20 demo products, or a user's own
-product from face photos and region rectangles."""
+"""Textured products into the catalog through the product services: synth's 20 demo products, or a user's own
+product from face photos and region rectangles (synth says which faces a shape needs and where the grasp is)."""
 
 from __future__ import annotations
 
@@ -10,21 +10,15 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from labeling.vocabulary import ProductShape
 from server.blobs import BlobStore
-from server.db.enums import ProductShape
 from server.db.models import Product
 from server.images import ImageError, decode_colour
 from server.schemas.products import ProductCreate
 from server.schemas.products import Region as RegionIn
 from server.services.errors import InvalidInput
 from server.services.products import create_product, set_texture
-from synth.products import DemoProduct, Region, demo_catalog
-
-
-def grasp_offset(shape: str, size_mm: Mapping[str, float]) -> list[list[float]]:
-    """``T_brand_grasp``: the two-finger grasp centre behind the brand name, half the object deep (mm)."""
-    depth = size_mm["depth"] / 2 if shape == "box" else size_mm["radius"]
-    return [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, -depth], [0.0, 0.0, 0.0, 1.0]]
+from synth.products import DemoProduct, Region, demo_catalog, grasp_offset, required_faces
 
 
 def _png(image: object) -> bytes:
@@ -71,8 +65,7 @@ def add_product_from_photos(
     photos: Mapping[str, Path],
 ) -> Product:
     """Create a product from face photos (box: six faces; cylinder: a wrap photo, caps optional); all or nothing."""
-    required = {"front", "back", "left", "right", "top", "bottom"} if data.shape is ProductShape.box else {"wrap"}
-    missing = sorted(required - set(photos))
+    missing = sorted(required_faces(data.shape) - set(photos))
     if missing:
         raise InvalidInput("faces", f"a {data.shape.value} needs photos of {', '.join(missing)}")
     images = {}
