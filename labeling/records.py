@@ -14,13 +14,15 @@ from labeling.vocabulary import BrandFacing, LabelKind
 
 @dataclass(frozen=True)
 class LabelRecord:
-    """A label a pipeline made: its kind, the object instance it belongs to, its polygon parts (px) and, where
-    known, the visible share of the labelled region in [0, 1] (BOP's ``visib_fract``)."""
+    """A label a pipeline made: its kind, the object instance it belongs to, its polygon parts (px), where known
+    the visible share of the labelled region in [0, 1] (BOP's ``visib_fract``) and, for a brand name, the
+    direction its text reads (degrees in (-180, 180], counter-clockwise from the image's +x axis, y up)."""
 
     kind: LabelKind
     instance: int
     parts: Parts
     visible_fraction: float | None = None
+    reading_deg: float | None = None
 
 
 @dataclass(frozen=True)

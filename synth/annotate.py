@@ -29,6 +29,7 @@ class AutoLabel:
     visible_fraction: float
     angle_deg: float | None
     meets_criterion: bool
+    reading_deg: float | None = None  # brand names: degrees in (-180, 180], counter-clockwise from +x, y up
 
 
 def masks_of(code: NDArray[np.uint8], instance: int) -> dict[str, NDArray[np.bool_]]:
@@ -114,6 +115,7 @@ def annotate(
             fraction = min(1.0, pixels / whole) if whole else 0.0
             rect = mask_rotated_rect(mask) if kind == "brandname" else None
             angle = rect.angle_deg if rect else None
-            ok = kind != "brandname" or (angle is not None and meets_brandname_criterion(angle, fraction))
-            labels.append(AutoLabel(kind, instance, parts, pixels, fraction, angle, ok))
+            reading = renderer.reading_deg(instance, cam) if kind == "brandname" else None
+            ok = kind != "brandname" or (reading is not None and meets_brandname_criterion(reading, fraction))
+            labels.append(AutoLabel(kind, instance, parts, pixels, fraction, angle, ok, reading))
     return labels

@@ -146,7 +146,8 @@ def render_scene(number: int, request: GenerateRequest, catalog: list[CatalogPro
                     colour_png=encode_png(frame.colour),
                     depth_png=encode_png(frame.depth_mm),
                     labels=tuple(
-                        LabelRecord(LabelKind(lb.kind), lb.instance, lb.parts, lb.visible_fraction) for lb in labels
+                        LabelRecord(LabelKind(lb.kind), lb.instance, lb.parts, lb.visible_fraction, lb.reading_deg)
+                        for lb in labels
                     ),
                     augmented=tuple((name, encode_png(img)) for name, img in augmentations(frame.colour, rng))
                     if request.augment

@@ -33,6 +33,20 @@ def brand_axes(
     return n, u, np.array([0.0, 0.0, -1.0])
 
 
+def brand_centre(shape: str, size_mm: Mapping[str, float], region: Mapping[str, Any]) -> NDArray[np.float64]:
+    """The brand region's centre on the product's surface, object frame (mm)."""
+    uc, vc = (region["u0"] + region["u1"]) / 2, (region["v0"] + region["v1"]) / 2
+    if shape == "box":
+        half = np.array([size_mm["width"], size_mm["depth"], size_mm["height"]]) / 2
+        n, u, v = brand_axes(shape, region)
+        return (
+            n * (np.abs(n) @ half) + (uc - 0.5) * u * 2 * (np.abs(u) @ half) + (vc - 0.5) * v * 2 * (np.abs(v) @ half)
+        )
+    phi = 2 * math.pi * uc
+    r, h = size_mm["radius"], size_mm["height"]
+    return np.array([r * math.cos(phi), r * math.sin(phi), h / 2 - vc * h])
+
+
 def brand_rotation(shape: str, region: Mapping[str, Any], facing: str, yaw_deg: float = 0.0) -> NDArray[np.float64]:
     """``R_world_obj`` turning the brand's normal up (or down) with its text along world +x, then ``yaw_deg``
     counter-clockwise about world z (seen from above, which is counter-clockwise on a top-down image too)."""

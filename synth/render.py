@@ -6,6 +6,7 @@ green = 1 object surface, 2 brand name, 3 barcode; the tote and the background a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -13,9 +14,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from labeling.criteria import wrap_reading
 from synth.camera import Camera, Window, central_window, enlarged, projected_window
 from synth.gl import GL_FROM_CV, context, forget_scene, pyrender, render_codes
 from synth.meshes import Placed, bounding_corners, product_meshes, tote_mesh
+from synth.poses import brand_axes, brand_centre
+
+READING_STEP_MM = 5.0  # along the baseline: short enough that perspective bends nothing, long enough to resolve
 
 __all__ = ["Camera", "Frame", "Placed", "SceneRenderer"]
 
@@ -63,12 +68,18 @@ class SceneRenderer:
         self.code_nodes: dict[int, Any] = {}
         self._tote_node = self.code.add(tote_mesh(tote_mm, rgb=(0.0, 0.0, 0.0)))  # code 0: occludes, labels nothing
         self._corners: dict[int, NDArray[np.float64]] = {}
+        # each brand name's centre and reading direction (the texture's +u at the centre), world frame, mm
+        self._baselines: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         for p in placed:
             look, code = product_meshes(p)
             self.look.add(look, pose=p.T_world_obj)
             self.code_nodes[p.instance] = self.code.add(code, pose=p.T_world_obj)
             corners = bounding_corners(p.shape, p.size_mm)
             self._corners[p.instance] = corners @ p.T_world_obj[:3, :3].T + p.T_world_obj[:3, 3]
+            if p.brand_region:
+                R, t = p.T_world_obj[:3, :3], p.T_world_obj[:3, 3]
+                centre = R @ brand_centre(p.shape, p.size_mm, p.brand_region) + t
+                self._baselines[p.instance] = (centre, R @ brand_axes(p.shape, p.brand_region)[1])
         self.light = pyrender.DirectionalLight(color=np.asarray(light_rgb), intensity=light_intensity)
         self.look.add(self.light, pose=np.eye(4))
 
@@ -100,6 +111,21 @@ class SceneRenderer:
     def window(self, instance: int, cam: Camera) -> Window | None:
         """The pixel box of ``cam``'s canvas that holds all of the instance's silhouette (None: off the image)."""
         return projected_window(self._corners[instance], cam)
+
+    def reading_deg(self, instance: int, cam: Camera) -> float | None:
+        """The direction in which the instance's brand name reads in ``cam``'s image: the texture's +u axis (the
+        text's baseline, left to right) at the brand's centre, projected; degrees in (-180, 180], counter-clockwise
+        from the image's +x axis with y up. None when the product has no brand region or it is behind the camera."""
+        if instance not in self._baselines:
+            return None
+        centre, u = self._baselines[instance]
+        T_cam_world = np.linalg.inv(cam.T_world_cam)
+        ends = np.stack([centre, centre + READING_STEP_MM * u]) @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+        if np.any(ends[:, 2] <= 1.0):
+            return None
+        x = cam.fx * ends[:, 0] / ends[:, 2]
+        y = cam.fy * ends[:, 1] / ends[:, 2]
+        return wrap_reading(math.degrees(math.atan2(-(y[1] - y[0]), x[1] - x[0])))
 
     def render_alone(self, instances: Sequence[int], cam: Camera) -> dict[int, NDArray[np.uint8]]:
         """Each instance's code pass with everything else hidden, on the enlarged canvas (BOP-style: what the

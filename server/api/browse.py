@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import HTMLResponse, Response
 
-from labeling.criteria import BRANDNAME_MAX_ABS_ANGLE_DEG, BRANDNAME_MIN_VISIBLE_FRACTION
+from labeling.criteria import BRANDNAME_MAX_ABS_READING_DEG, BRANDNAME_MIN_VISIBLE_FRACTION
 from labeling.geometry import NEAR_SQUARE_RATIO
 from labeling.vocabulary import Environment, LabelKind, Subset
 from server.api.deps import SessionDep, SettingsDep
@@ -112,7 +112,7 @@ def editor_page(request: Request, view_id: int, session: SessionDep, settings: S
         "user": {"name": user.name, "role": user.role.value, "reviewer": has_role(user, Role.reviewer)},
         "products": [{"id": p.id, "slug": p.slug, "brand": p.brand_text} for p in products],
         "criterion": {
-            "max_abs_angle_deg": BRANDNAME_MAX_ABS_ANGLE_DEG,
+            "max_abs_reading_deg": BRANDNAME_MAX_ABS_READING_DEG,
             "min_visible_fraction": BRANDNAME_MIN_VISIBLE_FRACTION,
             "near_square_ratio": NEAR_SQUARE_RATIO,
         },

@@ -9,7 +9,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint
+from sqlalchemy import JSON, Boolean, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint, false
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from labeling.vocabulary import (
@@ -172,6 +172,9 @@ class Label(Base):
     near_square: Mapped[bool] = mapped_column(Boolean)
     visible_fraction: Mapped[float | None] = mapped_column(Float, default=None)
     meets_criterion: Mapped[bool] = mapped_column(Boolean)
+    # brand names only: the direction the text reads, degrees in (-180, 180], counter-clockwise from +x, y up
+    reading_deg: Mapped[float | None] = mapped_column(Float, default=None)
+    reading_guessed: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false(), index=True)
     score: Mapped[float | None] = mapped_column(Float, default=None)
     author_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
     revision: Mapped[int] = mapped_column(Integer, default=1)

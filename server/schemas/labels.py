@@ -6,7 +6,7 @@ Coordinates are typed loosely on purpose: the geometry validator checks them and
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
 from pydantic import BaseModel, Field
 
@@ -15,6 +15,12 @@ from server.db.enums import HistoryAction
 
 POLYGON_DOC = "Parts, each a list of [x, y] points in pixels (origin top-left); at least 3 points a part."
 POLYGON_EXAMPLE = [[[100.0, 100.0], [300.0, 110.0], [298.0, 160.0], [98.0, 150.0]]]
+READING_DOC = (
+    "Brand names only: the direction in which the text reads, left to right along its baseline, in degrees in "
+    "(-180, 180], counter-clockwise from the image's +x axis with the image's y axis pointing up (-180 is stored "
+    "as 180). Left out, it is guessed from the polygon's long side and flagged `reading_guessed`."
+)
+Reading = Annotated[float | None, Field(default=None, ge=-180, le=180, allow_inf_nan=False, description=READING_DOC)]
 
 
 class LabelFields(BaseModel):
@@ -26,6 +32,7 @@ class LabelFields(BaseModel):
     status: LabelStatus = LabelStatus.draft
     visible_fraction: float | None = Field(default=None, ge=0, le=1)
     score: float | None = Field(default=None, ge=0, le=1)
+    reading_deg: Reading = None
 
 
 class LabelCreate(LabelFields):
@@ -43,6 +50,7 @@ class LabelUpdate(BaseModel):
     status: LabelStatus | None = None
     visible_fraction: float | None = Field(default=None, ge=0, le=1)
     score: float | None = Field(default=None, ge=0, le=1)
+    reading_deg: Reading = None
 
 
 class LabelSetItem(LabelFields):
@@ -71,6 +79,8 @@ class LabelOut(BaseModel):
     near_square: bool
     visible_fraction: float | None
     meets_criterion: bool
+    reading_deg: float | None = Field(description=READING_DOC)
+    reading_guessed: bool = Field(description="The reading direction was guessed from the long side: confirm it.")
     score: float | None
     author: str | None
     revision: int

@@ -14,7 +14,7 @@ from typing import Any
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from labeling.criteria import meets_brandname_criterion
+from labeling.criteria import guess_reading_deg, meets_brandname_criterion, wrap_reading
 from labeling.geometry import Parts, polygon_area, polygon_bbox, polygon_rotated_rect
 from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.db.enums import HistoryAction, Role
@@ -42,6 +42,8 @@ SNAPSHOT_FIELDS = (
     "status",
     "visible_fraction",
     "score",
+    "reading_deg",
+    "reading_guessed",
 )
 REVIEW_STATUSES = frozenset({LabelStatus.accepted, LabelStatus.rejected})
 
@@ -50,16 +52,36 @@ def _now() -> datetime:
     return datetime.now(UTC)
 
 
-def geometry_fields(parts: Parts, visible_fraction: float | None) -> dict[str, Any]:
-    """Area (px²), bbox, long-side angle (deg), near-square flag and the brand-name criterion of a polygon."""
+def geometry_fields(
+    kind: LabelKind, parts: Parts, visible_fraction: float | None, reading_deg: float | None
+) -> dict[str, Any]:
+    """Area (px²), bbox, long-side angle (deg), near-square flag, and for brand names the reading direction and
+    the criterion of a polygon.
+
+    A brand name given without ``reading_deg`` (degrees in (-180, 180], counter-clockwise from +x, y up) gets
+    one guessed from its long side, flagged ``reading_guessed``; other kinds have no reading direction and no
+    criterion to fail (``meets_criterion`` true).
+    """
     rect = polygon_rotated_rect(parts)
+    guessed, reading, meets = False, None, True
+    if kind is LabelKind.brandname:
+        guessed = reading_deg is None
+        reading = guess_reading_deg(rect.angle_deg) if reading_deg is None else wrap_reading(reading_deg)
+        meets = meets_brandname_criterion(reading, visible_fraction)
     return {
         "area_px": polygon_area(parts),
         "bbox": polygon_bbox(parts),
         "angle_deg": rect.angle_deg,
         "near_square": rect.near_square,
-        "meets_criterion": meets_brandname_criterion(rect.angle_deg, visible_fraction),
+        "meets_criterion": meets,
+        "reading_deg": reading,
+        "reading_guessed": guessed,
     }
+
+
+def _check_reading(kind: LabelKind, reading_deg: float | None, field: str) -> None:
+    if reading_deg is not None and kind is not LabelKind.brandname:
+        raise InvalidInput(field, f"only brand names have a reading direction, not a label of kind {kind.value}")
 
 
 def _check_status(user: User, status: LabelStatus, field: str) -> None:
@@ -114,7 +136,8 @@ def _checked(data: LabelFields, width: int, height: int, user: User, field: str)
     and the geometry stored with it."""
     parts = checked_polygon(data.polygon, width, height, f"{field}polygon")
     _check_status(user, data.status, f"{field}status")
-    return parts, geometry_fields(parts, data.visible_fraction)
+    _check_reading(data.kind, data.reading_deg, f"{field}reading_deg")
+    return parts, geometry_fields(data.kind, parts, data.visible_fraction, data.reading_deg)
 
 
 def _build_label(view: View, data: LabelFields, user: User, field: str) -> Label:
@@ -205,18 +228,29 @@ def create_label(session: Session, data: LabelCreate, user: User) -> tuple[Label
 
 
 def _changes(label: Label, view: View, values: dict[str, Any], user: User, field: str = "") -> dict[str, Any]:
-    """The column values an update writes, with geometry recomputed when the polygon or kind changes."""
+    """The column values an update writes, with geometry recomputed when the polygon or kind changes.
+
+    A reading direction sent with the update (even the one stored) confirms it; without one, a confirmed reading
+    stays and a guessed one is guessed again from the new long side.
+    """
     changes = {k: v for k, v in values.items() if v is not None or k in ("product_id", "visible_fraction", "score")}
+    reading_given = "reading_deg" in values
+    changes.pop("reading_deg", None)
     if "polygon" in changes:
         parts = checked_polygon(changes["polygon"], view.width, view.height, f"{field}polygon")
         changes["polygon"] = [[list(p) for p in part] for part in parts]
     if "status" in changes and changes["status"] != label.status:
         _check_status(user, changes["status"], f"{field}status")
     changes = {k: v for k, v in changes.items() if getattr(label, k) != v}
-    if changes.keys() & {"polygon", "visible_fraction"}:
+    kind = changes.get("kind", label.kind)
+    if reading_given:
+        _check_reading(kind, values["reading_deg"], f"{field}reading_deg")
+    if reading_given or changes.keys() & {"polygon", "visible_fraction", "kind"}:
         parts = changes.get("polygon", label.polygon)
         visible = changes.get("visible_fraction", label.visible_fraction)
-        changes.update(geometry_fields(parts, visible))
+        reading = values["reading_deg"] if reading_given else None if label.reading_guessed else label.reading_deg
+        derived = geometry_fields(kind, parts, visible, reading)
+        changes.update({k: v for k, v in derived.items() if getattr(label, k) != v})
     return changes
 
 
@@ -364,7 +398,9 @@ def list_labels(
     status: LabelStatus | None = None,
     source: LabelSource | None = None,
     product_id: int | None = None,
+    reading_guessed: bool | None = None,
 ) -> tuple[list[Label], int]:
+    """Labels, filtered; ``reading_guessed=True`` lists the brand names whose reading direction awaits a person."""
     stmt = select(Label).order_by(Label.id)
     if view_id is not None:
         stmt = stmt.where(Label.view_id == view_id)
@@ -376,6 +412,8 @@ def list_labels(
         stmt = stmt.where(Label.source == source)
     if product_id is not None:
         stmt = stmt.where(Label.product_id == product_id)
+    if reading_guessed is not None:
+        stmt = stmt.where(Label.reading_guessed.is_(reading_guessed))
     return paginate(session, stmt, offset, limit)
 
 
@@ -410,6 +448,8 @@ def labels_out(session: Session, labels: Sequence[Any]) -> list[LabelOut]:
             near_square=label.near_square,
             visible_fraction=label.visible_fraction,
             meets_criterion=label.meets_criterion,
+            reading_deg=label.reading_deg,
+            reading_guessed=label.reading_guessed,
             score=label.score,
             author=names.get(label.author_id) if label.author_id is not None else None,
             revision=label.revision,

@@ -127,6 +127,7 @@ def write_scene(session: Session, blobs: BlobStore, dataset_id: int, record: Sce
                     polygon=label.parts,
                     source=LabelSource.synthetic,
                     visible_fraction=None if label.visible_fraction is None else round(label.visible_fraction, 4),
+                    reading_deg=None if label.reading_deg is None else round(label.reading_deg, 3),
                 )
                 for label in view.labels
             ]

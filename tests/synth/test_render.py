@@ -281,3 +281,19 @@ def test_a_thread_giving_back_its_contexts_leaves_the_others_working(aurora: Dem
     fresh = again.render(cam).colour
     again.close()
     assert np.array_equal(before, elsewhere[0]) and np.array_equal(before, after) and np.array_equal(before, fresh)
+
+
+@pytest.mark.parametrize("shape_index", [0, 14])  # a box (AURORA) and a cylinder (ORBIT)
+def test_brand_names_read_in_the_direction_the_text_was_turned(shape_index: int) -> None:
+    """brand_rotation lays the text along world +x and then turns it ``yaw`` counter-clockwise seen from above;
+    straight down, image x is world x and image up is world +y, so the reading direction is the yaw itself, and
+    it agrees with the brand mask's long side modulo 180° (the long side alone cannot tell 0° from 180°)."""
+    product = demo_product(shape_index)
+    for yaw in (0.0, 30.0, 90.0, 150.0, 180.0, -120.0):
+        frame, labels = render_one(placed(product, yaw=yaw))
+        brand = labels["brandname"]
+        assert brand.reading_deg is not None
+        assert abs((brand.reading_deg - yaw + 180.0) % 360.0 - 180.0) < 1.0, (yaw, brand.reading_deg)
+        assert brand.angle_deg is not None
+        assert abs((brand.reading_deg - brand.angle_deg + 90.0) % 180.0 - 90.0) < 3.0
+        assert brand.meets_criterion is (abs(yaw) <= 45.0)  # upside down (180°) fails although it lies level

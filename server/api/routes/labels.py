@@ -1,6 +1,8 @@
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Annotated
+
+from fastapi import APIRouter, Query
 
 from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep
@@ -27,6 +29,9 @@ def list_labels(
     status: LabelStatus | None = None,
     source: LabelSource | None = None,
     product_id: int | None = None,
+    reading_guessed: Annotated[
+        bool | None, Query(description="true: brand names whose reading direction was guessed, to confirm")
+    ] = None,
 ) -> Page[LabelOut]:
     rows, count = svc.list_labels(
         session,
@@ -37,6 +42,7 @@ def list_labels(
         status=status,
         source=source,
         product_id=product_id,
+        reading_guessed=reading_guessed,
     )
     return Page(data=svc.labels_out(session, rows), count=count)
 
