@@ -39,9 +39,12 @@ def brand_centre(shape: str, size_mm: Mapping[str, float], region: Mapping[str, 
     if shape == "box":
         half = np.array([size_mm["width"], size_mm["depth"], size_mm["height"]]) / 2
         n, u, v = brand_axes(shape, region)
-        return (
-            n * (np.abs(n) @ half) + (uc - 0.5) * u * 2 * (np.abs(u) @ half) + (vc - 0.5) * v * 2 * (np.abs(v) @ half)
+        # the face's centre, then along the face's texture axes by the region centre's offset from the middle
+        extent_u, extent_v = float(np.abs(u) @ half) * 2, float(np.abs(v) @ half) * 2
+        centre: NDArray[np.float64] = (
+            n * float(np.abs(n) @ half) + (uc - 0.5) * extent_u * u + (vc - 0.5) * extent_v * v
         )
+        return centre
     phi = 2 * math.pi * uc
     r, h = size_mm["radius"], size_mm["height"]
     return np.array([r * math.cos(phi), r * math.sin(phi), h / 2 - vc * h])

@@ -323,6 +323,15 @@ def textpnp(tmp_path: Path, db_url: str) -> Run:
     return run
 
 
+@pytest.fixture
+def screenshots(tmp_path: Path) -> Path:
+    """Where a test's screenshots go: its own temporary folder, so a test run leaves the checkout as it was;
+    ``TEXTPNP_SCREENSHOTS=docs/screenshots`` renews the README's pictures instead."""
+    folder = Path(os.environ.get("TEXTPNP_SCREENSHOTS") or tmp_path / "screenshots")
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
 @pytest.fixture(scope="session")
 def single_scenes(tmp_path_factory: pytest.TempPathFactory) -> Rendered:
     """6 scenes × 6 views of one demo product each, rendered once per session."""

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from labeling.formats.attributes import ReadAttributes, label_attributes, read_attributes
 from labeling.formats.model import Category, ExportView
 from labeling.formats.problems import Problems, read_json
 from labeling.geometry import Parts
@@ -34,7 +35,12 @@ def coco_document(views: Iterable[ExportView], categories: list[Category]) -> di
                     "area": rle_area(rle),
                     "bbox": rle_bbox(rle),
                     "iscrowd": 0,
-                    "attributes": {"instance": label.instance, "status": label.status, "source": label.source},
+                    "attributes": {
+                        "instance": label.instance,
+                        "status": label.status,
+                        "source": label.source,
+                        **label_attributes(label),
+                    },
                 }
             )
     return {
@@ -57,6 +63,7 @@ class CocoAnnotation:
     parts: Parts
     instance: int | None
     field: str
+    attributes: ReadAttributes
 
 
 @dataclass(frozen=True)
@@ -127,8 +134,11 @@ def read_coco(path: Path, problems: Problems) -> CocoFile | None:
             continue
         parts = _segmentation(ann.get("segmentation"), image, f"{f}.segmentation", problems)
         if parts:
-            instance = ann.get("attributes", {}).get("instance") if isinstance(ann.get("attributes"), dict) else None
-            annotations.append(CocoAnnotation(image.id, category, parts, instance, f))
+            raw = ann.get("attributes")
+            attributes: dict[str, Any] = raw if isinstance(raw, dict) else {}
+            instance = attributes.get("instance")
+            read = read_attributes(attributes, f"{f}.attributes", problems)
+            annotations.append(CocoAnnotation(image.id, category, parts, instance, f, read))
     return CocoFile(list(images.values()), annotations)
 
 

@@ -3,6 +3,7 @@
 ``group_id`` groups the parts of one instance: on export it is the label's instance (a multi-part label of
 instance 0 gets a fresh group); on import shapes sharing (label, group_id) become one multi-part label.
 Unknown top-level and shape keys are kept by labelme itself; we read the ones we need and ignore the rest.
+A brand name's reading direction and visible fraction ride on each of its shapes (``labeling.formats.attributes``).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from labeling.formats.attributes import ReadAttributes, label_attributes, read_attributes
 from labeling.formats.model import ExportView
 from labeling.formats.problems import Problems, read_json
 from labeling.geometry import Part
@@ -37,6 +39,7 @@ def labelme_document(view: ExportView, image_relpath: str) -> dict[str, Any]:
                     "shape_type": "polygon",
                     "flags": {},
                     "mask": None,
+                    **label_attributes(label),
                 }
             )
     return {
@@ -56,6 +59,7 @@ class LabelmeShape:
     points: Part
     group_id: int | None
     field: str
+    attributes: ReadAttributes
 
 
 @dataclass(frozen=True)
@@ -126,7 +130,7 @@ def read_labelme(path: Path, problems: Problems) -> LabelmeFile | None:
             problems.add(f"{field}.group_id", "must be an integer or null")
             ok = False
             continue
-        shapes.append(LabelmeShape(shape["label"], points, group, field))
+        shapes.append(LabelmeShape(shape["label"], points, group, field, read_attributes(shape, field, problems)))
     if not ok:
         return None
     base = path.parent / image_path if image_path else None

@@ -1,6 +1,6 @@
 """The rotation-variant brand-name segmenter's inference (brand-name paper, Sec. III-B).
 
-The net is trained on upright brand names only (long side within ±45° of the image horizontal), so a brand name
+The net is trained on upright brand names only (reading within ±45° of the image horizontal), so a brand name
 fires in the one or two of the four 90° rotations that bring it near upright. Each rotation's prediction is
 rotated back; every connected area of one class is a candidate; where candidates of the same product overlap
 (a brand name near ±45° shows in two rotations) the larger is kept. What remains is the affordance map: brand-name
@@ -8,6 +8,10 @@ masks with their rotated rectangle (long-side angle in the original image).
 
 The combination depends on the set of the four rotated predictions only, so a view rotated by 90° yields exactly
 the same masks rotated.
+
+The rotation a brand name fired in also gives its reading direction (the paper's pose is directed): in that
+rotation the text reads within ±45° of the horizontal, so its reading there is the long side's angle taken in
+[-90°, 90°), and turning back by the rotation gives the reading in the view.
 """
 
 from __future__ import annotations
@@ -21,7 +25,8 @@ import torch
 import torch.nn.functional as F
 from numpy.typing import NDArray
 
-from labeling.geometry import RotatedRect
+from labeling.criteria import wrap_reading
+from labeling.geometry import RotatedRect, wrap_angle
 from labeling.masks import mask_rotated_rect
 from labeling.prelabel.inputs import gray_input
 from labeling.prelabel.nets import UNet, for_inference
@@ -32,13 +37,25 @@ MIN_AREA_PX = 30  # smaller areas are speckle, not a ≥ 1.5 cm brand name
 
 @dataclass(frozen=True)
 class BrandMask:
-    """One segmented brand name: output class (1-based into ``config.classes``), its product, mask, score, rect."""
+    """One segmented brand name: output class (1-based into ``config.classes``), its product, mask, score, rect,
+    the rotation ``k`` (× 90° counter-clockwise) it fired in, and its reading direction (degrees in (-180, 180],
+    counter-clockwise from the image's +x axis, y up)."""
 
     cls: int
     product: str
     mask: NDArray[np.bool_]
     score: float
     rect: RotatedRect
+    rotation: int
+    reading_deg: float
+
+
+def reading_from_rotation(long_side_deg: float, k: int) -> float:
+    """The reading direction of a brand name whose long side lies at ``long_side_deg`` in the view and which the
+    net found in the view turned by ``k`` × 90° counter-clockwise: there it reads along its long side, left to
+    right (the net is trained on brand names reading within ±45°), i.e. at ``wrap_angle(long + 90k)``; turned
+    back, ``- 90k``. Degrees, counter-clockwise, y up."""
+    return wrap_reading(wrap_angle(long_side_deg + 90.0 * k) - 90.0 * k)
 
 
 def _probabilities(net: UNet, gray_inputs: Sequence[NDArray[np.float32]], size: tuple[int, int]) -> NDArray[np.float32]:
@@ -65,7 +82,10 @@ def rotation_predictions(net: UNet, colour: NDArray[np.uint8]) -> list[NDArray[n
     return out
 
 
-def _candidates(prob: NDArray[np.float32], classes: tuple[str, ...]) -> list[tuple[int, NDArray[np.bool_], float]]:
+Candidate = tuple[int, NDArray[np.bool_], float, int]  # class, mask, score, rotation
+
+
+def _candidates(prob: NDArray[np.float32], classes: tuple[str, ...], k: int) -> list[Candidate]:
     best = prob.argmax(axis=0)
     found = []
     for cls in np.unique(best):
@@ -75,25 +95,26 @@ def _candidates(prob: NDArray[np.float32], classes: tuple[str, ...]) -> list[tup
         for c in range(1, count):
             if stats[c, cv2.CC_STAT_AREA] >= MIN_AREA_PX and int(cls) <= len(classes):
                 mask = components == c
-                found.append((int(cls), mask, float(prob[cls][mask].mean())))
+                found.append((int(cls), mask, float(prob[cls][mask].mean()), k))
     return found
 
 
 def segment_brandnames(net: UNet, colour: NDArray[np.uint8]) -> list[BrandMask]:
     """Brand-name masks of an RGB view by 4-rotation inference, larger mask kept where rotations overlap."""
     classes = net.config.classes
-    candidates = [c for prob in rotation_predictions(net, colour) for c in _candidates(prob, classes)]
-    candidates.sort(key=lambda c: (-int(c[1].sum()), c[0], -c[2]))
-    kept: list[tuple[int, NDArray[np.bool_], float]] = []
-    for cls, mask, score in candidates:
-        if any(k_cls == cls and np.logical_and(mask, k_mask).any() for k_cls, k_mask, _ in kept):
+    candidates = [c for k, prob in enumerate(rotation_predictions(net, colour)) for c in _candidates(prob, classes, k)]
+    candidates.sort(key=lambda c: (-int(c[1].sum()), c[0], -c[2], c[3]))
+    kept: list[Candidate] = []
+    for cls, mask, score, k in candidates:
+        if any(k_cls == cls and np.logical_and(mask, k_mask).any() for k_cls, k_mask, _, _ in kept):
             continue
-        kept.append((cls, mask, score))
+        kept.append((cls, mask, score, k))
     out = []
-    for cls, mask, score in kept:
+    for cls, mask, score, k in kept:
         rect = mask_rotated_rect(mask)
         if rect is not None:
-            out.append(BrandMask(cls, classes[cls - 1], mask, score, rect))
+            reading = reading_from_rotation(rect.angle_deg, k)
+            out.append(BrandMask(cls, classes[cls - 1], mask, score, rect, k, reading))
     return out
 
 

@@ -19,6 +19,7 @@ from pathlib import Path, PurePosixPath
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from labeling.formats.attributes import ReadAttributes
 from labeling.formats.coco import read_coco
 from labeling.formats.labelme import grouped, read_labelme
 from labeling.formats.mapping import LabelMapping, Target
@@ -54,6 +55,7 @@ class PlannedLabel:
     target: Target
     instance: int
     parts: Parts
+    attributes: ReadAttributes
 
 
 @dataclass
@@ -181,7 +183,7 @@ def plan_labelme(
                 p for s in shapes if (p := _parts([s.points], doc.width, doc.height, f"{s.field}.points", problems))
             ]
             if len(parts) == len(shapes) and isinstance(target, Target):
-                labels.append(PlannedLabel(target, group or 0, [part[0] for part in parts]))
+                labels.append(PlannedLabel(target, group or 0, [part[0] for part in parts], shapes[0].attributes))
         planned.append(PlannedView(scene, indices[scene], image, doc.width, doc.height, labels))
         indices[scene] += 1
     return planned
@@ -222,7 +224,8 @@ def plan_coco(
             continue
         parts = _parts(ann.parts, view.width, view.height, f"{ann.field}.segmentation", problems)
         if parts:
-            view.labels.append(PlannedLabel(target, ann.instance if isinstance(ann.instance, int) else n + 1, parts))
+            instance = ann.instance if isinstance(ann.instance, int) else n + 1
+            view.labels.append(PlannedLabel(target, instance, parts, ann.attributes))
     return list(planned.values())
 
 
@@ -293,6 +296,8 @@ def import_dataset(
                     polygon=[[list(p) for p in part] for part in label.parts],
                     source=LabelSource.imported,
                     status=status,
+                    visible_fraction=label.attributes.visible_fraction,
+                    reading_deg=label.attributes.reading_deg if label.target.kind == "brandname" else None,
                 )
                 add_label(session, row, fields, user)
         session.commit()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from unittest.mock import patch
 
 import numpy as np
@@ -123,10 +124,8 @@ def settled_scene(indices: tuple[int, ...], seed: int, brand_down: float = 0.3) 
     return spec, SceneRenderer(objects, TOTE, spec.light_rgb, spec.light_intensity)
 
 
-def test_preview_of_a_settled_scene_for_the_readme() -> None:
+def test_preview_of_a_settled_scene_for_the_readme(screenshots: Path) -> None:
     """A settled three-object scene from the view sphere, its labels drawn over it (the README's picture)."""
-    from pathlib import Path
-
     from synth.preview import compose
 
     spec, renderer = settled_scene((0, 14, 5), seed=3)
@@ -136,9 +135,8 @@ def test_preview_of_a_settled_scene_for_the_readme() -> None:
     labels = annotate(renderer, cam, frame.code, [1, 2, 3])
     renderer.close()
     assert {lb.kind for lb in labels} >= {"object"}
-    out = Path(__file__).resolve().parents[2] / "docs" / "screenshots"
-    out.mkdir(parents=True, exist_ok=True)
-    compose(frame, labels).save(out / "synth-view.png")
+    compose(frame, labels).save(screenshots / "synth-view.png")
+    assert (screenshots / "synth-view.png").stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("index", [14, 15, 16, 17, 18, 19])
@@ -290,7 +288,7 @@ def test_brand_names_read_in_the_direction_the_text_was_turned(shape_index: int)
     it agrees with the brand mask's long side modulo 180° (the long side alone cannot tell 0° from 180°)."""
     product = demo_product(shape_index)
     for yaw in (0.0, 30.0, 90.0, 150.0, 180.0, -120.0):
-        frame, labels = render_one(placed(product, yaw=yaw))
+        _, labels = render_one(placed(product, yaw=yaw))
         brand = labels["brandname"]
         assert brand.reading_deg is not None
         assert abs((brand.reading_deg - yaw + 180.0) % 360.0 - 180.0) < 1.0, (yaw, brand.reading_deg)

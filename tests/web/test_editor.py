@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import pytest
 from playwright.sync_api import Page, expect
 
 from tests.conftest import Api
-from tests.web.conftest import SCREENSHOTS, Login, click_at, open_editor, to_screen, wait_saved
+from tests.web.conftest import Login, click_at, open_editor, to_screen, wait_saved
 
 pytestmark = pytest.mark.browser
 
@@ -184,7 +185,7 @@ def test_reviewer_rejects_and_annotator_sees_the_comment(login: Login, editor_vi
 
 
 def test_brandname_rotated_rectangle_marks_steep_angles_and_screenshot(
-    login: Login, editor_view: dict[str, int]
+    login: Login, editor_view: dict[str, int], screenshots: Path
 ) -> None:
     page = login("anna")
     open_editor(page, editor_view["view"])
@@ -197,12 +198,56 @@ def test_brandname_rotated_rectangle_marks_steep_angles_and_screenshot(
         click_at(page, x, y)
     page.keyboard.press("Enter")
     expect(page.locator("polygon.rrect.bad")).to_have_count(1)
-    expect(page.locator("#label-list")).to_contain_text("outside ±45°")
+    expect(page.locator("#label-list")).to_contain_text("fails the rule")
+    expect(page.locator("path.reading.guessed")).to_have_count(2)  # both read along their long side, guessed
     page.check("#depth-toggle")
     page.uncheck("#depth-toggle")
     wait_saved(page)
-    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SCREENSHOTS / "editor.png"))
+    page.screenshot(path=str(screenshots / "editor.png"))
+
+
+def test_turning_a_brand_names_reading_direction_flips_the_rule(
+    login: Login, editor_view: dict[str, int], annotator: Api
+) -> None:
+    """A level brand name passes while it reads left to right; turned upside down (Shift+T) it fails although its
+    long side is still horizontal; T turns it by 90° counter-clockwise; the server stores each confirmed turn."""
+    page = login("anna")
+    open_editor(page, editor_view["view"])
+    page.keyboard.press("2")
+    page.keyboard.press("p")
+    for x, y in [(300, 300), (460, 300), (460, 340), (300, 340)]:
+        click_at(page, x, y)
+    page.keyboard.press("Enter")
+    wait_saved(page)
+    arrow = page.locator("path.reading")
+    expect(arrow).to_have_class("reading ok guessed")
+    expect(page.locator("#label-list li.guessed")).to_have_count(1)
+
+    def stored() -> dict[str, object]:
+        labels = annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"]
+        return next(lb for lb in labels if lb["source"] == "manual")
+
+    assert stored()["reading_guessed"] is True and stored()["reading_deg"] == 0.0
+    page.keyboard.press("Shift+T")
+    expect(arrow).to_have_class("reading bad")
+    expect(page.locator("polygon.rrect.bad")).to_have_count(1)
+    wait_saved(page)
+    label = stored()
+    assert (label["reading_deg"], label["reading_guessed"], label["meets_criterion"]) == (180.0, False, False)
+    assert label["angle_deg"] == 0.0  # the long side did not move
+    page.keyboard.press("t")  # 180 + 90 = 270, i.e. -90: reading downwards
+    wait_saved(page)
+    assert stored()["reading_deg"] == -90.0
+    page.keyboard.press("t")
+    expect(arrow).to_have_class("reading ok")
+    wait_saved(page)
+    label = stored()
+    assert (label["reading_deg"], label["meets_criterion"]) == (0.0, True)
+    expect(page.locator("#label-list li.guessed")).to_have_count(0)
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']")
+    expect(page.locator("path.reading")).to_have_attribute("data-reading-deg", "0.0")
+    expect(page.locator("path.reading")).to_have_class("reading ok")
 
 
 def test_browse_grid_filters_and_keyboard(login: Login, editor_view: dict[str, int]) -> None:

@@ -3,6 +3,8 @@ its draft in the editor; and click-to-segment in the editor."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -15,7 +17,7 @@ from server.blobs import BlobStore
 from server.db.engine import Database
 from server.db.models import Label, View
 from server.services.prelabel_models import import_model
-from tests.web.conftest import SCREENSHOTS, Login, click_at, open_editor, wait_saved
+from tests.web.conftest import Login, click_at, open_editor, wait_saved
 
 pytestmark = [pytest.mark.browser, pytest.mark.sqlite_only]
 
@@ -43,7 +45,12 @@ def _largest_view(database: Database) -> int:
 
 
 def test_prelabel_draft_accepted_in_the_editor_becomes_an_accepted_label(
-    login: Login, database: Database, blobs: BlobStore, single_dataset: int, object_checkpoint: bytes
+    login: Login,
+    database: Database,
+    blobs: BlobStore,
+    single_dataset: int,
+    object_checkpoint: bytes,
+    screenshots: Path,
 ) -> None:
     view_id = _largest_view(database)
     _unlabel(database, view_id)
@@ -54,7 +61,7 @@ def test_prelabel_draft_accepted_in_the_editor_becomes_an_accepted_label(
     page.select_option("#prelabel-model", str(model.id))
     page.click("#prelabel-run")
     expect(page.locator("#prelabel-jobs li.succeeded .message")).to_contain_text("1 drafts on 1 views", timeout=60_000)
-    page.screenshot(path=str(SCREENSHOTS / "prelabel-job.png"))
+    page.screenshot(path=str(screenshots / "prelabel-job.png"))
     with database.read_session() as session:
         draft = session.scalars(select(Label).where(Label.view_id == view_id, Label.kind == LabelKind.object)).one()
         assert (draft.source, draft.status) == (LabelSource.prelabel, LabelStatus.draft)
@@ -69,7 +76,7 @@ def test_prelabel_draft_accepted_in_the_editor_becomes_an_accepted_label(
 
 
 def test_click_to_segment_in_the_editor_adds_a_draft_outline(
-    login: Login, database: Database, single_dataset: int
+    login: Login, database: Database, single_dataset: int, screenshots: Path
 ) -> None:
     view_id = _largest_view(database)
     truth = _unlabel(database, view_id)
@@ -81,7 +88,7 @@ def test_click_to_segment_in_the_editor_adds_a_draft_outline(
     click_at(page, float(x), float(y))
     expect(page.locator("path.draft.kind-object")).to_have_count(1)
     wait_saved(page)
-    page.screenshot(path=str(SCREENSHOTS / "click-to-segment.png"))
+    page.screenshot(path=str(screenshots / "click-to-segment.png"))
     with database.read_session() as session:
         label = session.scalars(select(Label).where(Label.view_id == view_id, Label.kind == LabelKind.object)).one()
         view = session.get(View, view_id)

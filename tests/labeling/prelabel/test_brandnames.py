@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from labeling.masks import iou
-from labeling.prelabel.brandnames import BrandMask, class_map, rotation_predictions, segment_brandnames
+from labeling.prelabel.brandnames import (
+    BrandMask,
+    class_map,
+    reading_from_rotation,
+    rotation_predictions,
+    segment_brandnames,
+)
 from labeling.prelabel.inputs import class_target, gray_input
 from labeling.prelabel.nets import NetConfig, UNet
 from labeling.prelabel.training import Sample, TrainingCancelled, TrainOptions, train
@@ -94,3 +100,29 @@ def test_training_stops_when_progress_asks() -> None:
     with pytest.raises(TrainingCancelled):
         train(CONFIG, [sample], TrainOptions(epochs=10), progress)
     assert len(seen) == 2
+
+
+@pytest.mark.parametrize(
+    ("long_side", "k", "reading"),
+    [
+        (10.0, 0, 10.0),  # found upright: reads along its long side
+        (-80.0, 1, -80.0),  # turned 90° counter-clockwise it read at 10°: in the view it reads downwards
+        (-80.0, 3, 100.0),  # turned 270° it read at 10°: in the view it reads up and to the left
+        (5.0, 2, -175.0),  # found upside down: reads right to left in the view
+        (44.0, 0, 44.0),
+        (-46.0, 1, -46.0),  # near ±45° a brand name shows in two rotations; each gives the same line
+    ],
+)
+def test_the_rotation_a_brand_name_fired_in_gives_its_reading_direction(
+    long_side: float, k: int, reading: float
+) -> None:
+    assert reading_from_rotation(long_side, k) == pytest.approx(reading)
+
+
+def test_segmented_bars_carry_a_reading_along_their_long_side(bar_net: UNet) -> None:
+    image, lying, standing = _test_image()
+    masks = segment_brandnames(bar_net, image)
+    for m in masks:
+        assert abs((m.reading_deg - m.rect.angle_deg + 90) % 180 - 90) < 1e-6  # along the long side
+        assert m.reading_deg == pytest.approx(reading_from_rotation(m.rect.angle_deg, m.rotation))
+    assert _matched(masks, standing).rotation in (1, 3) and _matched(masks, lying).rotation in (0, 2)

@@ -20,7 +20,7 @@ from labeling.metrics.coco_ap import coco_ap
 from labeling.vocabulary import LabelStatus
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.models import Label, User, View
+from server.db.models import Dataset, Label, Scene, User, View
 from server.services.datasets import dataset_by_name
 from server.services.exports import ExportRequest, run_export
 from server.services.imports import ImportProblems, import_dataset
@@ -324,3 +324,47 @@ def test_export_filters_status_and_brandname_criterion(
     assert isinstance(scenes, dict) and not set(scenes["train"]) & set(scenes["val"])
     assert split["splits"] == {"train": 2, "val": 1}
     assert (tmp_path / "split" / "data.yaml").read_text().startswith("path: .")
+
+
+@pytest.mark.parametrize("fmt", ["labelme", "coco"])
+def test_reading_directions_and_visible_fractions_survive_export_and_import(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path, fmt: str
+) -> None:
+    """Upside down (180°), exactly on the rule's edge (45° passes, -45.000001° fails) and a guess: after an
+    export read back by our importer, every brand name reads the same way and the criterion says the same."""
+    brand = [[12.0, 12.0], [28.0, 12.0], [28.0, 18.0], [12.0, 18.0]]
+    readings: list[float | None] = [180.0, 45.0, -45.000001, None]
+    shapes: list[dict[str, Any]] = [
+        {"label": "brandname/aurora", "points": [[x + 8 * i, y + 6 * i] for x, y in brand], "group_id": i + 1}
+        | ({"textpnp:reading_deg": r} if r is not None else {})
+        | {"textpnp:visible_fraction": 0.75}
+        for i, r in enumerate(readings)
+    ]
+    run_import(database, blobs, admin_user, "labelme", labelme_folder(tmp_path / "in", shapes, scenes=1, views=1))
+
+    def stored(dataset: str) -> list[tuple[float | None, bool, bool, float | None]]:
+        with database.read_session() as session:
+            rows = session.execute(
+                select(Label.reading_deg, Label.reading_guessed, Label.meets_criterion, Label.visible_fraction)
+                .join(View, View.id == Label.view_id)
+                .join(Scene, Scene.id == View.scene_id)
+                .join(Dataset, Dataset.id == Scene.dataset_id)
+                .where(Dataset.name == dataset)
+                .order_by(Label.instance)
+            ).all()
+        return [tuple(r) for r in rows]  # type: ignore[misc]
+
+    first = stored("imported")
+    assert [(r, g, m) for r, g, m, _ in first] == [
+        (180.0, False, False),
+        (45.0, False, True),
+        (-45.000001, False, False),
+        (0.0, True, True),
+    ]
+    assert {v for *_, v in first} == {0.75}
+    export(database, blobs, fmt, tmp_path / "out", include_failing_brandnames=True)
+    with database.write_session() as session:
+        target = tmp_path / "out" / ("annotations/all.json" if fmt == "coco" else "images")
+        images = tmp_path / "out" if fmt == "coco" else None
+        import_dataset(session, blobs, fmt, target, "again", admin_user, images_dir=images)
+    assert stored("again") == first

@@ -52,10 +52,23 @@ export function rotatedRect(parts, nearSquareRatio = 1.2) {
   };
 }
 
-export function meetsBrandnameCriterion(angle, visibleFraction, criterion) {
-  if (Math.abs(angle) > criterion.max_abs_angle_deg) return false;
+// A direction in degrees wrapped to (-180, 180] (labeling.criteria.wrap_reading).
+export function wrapReading(deg) {
+  let d = deg % 360;
+  if (d <= -180) d += 360;
+  else if (d > 180) d -= 360;
+  return d;
+}
+
+// The brand-name rule of labeling.criteria: the text reads within ±45° of the horizontal (not upside down), and
+// at least half of it is visible. `reading` is counter-clockwise from the image's +x axis with y up, degrees.
+export function meetsBrandnameCriterion(reading, visibleFraction, criterion) {
+  if (Math.abs(wrapReading(reading)) > criterion.max_abs_reading_deg) return false;
   return visibleFraction == null || visibleFraction >= criterion.min_visible_fraction;
 }
+
+// A brand name's reading direction is a guess (from the long side) until someone sets or confirms it.
+export const readingGuessed = (label) => label.reading_guessed === true || label.reading_deg == null;
 
 export function pathData(parts) {
   let d = "";

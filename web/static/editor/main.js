@@ -1,6 +1,8 @@
 // The annotation editor: an SVG scene (image, one <path> per label, overlays, vertex handles of the selected
 // label only) that updates only what changed, so a view with thousands of polygons stays responsive.
-import { nearestEdge, pathData, pointInPolygon, rotatedRect, meetsBrandnameCriterion } from "./geometry.js";
+import {
+  nearestEdge, pathData, pointInPolygon, rotatedRect, meetsBrandnameCriterion, readingGuessed, wrapReading,
+} from "./geometry.js";
 import { LabelStore } from "./store.js";
 
 const config = JSON.parse(document.getElementById("editor-config").textContent);
@@ -17,7 +19,7 @@ const ui = {
   tool: "select", selected: null, scale: 1, tx: 0, ty: 0, space: false,
   drawing: null, // {points: [], addTo: key|null}
   drag: null, // {kind: "vertex"|"move"|"pan"|"rect", ...}
-  paths: new Map(), rects: new Map(), items: new Map(),
+  paths: new Map(), rects: new Map(), arrows: new Map(), items: new Map(),
   defaults: { kind: "object", product_id: null, instance: 0 },
 };
 let store;
@@ -53,6 +55,7 @@ function renderLabel(key) {
   if (!label) {
     path?.remove(); ui.paths.delete(key);
     ui.rects.get(key)?.remove(); ui.rects.delete(key);
+    ui.arrows.get(key)?.remove(); ui.arrows.delete(key);
     ui.items.get(key)?.remove(); ui.items.delete(key);
     return;
   }
@@ -67,15 +70,20 @@ function renderLabel(key) {
   renderRect(key, label);
   renderItem(key, label);
 }
+// A brand name's rotated rectangle, its reading direction (confirmed, or guessed from the long side as the
+// server does) and whether it meets the rule.
 function brandInfo(label) {
   const rect = rotatedRect(label.polygon, config.criterion.near_square_ratio);
   if (!rect) return null;
-  return { ...rect, ok: meetsBrandnameCriterion(rect.angle, label.visible_fraction, config.criterion) };
+  const guessed = readingGuessed(label);
+  const reading = guessed ? rect.angle : wrapReading(label.reading_deg);
+  return { ...rect, reading, guessed, ok: meetsBrandnameCriterion(reading, label.visible_fraction, config.criterion) };
 }
 function renderRect(key, label) {
-  let poly = ui.rects.get(key);
+  let poly = ui.rects.get(key), arrow = ui.arrows.get(key);
   if (label.kind !== "brandname" || label.hidden) {
     poly?.remove(); ui.rects.delete(key);
+    arrow?.remove(); ui.arrows.delete(key);
     return;
   }
   const info = brandInfo(label);
@@ -84,16 +92,48 @@ function renderRect(key, label) {
     poly = document.createElementNS(SVG, "polygon");
     layers.overlay.appendChild(poly);
     ui.rects.set(key, poly);
+    arrow = document.createElementNS(SVG, "path");
+    layers.overlay.appendChild(arrow);
+    ui.arrows.set(key, arrow);
   }
   poly.setAttribute("points", info.corners.map((p) => p.join(",")).join(" "));
   poly.setAttribute("class", `rrect ${info.ok ? "ok" : "bad"}${info.nearSquare ? " square" : ""}`);
+  arrow.setAttribute("d", arrowPath(info));
+  arrow.setAttribute("class", `reading ${info.ok ? "ok" : "bad"}${info.guessed ? " guessed" : ""}`);
+  arrow.dataset.readingDeg = info.reading.toFixed(1);
   label._angle = info.angle;
+  label._reading = info.reading;
+  label._guessed = info.guessed;
   label._ok = info.ok;
+}
+// An arrow from the rectangle's centre along the reading direction (screen y points down), with its head.
+function arrowPath(info) {
+  const cx = info.corners.reduce((s, p) => s + p[0], 0) / 4, cy = info.corners.reduce((s, p) => s + p[1], 0) / 4;
+  const t = (info.reading * Math.PI) / 180, ux = Math.cos(t), uy = -Math.sin(t);
+  const long = Math.max(Math.hypot(info.corners[1][0] - info.corners[0][0], info.corners[1][1] - info.corners[0][1]),
+    Math.hypot(info.corners[2][0] - info.corners[1][0], info.corners[2][1] - info.corners[1][1]));
+  const len = Math.max(long / 2, 8), head = Math.min(len * 0.35, 14);
+  const tx = cx + ux * len, ty = cy + uy * len;
+  const h1 = [tx - head * (ux - uy * 0.5), ty - head * (uy + ux * 0.5)];
+  const h2 = [tx - head * (ux + uy * 0.5), ty - head * (uy - ux * 0.5)];
+  return `M${cx},${cy}L${tx},${ty}M${h1[0]},${h1[1]}L${tx},${ty}L${h2[0]},${h2[1]}`;
+}
+function readingText(label) {
+  if (label.kind !== "brandname" || label._reading === undefined) return "";
+  const guess = label._guessed ? " (guessed: O confirms, T turns)" : "";
+  return ` · reads ${label._reading.toFixed(1)}°${guess}${label._ok ? "" : " ✗ fails the rule (reading beyond ±45° or hidden)"}`;
 }
 function describe(label) {
   const product = productsById.get(label.product_id)?.slug || "—";
-  const angle = label.kind === "brandname" && label._angle !== undefined ? ` ${label._angle.toFixed(1)}°${label._ok ? "" : " ✗ outside ±45°"}` : "";
-  return `${label.kind} · ${product} · #${label.instance ?? 0} · ${label.status}${angle}`;
+  return `${label.kind} · ${product} · #${label.instance ?? 0} · ${label.status}${readingText(label)}`;
+}
+// Turn the selected brand name's reading direction by `delta` degrees (0: confirm the guess as it is).
+function turnReading(key, delta) {
+  const label = store.get(key);
+  if (!label || label.kind !== "brandname") return;
+  const info = brandInfo(label);
+  if (!info) return;
+  update(key, { reading_deg: Math.round(wrapReading(info.reading + delta) * 1000) / 1000, reading_guessed: false });
 }
 function renderItem(key, label) {
   let li = ui.items.get(key);
@@ -104,7 +144,8 @@ function renderItem(key, label) {
     $("label-list").appendChild(li);
     ui.items.set(key, li);
   }
-  li.className = `${key === ui.selected ? "selected" : ""} ${label.hidden ? "hidden" : ""} kind-${label.kind}`;
+  const guessed = label.kind === "brandname" && label._guessed ? "guessed" : "";
+  li.className = `${key === ui.selected ? "selected" : ""} ${label.hidden ? "hidden" : ""} kind-${label.kind} ${guessed}`;
   li.querySelector(".text").textContent = describe(label);
 }
 function renderHandles() {
@@ -403,7 +444,7 @@ stage.addEventListener("dblclick", (e) => {
 function showAngle(e, label) {
   const tip = $("angle-tip");
   tip.hidden = false;
-  tip.textContent = `${label._angle.toFixed(1)}°${label._ok ? "" : " — outside ±45°"}`;
+  tip.textContent = `reads ${label._reading.toFixed(1)}°${label._ok ? "" : " — fails the rule"}`;
   tip.className = `angle-tip ${label._ok ? "ok" : "bad"}`;
   const box = stage.getBoundingClientRect();
   tip.style.left = `${e.clientX - box.left + 14}px`;
@@ -510,6 +551,9 @@ window.addEventListener("keydown", async (e) => {
     case "a": case "A": if (label && config.user.reviewer) setDraftStatus([ui.selected], "accepted"); break;
     case "x": case "X": if (label && config.user.reviewer) setDraftStatus([ui.selected], "rejected"); break;
     case "h": case "H": if (label) toggleHidden(ui.selected); break;
+    case "t": if (label) turnReading(ui.selected, 90); break;
+    case "T": if (label) turnReading(ui.selected, 180); break;
+    case "o": case "O": if (label) turnReading(ui.selected, 0); break;
     case "f": case "F": fit(); break;
     case "?": $("help").hidden = !$("help").hidden; break;
     case ",": case "PageUp": go(config.prev); break;
@@ -542,7 +586,7 @@ $("depth-toggle").addEventListener("change", (e) => {
 // ---------- start ----------
 function load(set) {
   layers.labels.replaceChildren(); layers.overlay.replaceChildren(); $("label-list").replaceChildren();
-  ui.paths.clear(); ui.rects.clear(); ui.items.clear(); ui.selected = null;
+  ui.paths.clear(); ui.rects.clear(); ui.arrows.clear(); ui.items.clear(); ui.selected = null;
   store = new LabelStore(view.id, set.labels_revision, set.data, onChange, setSaveState);
   for (const key of store.labels.keys()) renderLabel(key);
   renderHandles();

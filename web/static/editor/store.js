@@ -1,14 +1,19 @@
 // The editor's label set: undo/redo history of changes, and debounced autosave through the bulk-replace API
 // with the view's label-set revision. A 409 never drops local edits: the caller decides to reload or overwrite.
 
+import { readingGuessed } from "./geometry.js";
+
 const HISTORY_LIMIT = 500;
 const SAVE_DELAY_MS = 600;
 
 let nextKey = 1;
 const clone = (label) => (label ? JSON.parse(JSON.stringify(label)) : null);
+// The reading direction the editor sends: a brand name's confirmed one, or null (the server guesses it again
+// from the long side, and keeps it flagged as a guess).
+export const sentReading = (l) => (l.kind === "brandname" && !readingGuessed(l) ? l.reading_deg : null);
 // What an edit can change: the fingerprint that tells whether a label differs from the last saved state.
 const fields = (l) => JSON.stringify([l.kind, l.product_id ?? null, l.instance ?? 0, l.polygon, l.status, l.source,
-  l.visible_fraction ?? null, l.score ?? null]);
+  l.visible_fraction ?? null, l.score ?? null, sentReading(l)]);
 
 export class LabelStore {
   constructor(viewId, revision, labels, onChange, onSaveState) {
@@ -93,7 +98,7 @@ export class LabelStore {
       const item = {
         kind: l.kind, product_id: l.product_id ?? null, instance: l.instance ?? 0, polygon: l.polygon,
         source: l.source || "manual", status: l.status || "draft",
-        visible_fraction: l.visible_fraction ?? null, score: l.score ?? null,
+        visible_fraction: l.visible_fraction ?? null, score: l.score ?? null, reading_deg: sentReading(l),
       };
       if (l.id) item.id = l.id;
       return item;
