@@ -28,6 +28,7 @@ STATES = {
     "drafts": {"label_status": "draft"},
     "accepted": {"review_status": ReviewStatus.accepted},
     "rejected": {"review_status": ReviewStatus.rejected},
+    "reading-guessed": {"reading_guessed": True},  # brand names whose reading direction someone should confirm
 }
 
 

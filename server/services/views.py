@@ -154,6 +154,7 @@ class ViewFilter:
     review_status: ReviewStatus | None = None
     kind: LabelKind | None = None
     product_id: int | None = None
+    reading_guessed: bool | None = None  # True: views with a brand name whose reading direction is only a guess
 
 
 def _filtered(f: ViewFilter) -> Select[View]:
@@ -187,6 +188,9 @@ def _filtered(f: ViewFilter) -> Select[View]:
         if f.product_id is not None:
             having = having.where(Label.product_id == f.product_id)
         stmt = stmt.where(having)
+    if f.reading_guessed is not None:
+        guessed = exists().where(Label.view_id == View.id, Label.reading_guessed.is_(True))
+        stmt = stmt.where(guessed if f.reading_guessed else ~guessed)
     return stmt
 
 

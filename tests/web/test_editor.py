@@ -228,6 +228,10 @@ def test_turning_a_brand_names_reading_direction_flips_the_rule(
         return next(lb for lb in labels if lb["source"] == "manual")
 
     assert stored()["reading_guessed"] is True and stored()["reading_deg"] == 0.0
+    page.goto(f"/datasets/{editor_view['dataset']}?state=reading-guessed")  # the views with guesses to confirm
+    expect(page.locator("[data-testid=view-count]")).to_have_text("1 view(s)")
+    open_editor(page, editor_view["view"])
+    click_at(page, 380, 320)  # select it again
     page.keyboard.press("Shift+T")
     expect(arrow).to_have_class("reading bad")
     expect(page.locator("polygon.rrect.bad")).to_have_count(1)
@@ -244,7 +248,9 @@ def test_turning_a_brand_names_reading_direction_flips_the_rule(
     label = stored()
     assert (label["reading_deg"], label["meets_criterion"]) == (0.0, True)
     expect(page.locator("#label-list li.guessed")).to_have_count(0)
-    page.reload()
+    page.goto(f"/datasets/{editor_view['dataset']}?state=reading-guessed")
+    expect(page.locator("[data-testid=view-count]")).to_have_text("0 view(s)")
+    open_editor(page, editor_view["view"])
     page.wait_for_selector("body[data-ready='1']")
     expect(page.locator("path.reading")).to_have_attribute("data-reading-deg", "0.0")
     expect(page.locator("path.reading")).to_have_class("reading ok")
