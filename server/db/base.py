@@ -18,6 +18,12 @@ NAMING_CONVENTION = {
 }
 
 
+# SQLite hands a deleted row's id to the next row unless the table is AUTOINCREMENT; ids reach clients (a stale
+# PATCH /labels/175 must not land on someone else's new label 175), so no id is ever used twice. PostgreSQL's
+# sequences never go back anyway.
+AUTOINCREMENT: dict[str, Any] = {"sqlite_autoincrement": True}
+
+
 class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=NAMING_CONVENTION)
     type_annotation_map: ClassVar[dict[Any, Any]] = {datetime: DateTime(timezone=True)}

@@ -22,12 +22,13 @@ from labeling.vocabulary import (
     Subset,
     ViewStatus,
 )
-from server.db.base import Base, str_enum, utcnow
+from server.db.base import AUTOINCREMENT, Base, str_enum, utcnow
 from server.db.enums import DatasetKind, HistoryAction, JobStatus, ModelKind, ReviewStatus, Role, TokenKind
 
 
 class User(Base):
     __tablename__ = "users"
+    __table_args__ = AUTOINCREMENT
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(64), unique=True)
@@ -41,6 +42,7 @@ class AuthToken(Base):
     """An API token or a browser session; only the sha256 of the secret is stored."""
 
     __tablename__ = "auth_tokens"
+    __table_args__ = AUTOINCREMENT
 
     id: Mapped[int] = mapped_column(primary_key=True)
     user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), index=True)
@@ -57,6 +59,7 @@ class Product(Base):
     """A product of the catalog. Sizes in mm; regions are rectangles in a face's texture coordinates [0, 1]."""
 
     __tablename__ = "products"
+    __table_args__ = AUTOINCREMENT
 
     id: Mapped[int] = mapped_column(primary_key=True)
     slug: Mapped[str] = mapped_column(String(64), unique=True)
@@ -73,6 +76,7 @@ class Product(Base):
 
 class Dataset(Base):
     __tablename__ = "datasets"
+    __table_args__ = AUTOINCREMENT
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(128), unique=True)
@@ -83,7 +87,7 @@ class Dataset(Base):
 
 class Scene(Base):
     __tablename__ = "scenes"
-    __table_args__ = (UniqueConstraint("dataset_id", "name"),)
+    __table_args__ = (UniqueConstraint("dataset_id", "name"), AUTOINCREMENT)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     dataset_id: Mapped[int] = mapped_column(ForeignKey("datasets.id", ondelete="CASCADE"), index=True)
@@ -105,7 +109,7 @@ class SceneObject(Base):
     """One object placed in a scene; ``T_world_obj`` in mm."""
 
     __tablename__ = "scene_objects"
-    __table_args__ = (UniqueConstraint("scene_id", "instance"),)
+    __table_args__ = (UniqueConstraint("scene_id", "instance"), AUTOINCREMENT)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     scene_id: Mapped[int] = mapped_column(ForeignKey("scenes.id", ondelete="CASCADE"), index=True)
@@ -121,7 +125,7 @@ class View(Base):
     """One camera view of a scene: image blobs, pinhole intrinsics (px) and ``T_world_cam`` (mm)."""
 
     __tablename__ = "views"
-    __table_args__ = (UniqueConstraint("scene_id", "index"),)
+    __table_args__ = (UniqueConstraint("scene_id", "index"), AUTOINCREMENT)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     scene_id: Mapped[int] = mapped_column(ForeignKey("scenes.id", ondelete="CASCADE"), index=True)
@@ -154,7 +158,7 @@ class Label(Base):
     """A polygon label in pixel coordinates (origin top-left) with its computed geometry."""
 
     __tablename__ = "labels"
-    __table_args__ = (Index("ix_labels_view_kind", "view_id", "kind"),)
+    __table_args__ = (Index("ix_labels_view_kind", "view_id", "kind"), AUTOINCREMENT)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     view_id: Mapped[int] = mapped_column(ForeignKey("views.id", ondelete="CASCADE"))
@@ -186,7 +190,7 @@ class LabelRevision(Base):
     """One entry of a label's history. Kept after the label is deleted, hence no foreign key to labels."""
 
     __tablename__ = "label_revisions"
-    __table_args__ = (Index("ix_label_revisions_label", "label_id", "revision"),)
+    __table_args__ = (Index("ix_label_revisions_label", "label_id", "revision"), AUTOINCREMENT)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     label_id: Mapped[int] = mapped_column(Integer)
@@ -203,6 +207,7 @@ class Job(Base):
     """Long work (export, synthesis, training) with its progress in [0, 1]."""
 
     __tablename__ = "jobs"
+    __table_args__ = AUTOINCREMENT
 
     id: Mapped[int] = mapped_column(primary_key=True)
     kind: Mapped[str] = mapped_column(String(64))
@@ -226,6 +231,7 @@ class PrelabelModel(Base):
     """
 
     __tablename__ = "prelabel_models"
+    __table_args__ = AUTOINCREMENT
 
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(128))
