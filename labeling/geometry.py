@@ -169,8 +169,10 @@ def min_area_rect(points: Sequence[Point] | NDArray[np.floating[Any]]) -> Rotate
     xy = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     hull = _convex_hull(xy)
     if len(hull) < 3:
-        # Degenerate (points on a line): a zero-height rectangle along the segment.
-        p0, p1 = xy.min(axis=0), xy.max(axis=0)
+        # Degenerate (points on a line): a zero-height rectangle along the segment between its two end points.
+        # ``hull`` is sorted lexicographically (x, then y), which is the order along any line, so its first and
+        # last rows are the ends; per-axis min/max would lose the sign of a line rising to the right.
+        p0, p1 = hull[0], hull[-1]
         d = p1 - p0
         length = float(math.hypot(*d))
         angle = wrap_angle(math.degrees(math.atan2(-d[1], d[0]))) if length > 0 else 0.0

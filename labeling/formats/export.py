@@ -29,14 +29,22 @@ def write_export(
     load_images: ImageLoader,
     splits: dict[str, set[int]] | None = None,
     progress: Progress | None = None,
+    product_ids: Sequence[int] | None = None,
 ) -> dict[str, object]:
     """Write ``views`` as ``fmt`` into ``sink``; ``splits`` maps split names to scene ids (default: one 'all').
+
+    ``products`` are the catalog's slugs in catalog order (the masks' and BOP's class is a product's 1-based
+    position there); ``product_ids`` are their database ids, from which the category ids derive (see
+    ``labeling.formats.model.CATEGORY_KIND_STRIDE``); left out, the products are numbered 1..N in order.
 
     ``progress(done, total)`` is called per view; returning False cancels the export. Returns the manifest.
     """
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    categories = categories_for(products)
+    ids = list(product_ids) if product_ids is not None else list(range(1, len(products) + 1))
+    if len(ids) != len(products):
+        raise ValueError(f"product_ids: {len(ids)} ids for {len(products)} products")
+    categories = categories_for(list(zip(ids, products, strict=True)))
     splits = splits or {"all": {v.scene_id for v in views}}
     for i, view in enumerate(views):
         colour, depth = load_images(view)
@@ -67,7 +75,7 @@ def write_export(
         "labels": sum(len(v.labels) for v in views),
         "splits": {name: len(members) for name, members in by_split.items()},
         "split_scenes": {name: sorted(scenes) for name, scenes in splits.items()},
-        "categories": [{"id": c.id, "name": c.name} for c in categories],
+        "categories": [{"id": c.id, "name": c.name, "kind": c.kind, "product": c.product} for c in categories],
         "products": products,
     }
     sink.write("export.json", json.dumps(manifest, indent=2).encode())

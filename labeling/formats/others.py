@@ -47,8 +47,9 @@ def mask_classes(products: list[str]) -> bytes:
 
 
 def yolo_lines(view: ExportView, categories: list[Category]) -> str:
-    """One line per polygon part: ``class x1 y1 x2 y2 …`` normalised to [0, 1]; classes are 0-based."""
-    index = {(c.kind, c.product): c.id - 1 for c in categories}
+    """One line per polygon part: ``class x1 y1 x2 y2 …`` normalised to [0, 1]; a class is the category's
+    0-based position in ``categories`` (YOLO needs contiguous classes; category ids have gaps)."""
+    index = {(c.kind, c.product): i for i, c in enumerate(categories)}
     lines = []
     for label in view.labels:
         for part in label.parts:
@@ -59,7 +60,7 @@ def yolo_lines(view: ExportView, categories: list[Category]) -> str:
 
 def yolo_data_yaml(categories: list[Category], splits: dict[str, str]) -> bytes:
     lines = ["path: .", *(f"{name}: {listing}" for name, listing in splits.items()), "names:"]
-    lines += [f"  {c.id - 1}: {json.dumps(c.name)}" for c in categories]
+    lines += [f"  {i}: {json.dumps(c.name)}" for i, c in enumerate(categories)]
     return ("\n".join(lines) + "\n").encode()
 
 

@@ -1,12 +1,20 @@
 """Table II of the brand-name paper: rotation-variant brand-name segmentation per benchmark subset.
 
-Per view, ground truth and predictions are brand-name instance masks as COCO RLEs, each with its product.
+The paper (Sec. VII-A): "Our metrics include image-level average F-scores (2 · precision · recall / (precision +
+recall)), brandname-level IoU calculated in pixels, and Δθ (degree) between the predicted and ground-truth rotated
+rectangles", and Table II: "Scene: Number of scenes, Vis. BN: Number of visible brandnames, Num.: Number and
+percentage of brandnames that have IoU < 0.5."
+
+Per view, ground truth and predictions are brand-name instance masks as COCO RLEs, each with its product. The
+ground truth is every *visible* brand name (at least half visible), at whatever angle: the ±45° criterion selects
+training labels, while four-rotation inference finds brand names at any angle.
 - image-level F-score: per view, the brands predicted present against the brands visible (P, R, F), averaged
   over views (a view with neither counts as F = 1);
 - brand-level IoU: each visible ground-truth brand name is matched to a prediction of the same product
   (greedily by IoU, one prediction per brand name); unmatched ones have IoU 0;
-- count and share of IoU < 0.5, mean IoU of those ≥ 0.5, and their mean Δθ (degrees, modulo 180°) between the
-  long sides of the predicted and ground-truth rotated rectangles.
+- count and share of IoU < 0.5, mean IoU of those ≥ 0.5, and their mean Δθ (degrees, modulo 180°, in [0, 90])
+  between the long sides of the predicted and ground-truth rotated rectangles. Both rectangles are fitted the
+  same way, by :func:`rle_rect` on the rasterised masks, so an exact prediction has Δθ = 0.
 """
 
 from __future__ import annotations
@@ -26,9 +34,10 @@ SUBSET_ORDER = ("single-1", "duplicated-2", "multiple-2", "clutter-3", "clutter-
 
 @dataclass(frozen=True)
 class Instance:
+    """A brand-name instance: its product's slug and its mask (COCO RLE in the view's pixels)."""
+
     product: str
     rle: RLE
-    rect: RotatedRect | None = None
 
 
 @dataclass(frozen=True)
@@ -54,8 +63,10 @@ class SubsetRow:
 
 
 def rle_rect(rle: RLE) -> RotatedRect | None:
-    """Rotated rectangle of an RLE mask from each column's top and bottom pixel corners (only those can lie on
-    the hull), computed on the mask's bounding-box crop."""
+    """Rotated rectangle (pixels, origin top-left; long-side angle in degrees counter-clockwise on screen, in
+    [-90, 90)) of an RLE mask's pixel squares, from each column's top and bottom pixel corners (only those can lie
+    on the hull), computed on the mask's bounding-box crop; None for an empty mask. Table II fits ground truth and
+    predictions with this one function."""
     x, y, w, h = (int(v) for v in mask_utils.toBbox(rle))
     if w == 0 or h == 0:
         return None
@@ -99,8 +110,7 @@ def match_view(case: ViewCase) -> list[tuple[float, float | None]]:
             used_t.add(ti)
             dtheta = None
             if ious[pi, ti] >= 0.5:  # Δθ is reported for these only; rectangles of RLE masks cost a decode
-                t_rect = truth[ti].rect or rle_rect(truth[ti].rle)
-                p_rect = preds[pi].rect or rle_rect(preds[pi].rle)
+                t_rect, p_rect = rle_rect(truth[ti].rle), rle_rect(preds[pi].rle)  # fitted the same way
                 dtheta = delta_theta(t_rect.angle_deg, p_rect.angle_deg) if t_rect and p_rect else None
             out.append((float(ious[pi, ti]), dtheta))
         out.extend((0.0, None) for ti in range(len(truth)) if ti not in used_t)

@@ -16,7 +16,7 @@ from labeling.metrics.brandname import format_table2, table2_csv, table2_json
 from labeling.vocabulary import Environment, LabelKind, LabelStatus, Subset
 from server.cli import common
 from server.services.datasets import dataset_by_name
-from server.services.evaluation import evaluate_coco, evaluate_perception, evaluate_segmentation
+from server.services.evaluation import evaluate_coco, evaluate_perception, evaluate_segmentation, missing_message
 from server.services.exports import ExportRequest, run_export
 from server.services.imports import import_dataset
 
@@ -130,23 +130,38 @@ def import_coco(
     _import("coco", path, dataset, mapping, images, dry_run, status)
 
 
+CategoriesOption = Annotated[
+    Path | None,
+    typer.Option(
+        help="The export whose category ids the results use (its export.json, folder or zip, or a COCO file of it); "
+        "default: the current catalog's."
+    ),
+]
+
+
 @eval_app.command("segmentation")
 def eval_segmentation(
     dataset: Annotated[str, typer.Option(help="Benchmark dataset name.")],
-    pred: Annotated[Path, typer.Option(help="COCO results .json or a folder of <scene>/<index>.png brand-name maps.")],
+    pred: Annotated[
+        Path, typer.Option(help="COCO results .json or a folder of <scene>/<index:04d>.png brand-name maps.")
+    ],
     output: Annotated[str, typer.Option(help="table, json or csv.")] = "table",
-    coco: Annotated[bool, typer.Option(help="Also print COCO AP (results file only).")] = False,
+    coco: Annotated[bool, typer.Option(help="Also print COCO AP per label kind.")] = False,
+    categories: CategoriesOption = None,
 ) -> None:
     """Table II of the brand-name paper: per subset, F-score, visible brand names, IoU < 0.5, mean IoU, Δθ."""
     if output not in ("table", "json", "csv"):
         raise common.fail(f"output: must be table, json or csv, got {output!r}")
     with common.session(write=False) as session:
-        rows = common.run(evaluate_segmentation, session, _dataset_id(session, dataset), pred)
-        ap = common.run(evaluate_coco, session, _dataset_id(session, dataset), pred) if coco else None
-    typer.echo({"table": format_table2, "json": table2_json, "csv": table2_csv}[output](rows))
-    if ap:
-        for kind, values in ap.items():
-            typer.echo(f"COCO {kind}: " + ", ".join(f"{k} {v:.3f}" for k, v in values.items()))
+        dataset_id = _dataset_id(session, dataset)
+        result = common.run(evaluate_segmentation, session, dataset_id, pred, categories)
+        ap = common.run(evaluate_coco, session, dataset_id, pred, categories) if coco else None
+    typer.echo({"table": format_table2, "json": table2_json, "csv": table2_csv}[output](result.rows))
+    if result.missing:
+        typer.echo(f"warning: {missing_message(result.missing)}", err=True)
+    for iou_type, by_kind in (ap or {}).items():
+        for kind, values in by_kind.items():
+            typer.echo(f"COCO {iou_type} {kind}: " + ", ".join(f"{k} {v:.3f}" for k, v in values.items()))
 
 
 @eval_app.command("perception")
@@ -155,10 +170,15 @@ def eval_perception(
     pred: Annotated[Path, typer.Option(help="COCO results .json.")],
     kind: Annotated[LabelKind, typer.Option(help="Label kind scored per product.")] = LabelKind.object,
     folds: Annotated[int, typer.Option(help="Cross-validation folds, grouped by scene.")] = 5,
+    categories: CategoriesOption = None,
 ) -> None:
     """NimbRo Picking's pixel-level and area-based box F1, informed and uninformed, with k-fold CV."""
     with common.session(write=False) as session:
-        scores = common.run(evaluate_perception, session, _dataset_id(session, dataset), pred, kind, folds)
+        scores = common.run(
+            evaluate_perception, session, _dataset_id(session, dataset), pred, kind, folds, categories=categories
+        )
+    if scores.missing:
+        typer.echo(f"warning: {missing_message(scores.missing)}", err=True)
     for name, table in (("pixel F1", scores.pixel), ("box F1", scores.box)):
         typer.echo(
             f"{name}: " + ", ".join(f"{m} {f.f1:.3f} (P {f.precision:.3f}, R {f.recall:.3f})" for m, f in table.items())

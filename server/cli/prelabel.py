@@ -140,7 +140,8 @@ def predict(
     dataset: Annotated[str, typer.Option(help="Dataset (e.g. a benchmark) to segment.")],
     model: Annotated[int, typer.Option(help="Brand-name model id.")],
     out: Annotated[
-        Path, typer.Option(help="Folder for <scene>/<index>.png class maps (`textpnp eval segmentation --pred`).")
+        Path,
+        typer.Option(help="Folder for <scene>/<index:04d>.png class maps (`textpnp eval segmentation --pred`)."),
     ],
 ) -> None:
     """Run the brand-name segmenter (4 rotations) over a dataset and write its class maps."""

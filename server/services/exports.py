@@ -1,7 +1,8 @@
 """Exports: select views and labels with filters, split by scene, and write them in a training format.
 
 Labels are exported by status (accepted only by default), kind and product; brand names that fail the
-rotation-variant criterion are left out (the paper labels only those within ±45° and at least half visible).
+rotation-variant criterion are left out (the paper labels only those reading within ±45° of the horizontal,
+not upside down, and at least half visible).
 """
 
 from __future__ import annotations
@@ -45,8 +46,13 @@ class ExportRequest:
 
 
 def catalog_products(session: Session) -> list[str]:
-    """Product slugs in catalog (id) order: class and category ids follow it."""
+    """Product slugs in catalog (id) order: the masks' and BOP's 1-based class follows it."""
     return list(session.scalars(select(Product.slug).order_by(Product.id)))
+
+
+def catalog_entries(session: Session) -> list[tuple[int, str]]:
+    """(product id, slug) in catalog (id) order: what ``categories_for`` numbers categories from."""
+    return [(int(pid), slug) for pid, slug in session.execute(select(Product.id, Product.slug).order_by(Product.id))]
 
 
 def collect_views(
@@ -111,6 +117,8 @@ def collect_views(
             Label.score,
             Label.visible_fraction,
             Label.angle_deg,
+            Label.reading_deg,
+            Label.reading_guessed,
         )
         .join(View, View.id == Label.view_id)
         .where(View.scene_id.in_(scenes))
@@ -123,10 +131,10 @@ def collect_views(
         wanted = [pid for pid, slug in slugs.items() if slug in request.products]
         label_stmt = label_stmt.where(Label.product_id.in_(wanted))
     labels: dict[int, list[ExportLabel]] = defaultdict(list)
-    for lid, vid, kind, pid, inst, polygon, status, source, score, visible, angle in session.execute(
+    for lid, vid, kind, pid, inst, polygon, status, source, score, visible, angle, reading, guessed in session.execute(
         label_stmt.order_by(Label.id)
     ).all():
-        failing = kind is LabelKind.brandname and not meets_brandname_criterion(angle, visible)
+        failing = kind is LabelKind.brandname and (reading is None or not meets_brandname_criterion(reading, visible))
         if failing and not request.include_failing_brandnames:
             continue
         parts = [[(float(x), float(y)) for x, y in part] for part in polygon]
@@ -142,6 +150,8 @@ def collect_views(
                 score,
                 visible,
                 angle,
+                reading,
+                guessed,
             )
         )
     views: list[ExportView] = []
@@ -215,4 +225,7 @@ def run_export(
     except FileExistsError as exc:
         raise InvalidInput("out", str(exc)) from None
     with sink:
-        return write_export(request.format, views, catalog_products(session), sink, load, splits, progress)
+        entries = catalog_entries(session)
+        return write_export(
+            request.format, views, [s for _, s in entries], sink, load, splits, progress, [i for i, _ in entries]
+        )

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from sqlalchemy import select
 
+from labeling.formats.model import prediction_map_path
 from labeling.masks import mask_polygon
 from labeling.prelabel.brandnames import class_map, segment_brandnames
 from labeling.prelabel.inputs import object_input
@@ -40,7 +41,8 @@ T = TypeVar("T")
 
 CHUNK = 32
 TOLERANCE_PX = 1.0  # polygon simplification: ≤ 1 px from the mask's outline
-Draft = tuple[LabelKind, int | None, int, list[list[list[float]]], float]  # kind, product, instance, polygon, score
+# kind, product, instance, polygon, score, reading direction (brand names)
+Draft = tuple[LabelKind, int | None, int, list[list[list[float]]], float, float | None]
 
 
 def _chunks(items: Iterator[T], size: int) -> Iterator[list[T]]:
@@ -67,7 +69,7 @@ def _object_drafts(net: UNet, loaded: Sequence[tuple[ViewRef, ViewImages]]) -> l
             instance, product = single if single else (i + 1, None)
             polygon = _polygon(m.mask)
             if polygon:
-                drafts.append((LabelKind.object, product, instance, polygon, m.score))
+                drafts.append((LabelKind.object, product, instance, polygon, m.score, None))
         out.append(drafts)
     return out
 
@@ -86,7 +88,8 @@ def _brand_drafts(
             polygon = _polygon(m.mask)
             if polygon:
                 instance = instance_of.get(product, 0) if product is not None else 0
-                drafts.append((LabelKind.brandname, product, instance, polygon, m.score))
+                reading = round(m.reading_deg, 3)
+                drafts.append((LabelKind.brandname, product, instance, polygon, m.score, reading))
         out.append(drafts)
     return out
 
@@ -112,8 +115,9 @@ def _write(
                     source=LabelSource.prelabel,
                     status=LabelStatus.draft,
                     score=round(min(max(score, 0.0), 1.0), 4),
+                    reading_deg=reading,
                 )
-                for kind, product, instance, polygon, score in view_drafts
+                for kind, product, instance, polygon, score, reading in view_drafts
             ]
             added, problems = add_labels(session, view, fields, user)
             for problem in problems:
@@ -169,7 +173,9 @@ def prelabel_dataset(
 def brand_maps(
     db: Database, blobs: BlobStore, dataset_id: int, model_id: int, out: Path, report: Report
 ) -> dict[str, Any]:
-    """Write the brand-name segmenter's class maps ``<scene>/<index>.png`` (what ``textpnp eval`` reads)."""
+    """Write the brand-name segmenter's class maps into ``out`` at ``prediction_map_path(scene, index)``, the
+    one path template ``textpnp eval segmentation --pred`` reads (0 background, else the product's 1-based
+    catalog position), for every view with a colour image."""
     with db.read_session() as session:
         get_dataset(session, dataset_id)
         net = load_net(session, blobs, model_id, ModelKind.brandname)
@@ -186,7 +192,7 @@ def brand_maps(
     for n, (_, scene, index, digest) in enumerate(rows):
         colour = decode_colour(blobs.get(str(digest)))
         classes = class_map(segment_brandnames(net, colour), colour.shape[:2], catalog)
-        target = out / scene / f"{index}.png"
+        target = out / prediction_map_path(scene, index)
         target.parent.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(target), classes)
         if not report((n + 1) / len(rows), f"views {n + 1}/{len(rows)}"):

@@ -109,3 +109,17 @@ def test_rotated_rect_of_multi_part_polygon_spans_all_parts() -> None:
     rect = polygon_rotated_rect([left, right])
     assert rect.width == pytest.approx(60.0)
     assert rect.angle_deg == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("angle", [30.0, -30.0, 60.0, -60.0, 0.0, -90.0])
+def test_collinear_points_give_the_segment_angle_with_its_sign(angle: float) -> None:
+    """Fewer than 3 distinct or collinear points: a zero-height rectangle along the segment, its angle counter-
+    clockwise on screen (a line rising to the right, y decreasing, is positive)."""
+    theta = math.radians(angle)
+    ux, uy = math.cos(theta), -math.sin(theta)  # image axes, y down
+    points = [(40.0 + t * ux, 50.0 + t * uy) for t in (-20.0, -5.0, 0.0, 20.0)]
+    for pts in (points, [points[0], points[-1]]):
+        rect = min_area_rect(pts)
+        assert rect.angle_deg == pytest.approx(angle, abs=1e-9)
+        assert rect.width == pytest.approx(40.0) and rect.height == 0.0 and rect.near_square
+        assert (rect.cx, rect.cy) == pytest.approx((40.0, 50.0))

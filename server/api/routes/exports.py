@@ -18,10 +18,11 @@ router = APIRouter(prefix="/exports", tags=["exports"])
 
 @router.get("/categories", response_model=list[CategoryOut])
 def categories(session: SessionDep, _: Reader) -> list[CategoryOut]:
-    """The export's category ids (COCO ids, YOLO class = id − 1) for the current catalog."""
+    """The export's category ids for the current catalog (COCO ids, fixed per kind and product id: see
+    ``CATEGORY_KIND_STRIDE``); a YOLO class is a category's 0-based position in this list."""
     return [
         CategoryOut(id=c.id, name=c.name, kind=c.kind, product=c.product)
-        for c in categories_for(svc.catalog_products(session))
+        for c in categories_for(svc.catalog_entries(session))
     ]
 
 

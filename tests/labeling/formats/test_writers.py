@@ -21,6 +21,7 @@ from labeling.masks import polygon_rle
 from labeling.metrics.coco_ap import coco_ap
 
 PRODUCTS = ["aurora", "borealis"]
+CATALOG = [(1, "aurora"), (2, "borealis")]  # (product id, slug) in catalog order
 SQUARE = [(10.0, 10.0), (30.0, 10.0), (30.0, 30.0), (10.0, 30.0)]
 TRI = [(40.0, 5.0), (60.0, 5.0), (50.0, 25.0)]
 
@@ -34,14 +35,21 @@ def view(view_id: int = 1, scene_id: int = 1, labels: tuple[ExportLabel, ...] | 
 
 
 def test_category_ids_are_stable_and_start_at_one() -> None:
-    cats = categories_for(PRODUCTS)
-    assert [c.id for c in cats] == list(range(1, 10))
+    cats = categories_for(CATALOG)
+    assert [c.id for c in cats] == [1, 10001, 10002, 2, 20001, 20002, 3, 30001, 30002]
     assert [c.name for c in cats[:3]] == ["object", "object/aurora", "object/borealis"]
-    assert categories_for([*PRODUCTS, "cometa"])[1].id == cats[1].id
+    ids = {c.name: c.id for c in cats}
+    # a product added (or one deleted) leaves every other category's id as it was, whatever the kind
+    grown = {c.name: c.id for c in categories_for([(1, "aurora"), (2, "borealis"), (3, "cometa")])}
+    assert {n: grown[n] for n in ids} == ids and grown["brandname/cometa"] == 20003
+    shrunk = {c.name: c.id for c in categories_for([(2, "borealis")])}
+    assert shrunk["barcode/borealis"] == ids["barcode/borealis"]
+    with pytest.raises(ValueError, match="product_id"):
+        categories_for([(10_000, "too-far")])
 
 
 def test_coco_loads_in_pycocotools_without_warnings_and_scores_perfect_prediction_ap_1() -> None:
-    doc = coco_document([view(1), view(2, 2)], categories_for(PRODUCTS))
+    doc = coco_document([view(1), view(2, 2)], categories_for(CATALOG))
     doc["annotations"][2]["id"], doc["annotations"][3]["id"] = 3, 4
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -93,16 +101,17 @@ def test_multi_part_label_of_instance_zero_gets_its_own_group() -> None:
 
 
 def test_yolo_lines_are_normalised_and_zero_based() -> None:
-    lines = yolo_lines(view(), categories_for(PRODUCTS)).splitlines()
+    lines = yolo_lines(view(), categories_for(CATALOG)).splitlines()
     assert len(lines) == 3
     first = lines[0].split()
-    assert first[0] == "1"  # object/aurora is category 2
+    assert first[0] == "1"  # object/aurora is the second category (id 10001): classes are positions
+    assert lines[1].split()[0] == "5"  # brandname/borealis, the sixth
     assert [float(v) for v in first[1:3]] == pytest.approx([10 / 64, 10 / 48], abs=1e-6)
     assert all(0 <= float(v) <= 1 for line in lines for v in line.split()[1:])
 
 
 def test_cvat_xml_parses_with_polygons() -> None:
-    root = ET.fromstring(cvat_xml([view()], categories_for(PRODUCTS), "train"))
+    root = ET.fromstring(cvat_xml([view()], categories_for(CATALOG), "train"))
     assert root.findtext("version") == "1.1"
     polygons = root.findall("./image/polygon")
     assert [p.get("label") for p in polygons] == ["object/aurora", "brandname/borealis", "brandname/borealis"]
