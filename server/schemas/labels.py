@@ -59,6 +59,36 @@ class LabelSetItem(LabelFields):
     id: int | None = None
 
 
+class LabelPatch(BaseModel):
+    """One label's changed fields in a save of changes; ``revision`` is the label's revision its author saw."""
+
+    id: int
+    revision: int
+    kind: LabelKind | None = None
+    product_id: int | None = None
+    instance: int | None = Field(default=None, ge=0)
+    polygon: list[Any] | None = Field(default=None, description=POLYGON_DOC, examples=[POLYGON_EXAMPLE])
+    source: LabelSource | None = None
+    status: LabelStatus | None = None
+    visible_fraction: float | None = Field(default=None, ge=0, le=1)
+    score: float | None = Field(default=None, ge=0, le=1)
+    reading_deg: Reading = None
+
+
+class LabelDeletion(BaseModel):
+    id: int
+    revision: int = Field(description="The label's revision its author saw.")
+
+
+class LabelChanges(BaseModel):
+    """What changed in a view's labels since ``labels_revision``: the editor's autosave."""
+
+    labels_revision: int
+    create: list[LabelFields] = Field(default_factory=list)
+    update: list[LabelPatch] = Field(default_factory=list)
+    delete: list[LabelDeletion] = Field(default_factory=list)
+
+
 class LabelSetReplace(BaseModel):
     labels_revision: int
     labels: list[LabelSetItem]
@@ -99,6 +129,17 @@ class LabelSetOut(BaseModel):
     labels_revision: int
     data: list[LabelOut]
     count: int
+
+
+class LabelSetChanged(BaseModel):
+    """The answer to a save of changes: the new label-set revision and only the labels it touched (``created``
+    in the order they were sent)."""
+
+    view_id: int
+    labels_revision: int
+    created: list[LabelOut]
+    updated: list[LabelOut]
+    deleted: list[int]
 
 
 class LabelHistoryEntry(BaseModel):

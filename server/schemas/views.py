@@ -43,6 +43,7 @@ class ViewUpdate(BaseModel):
 class ReviewIn(BaseModel):
     status: ReviewStatus
     comment: str = Field(default="", max_length=4000)
+    labels_revision: int = Field(description="The view's label-set revision the reviewer looked at.")
 
 
 class ViewOut(BaseModel):

@@ -38,7 +38,7 @@ def test_every_sqlite_table_is_autoincrement_and_the_rebuild_keeps_rows(tmp_path
     migrate.upgrade(url)
     engine = create_engine(url)
     with engine.begin() as c:
-        tables = dict(c.execute(text("SELECT name, sql FROM sqlite_master WHERE type = 'table'")).all())
+        tables: dict[str, str] = dict(c.execute(text("SELECT name, sql FROM sqlite_master WHERE type = 'table'")).all())
         ours = {n: sql for n, sql in tables.items() if not n.startswith(("sqlite_", "alembic"))}
         assert ours and all("AUTOINCREMENT" in sql for sql in ours.values()), ours
         assert [tuple(r) for r in c.execute(text("SELECT id, name FROM datasets"))] == [(1, "a")]

@@ -10,7 +10,7 @@ from labeling.vocabulary import Environment, LabelKind, Subset, ViewStatus
 from server.api.deps import AdminUser, BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SettingsDep
 from server.db.enums import ReviewStatus
 from server.schemas.common import Page
-from server.schemas.labels import LabelSetOut, LabelSetReplace
+from server.schemas.labels import LabelChanges, LabelSetChanged, LabelSetOut, LabelSetReplace
 from server.schemas.views import ReviewIn, ViewMeta, ViewOut, ViewUpdate
 from server.services import labels as label_svc
 from server.services import views as svc
@@ -149,6 +149,14 @@ def review(view_id: int, data: ReviewIn, session: SessionDep, user: CurrentUser)
 def get_label_set(view_id: int, session: SessionDep, _: Reader) -> Response:
     # Serialised by pydantic-core directly: the editor loads thousands of polygons through here.
     return Response(label_svc.label_set(session, view_id).model_dump_json(), media_type="application/json")
+
+
+@router.patch("/{view_id}/labels", response_model=LabelSetChanged)
+def save_label_changes(view_id: int, data: LabelChanges, session: SessionDep, user: CurrentUser) -> Response:
+    """Save what changed since ``labels_revision`` (created, updated, deleted labels; each update and deletion
+    with the label's revision its author saw); the answer holds only those labels and the new revision."""
+    out = label_svc.save_label_changes(session, view_id, data, user)
+    return Response(out.model_dump_json(), media_type="application/json")
 
 
 @router.put("/{view_id}/labels", response_model=LabelSetOut)

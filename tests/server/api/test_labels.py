@@ -192,16 +192,15 @@ def test_bulk_replace_rejects_foreign_label_ids(annotator: Api, admin: Api, cata
 
 
 def test_review_accepts_drafts_and_keeps_comment(annotator: Api, reviewer: Api, catalog: Catalog) -> None:
-    make(annotator, catalog)
-    denied = annotator.post(f"/api/v1/views/{catalog.view_id}/review", json={"status": "accepted"})
+    rev = make(annotator, catalog).json()["view_labels_revision"]
+    review = f"/api/v1/views/{catalog.view_id}/review"
+    denied = annotator.post(review, json={"status": "accepted", "labels_revision": rev})
     assert denied.status_code == 403
-    rejected = reviewer.post(
-        f"/api/v1/views/{catalog.view_id}/review", json={"status": "rejected", "comment": "brand cut"}
-    )
+    rejected = reviewer.post(review, json={"status": "rejected", "comment": "brand cut", "labels_revision": rev})
     assert rejected.status_code == 200
     seen = annotator.get(f"/api/v1/views/{catalog.view_id}").json()
     assert (seen["review_status"], seen["review_comment"], seen["reviewed_by"]) == ("rejected", "brand cut", "rita")
-    reviewer.post(f"/api/v1/views/{catalog.view_id}/review", json={"status": "accepted"})
+    assert reviewer.post(review, json={"status": "accepted", "labels_revision": rev}).status_code == 200
     labels = annotator.get(f"/api/v1/views/{catalog.view_id}/labels").json()["data"]
     assert [label["status"] for label in labels] == ["accepted"]
     stats = annotator.get(f"/api/v1/datasets/{catalog.dataset_id}/stats").json()

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
+from labeling.criteria import is_visible_brandname
 from labeling.vocabulary import LabelKind, LabelSource
 from server.db.engine import Database
 from server.db.enums import ReviewStatus, Role
@@ -71,8 +72,8 @@ def test_brandname_segmenter_maps_are_scored_by_table2(
     with database.write_session() as session:  # the synthetic labels become the benchmark's accepted truth
         reviewer = session.scalars(select(User).where(User.role == Role.reviewer)).first()
         assert reviewer is not None
-        for view_id in session.scalars(select(View.id)).all():
-            review_view(session, view_id, reviewer, ReviewIn(status=ReviewStatus.accepted))
+        for view_id, seen in session.execute(select(View.id, View.labels_revision)).all():
+            review_view(session, view_id, reviewer, ReviewIn(status=ReviewStatus.accepted, labels_revision=seen))
     trained = textpnp("prelabel", "train", "--dataset", "single", "--kind", "brandname", "--steps", "4")
     assert "model 1:" in trained.stdout
     out = tmp_path / "maps"
@@ -80,10 +81,9 @@ def test_brandname_segmenter_maps_are_scored_by_table2(
     assert "36 class map(s) written" in predicted.stdout
     assert len(list(out.glob("scene-*/*.png"))) == 36
     table = textpnp("eval", "segmentation", "--dataset", "single", "--pred", str(out)).stdout
-    with database.read_session() as session:
-        visible = session.scalars(
-            select(Label.id).where(Label.kind == LabelKind.brandname, Label.meets_criterion.is_(True))
-        ).all()
+    with database.read_session() as session:  # Table II counts every brand name at least half visible, any angle
+        fractions = session.scalars(select(Label.visible_fraction).where(Label.kind == LabelKind.brandname)).all()
+        visible = [f for f in fractions if is_visible_brandname(f)]
     row = next(line for line in table.splitlines() if line.startswith("unknown")).split()
     assert row[1:2] == ["6"] and row[3] == str(len(visible)) and len(visible) > 10
     wrong = textpnp("prelabel", "predict", "--dataset", "single", "--model", "9", "--out", str(out), check=False)

@@ -482,7 +482,7 @@ async function review(status) {
   await store.save();
   const response = await fetch(`/api/v1/views/${view.id}/review`, {
     method: "POST", headers: { "content-type": "application/json" },
-    body: JSON.stringify({ status, comment: $("review-text").value }),
+    body: JSON.stringify({ status, comment: $("review-text").value, labels_revision: store.revision }),
   });
   const data = await response.json();
   if (!response.ok) { setSaveState("error", data.detail); return; }
