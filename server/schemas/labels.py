@@ -13,6 +13,7 @@ from pydantic import BaseModel, Field
 from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.db.enums import HistoryAction
 
+INSTANCE_MAX = 2_147_483_647  # the database's integer column, on SQLite and PostgreSQL alike
 POLYGON_DOC = "Parts, each a list of [x, y] points in pixels (origin top-left); at least 3 points a part."
 POLYGON_EXAMPLE = [[[100.0, 100.0], [300.0, 110.0], [298.0, 160.0], [98.0, 150.0]]]
 READING_DOC = (
@@ -26,7 +27,9 @@ Reading = Annotated[float | None, Field(default=None, ge=-180, le=180, allow_inf
 class LabelFields(BaseModel):
     kind: LabelKind
     product_id: int | None = None
-    instance: int = Field(default=0, ge=0, description="Groups labels of one object instance in the view.")
+    instance: int = Field(
+        default=0, ge=0, le=INSTANCE_MAX, description="Groups labels of one object instance in the view."
+    )
     polygon: list[Any] = Field(description=POLYGON_DOC, examples=[POLYGON_EXAMPLE])
     source: LabelSource = LabelSource.manual
     status: LabelStatus = LabelStatus.draft
@@ -45,7 +48,7 @@ class LabelUpdate(BaseModel):
     revision: int
     kind: LabelKind | None = None
     product_id: int | None = None
-    instance: int | None = Field(default=None, ge=0)
+    instance: int | None = Field(default=None, ge=0, le=INSTANCE_MAX)
     polygon: list[Any] | None = Field(default=None, description=POLYGON_DOC, examples=[POLYGON_EXAMPLE])
     status: LabelStatus | None = None
     visible_fraction: float | None = Field(default=None, ge=0, le=1)
@@ -66,7 +69,7 @@ class LabelPatch(BaseModel):
     revision: int
     kind: LabelKind | None = None
     product_id: int | None = None
-    instance: int | None = Field(default=None, ge=0)
+    instance: int | None = Field(default=None, ge=0, le=INSTANCE_MAX)
     polygon: list[Any] | None = Field(default=None, description=POLYGON_DOC, examples=[POLYGON_EXAMPLE])
     source: LabelSource | None = None
     status: LabelStatus | None = None

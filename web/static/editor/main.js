@@ -13,7 +13,8 @@ const stage = $("stage"), svg = $("svg"), world = $("world");
 const layers = { labels: $("labels"), overlay: $("overlay"), handles: $("handles") };
 const productsById = new Map(config.products.map((p) => [p.id, p]));
 const productsBySlug = new Map(config.products.map((p) => [p.slug, p]));
-$("product-list").innerHTML = config.products.map((p) => `<option value="${p.slug}">${p.brand}</option>`).join("");
+$("product-list").replaceChildren(...config.products.map((p) => Object.assign(document.createElement("option"),
+  { value: p.slug, textContent: p.brand })));
 
 const ui = {
   tool: "select", selected: null, scale: 1, tx: 0, ty: 0, space: false,
@@ -478,45 +479,105 @@ function renderReview(v) {
     banner.hidden = true;
   }
 }
+// Reviewing the view: only once every edit is saved, against the label set the reviewer sees; never reloads
+// over edits (unsaved, in conflict or mid-merge ones stay where they are).
 async function review(status) {
   await store.save();
+  if (unsaved()) {
+    showBanner("error", () => [el("span", "Save or resolve your edits before reviewing the view.")]);
+    return;
+  }
   const response = await fetch(`/api/v1/views/${view.id}/review`, {
     method: "POST", headers: { "content-type": "application/json" },
     body: JSON.stringify({ status, comment: $("review-text").value, labels_revision: store.revision }),
   });
-  const data = await response.json();
-  if (!response.ok) { setSaveState("error", data.detail); return; }
+  const text = await response.text();
+  let data;
+  try { data = JSON.parse(text); } catch { data = { detail: `${response.status} ${response.statusText}` }; }
+  if (response.status === 409) {
+    showBanner("conflict", () => [el("span", "The labels changed since you looked; the view was not reviewed. "),
+      Object.assign(el("button", "Load the current labels", { id: "review-reload" }), { onclick: () => reload() })]);
+    return;
+  }
+  if (!response.ok) {
+    showBanner("error", () => [el("span", `Not reviewed: ${data.detail || response.status}`)]);
+    return;
+  }
   Object.assign(view, data);
   renderReview(view);
-  await reload();
+  if (!unsaved()) await reload();
 }
 $("review-accept").addEventListener("click", () => review("accepted"));
 $("review-reject").addEventListener("click", () => review("rejected"));
 
 // ---------- saving state and conflicts ----------
+const SAVE_STATES = { saved: "saved", unsaved: "unsaved changes", saving: "saving…", conflict: "conflict",
+  error: "not saved", retrying: "not saved — retrying", offline: "offline — retrying", merge: "merge: your choice" };
+function showBanner(kind, build) {
+  const banner = $("banner");
+  banner.hidden = false;
+  banner.className = `banner ${kind}`;
+  banner.replaceChildren(...build());
+}
+const el = (tag, text, attrs = {}) => Object.assign(document.createElement(tag), { textContent: text }, attrs);
+// A refused or failed save in words the person can act on: which label (as the list shows it), which field.
+function problemText(problem) {
+  const label = problem.key && store.get(problem.key);
+  const where = label ? describe(label) : "the view's labels";
+  return `${where}${problem.field ? ` — ${problem.field}` : ""}: ${problem.message}`;
+}
 function setSaveState(state, detail) {
-  const el = $("save-state");
-  el.textContent = { saved: "saved", unsaved: "unsaved changes", saving: "saving…", conflict: "conflict",
-    error: "not saved", offline: "offline — retrying" }[state] || state;
-  el.className = `save-state ${state}`;
+  const badge = $("save-state");
+  badge.textContent = SAVE_STATES[state] || state;
+  badge.className = `save-state ${state}`;
+  const banner = $("banner");
   if (state === "conflict") {
-    const banner = $("banner");
-    banner.hidden = false;
-    banner.className = "banner conflict";
-    banner.innerHTML = `Someone else changed this view's labels while you were editing. Your edits are kept here.
-      <button id="conflict-merge">Merge: keep theirs and mine</button>
-      <button id="conflict-reload" class="bad">Load theirs, drop mine</button>`;
-    $("conflict-merge").onclick = () => { banner.hidden = true; store.resolve("merge"); };
-    $("conflict-reload").onclick = () => { banner.hidden = true; store.resolve("theirs"); };
-  } else if (state === "error") {
-    const banner = $("banner");
-    banner.hidden = false;
-    banner.className = "banner error";
-    banner.textContent = `Not saved: ${detail}`;
+    showBanner("conflict", () => {
+      const merge = el("button", "Merge: keep their changes and mine, field by field", { id: "conflict-merge" });
+      const reload = el("button", "Load theirs, drop mine", { id: "conflict-reload", className: "bad" });
+      merge.onclick = () => { banner.hidden = true; store.resolve("merge"); };
+      reload.onclick = () => { banner.hidden = true; store.resolve("theirs"); };
+      return [el("span", "Someone else changed this view's labels while you were editing. Your edits are kept here. "),
+        merge, reload];
+    });
+  } else if (state === "merge") {
+    showBanner("conflict", () => {
+      const done = el("button", "Save the merge", { id: "merge-done" });
+      done.onclick = () => {
+        const picks = detail.map((_, i) => banner.querySelector(`input[name="ask-${i}"]:checked`)?.value || "mine");
+        banner.hidden = true;
+        store.choose((ask) => picks[detail.indexOf(ask)]);
+      };
+      return [el("span", "You and someone else both changed these fields; choose which to keep:"),
+        el("ul", "", { className: "merge-asks" }), done];
+    });
+    banner.querySelector("ul.merge-asks").append(...detail.map((ask, i) => {
+      const label = store.get(ask.key);
+      const row = el("li", `${label ? describe(label) : `label ${ask.id}`} — ${ask.field}: `);
+      for (const side of ["mine", "theirs"]) {
+        const choice = el("label", ` ${side} (${JSON.stringify(ask[side])})`);
+        choice.prepend(el("input", "", { type: "radio", name: `ask-${i}`, value: side, checked: side === "mine" }));
+        row.append(choice);
+      }
+      return row;
+    }));
+  } else if (state === "error" || state === "retrying" || state === "offline") {
+    const retry = detail?.retryInMs ? ` Trying again in ${Math.round(detail.retryInMs / 1000)} s.` : "";
+    const fix = state === "error" ? " Fix it and the next edit saves again." : "";
+    showBanner("error", () => {
+      const problems = (detail?.problems || []).map((p) => el("li", problemText(p)));
+      return [el("span", `Not saved: ${problems.length ? "" : detail?.message || ""}${retry}${fix}`),
+        ...(problems.length ? [el("ul", "", { className: "save-problems" })] : [])];
+    });
+    banner.querySelector("ul.save-problems")?.append(...(detail?.problems || []).map((p) => el("li", problemText(p))));
+  } else if (state === "saved" && banner.classList.contains("error")) {
+    banner.hidden = true; // its cause is fixed
+    renderReview(view);
   }
 }
+const unsaved = () => store && (store.dirty || store.saving || store.conflict || store.pendingMerge);
 window.addEventListener("beforeunload", (e) => {
-  if (store && (store.dirty || store.saving)) { e.preventDefault(); e.returnValue = ""; }
+  if (unsaved()) { e.preventDefault(); e.returnValue = ""; }
 });
 
 // ---------- keyboard ----------
