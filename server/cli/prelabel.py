@@ -129,9 +129,10 @@ def run_(
         lambda _, user, report: prelabel_dataset(db, blobs, dataset_id, model, user, report, limit),
     )
     db.dispose()
+    dropped = result.get("labels_dropped", 0)
     typer.echo(
         f"{result['labels']} draft label(s) on {result['views']} view(s) in {result['seconds']:.1f} s "
-        f"({result['views_per_s']} views/s)"
+        f"({result['views_per_s']} views/s)" + (f"; {dropped} refused by the label checks (see the log)" if dropped else "")
     )
 
 

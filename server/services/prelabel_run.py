@@ -96,8 +96,9 @@ def _brand_drafts(
 
 def _write(
     db: Database, chunk: Sequence[tuple[ViewRef, ViewImages]], drafts: list[list[Draft]], user_id: int | None
-) -> int:
-    written = 0
+) -> tuple[int, int]:
+    """Store a chunk's drafts in one short transaction; returns (written, dropped: refused by the label checks)."""
+    written = dropped = 0
     with db.write_session() as session:
         user = session.get(User, user_id) if user_id is not None else None
         if user is None:
@@ -123,8 +124,9 @@ def _write(
             for problem in problems:
                 log.warning("view %d: a draft left out: %s", view.id, problem.message)
             written += len(added)
+            dropped += len(problems)
         session.commit()
-    return written
+    return written, dropped
 
 
 def prelabel_dataset(
@@ -145,7 +147,7 @@ def prelabel_dataset(
         refs = unlabelled_views(session, dataset_id, kind, limit)
         product_ids = dict(session.execute(select(Product.slug, Product.id)).all())
     total = len(refs)
-    views = labels = 0
+    views = labels = dropped = 0
     report(0.0, f"{total} views to pre-label")
     config = net.config
 
@@ -156,7 +158,9 @@ def prelabel_dataset(
 
     for chunk in _chunks(prefetch(load, refs), CHUNK):
         drafts = _object_drafts(net, chunk) if kind is LabelKind.object else _brand_drafts(net, chunk, product_ids)
-        labels += _write(db, chunk, drafts, user_id)
+        stored, refused = _write(db, chunk, drafts, user_id)
+        labels += stored
+        dropped += refused
         views += len(chunk)
         rate = views / (time.perf_counter() - start)
         if not report(views / max(total, 1), f"views {views}/{total}, {rate:.1f} views/s"):
@@ -165,6 +169,7 @@ def prelabel_dataset(
     return {
         "views": views,
         "labels": labels,
+        "labels_dropped": dropped,  # drafts the label checks refused (e.g. a self-crossing outline), each logged
         "seconds": round(seconds, 2),
         "views_per_s": round(views / seconds, 1) if seconds else None,
     }

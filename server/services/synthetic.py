@@ -44,6 +44,7 @@ class GenerateReport:
     scenes_skipped: int
     views_written: int
     seconds: float
+    labels_dropped: int = 0  # automatic labels the label checks refused (each logged with its scene and view)
 
 
 def load_catalog(session: Session, blobs: BlobStore) -> list[CatalogProduct]:
@@ -66,11 +67,13 @@ def load_catalog(session: Session, blobs: BlobStore) -> list[CatalogProduct]:
     return catalog
 
 
-def write_scene(session: Session, blobs: BlobStore, dataset_id: int, record: SceneRecord, user: User) -> int:
-    """Write a rendered scene, its views, their augmented children and all labels in one transaction.
+def write_scene(
+    session: Session, blobs: BlobStore, dataset_id: int, record: SceneRecord, user: User
+) -> tuple[int, int]:
+    """Write a rendered scene, its views, their augmented children and all labels in one short transaction.
 
-    Returns the number of views written. A label whose outline the service refuses is logged and left out;
-    the scene itself is never half-written.
+    Returns (views written, labels dropped). A label whose outline the service refuses is logged, counted and
+    left out; the scene itself is never half-written.
     """
     product_ids = dict(session.execute(select(Product.slug, Product.id)).all())
     try:
@@ -94,7 +97,7 @@ def write_scene(session: Session, blobs: BlobStore, dataset_id: int, record: Sce
             commit=False,
         )
         product_of = {o.instance: product_ids[o.product] for o in record.objects}
-        written = 0
+        written = dropped = 0
         base_count = len(record.views)
         for view in record.views:
             meta = ViewMeta(
@@ -134,12 +137,13 @@ def write_scene(session: Session, blobs: BlobStore, dataset_id: int, record: Sce
             _, problems = add_shared_labels(session, children, fields, user)
             for problem in problems:
                 log.warning("%s view %d: a label left out: %s", record.name, view.index, problem.message)
+            dropped += len(problems)
             written += len(children)
         session.commit()
     except BaseException:
         session.rollback()
         raise
-    return written
+    return written, dropped
 
 
 def generate(
@@ -164,14 +168,21 @@ def generate(
     dataset = dataset_by_name(session, request.dataset) or create_dataset(
         session, DatasetCreate(name=request.dataset, kind=DatasetKind.virtual_train)
     )
-    done = set(session.scalars(select(Scene.name).where(Scene.dataset_id == dataset.id)))
+    dataset_id = dataset.id
+    done = set(session.scalars(select(Scene.name).where(Scene.dataset_id == dataset_id)))
     todo = [n for n in range(request.scenes) if scene_name(n) not in done]
-    written = views = 0
+    # End the reading transaction before rendering: on SQLite a write session holds the database's write lock
+    # from its first statement, and the renderer may take minutes; each scene is written in a transaction of its own.
+    session.commit()
+    written = views = dropped = 0
     if progress:
         progress(request.scenes - len(todo), request.scenes, 0)
     for record in render_scenes(todo, request, catalog, executor):
-        views += write_scene(session, blobs, dataset.id, record, user)
+        scene_views, scene_dropped = write_scene(session, blobs, dataset_id, record, user)
+        views += scene_views
+        dropped += scene_dropped
         written += 1
         if progress:
             progress(request.scenes - len(todo) + written, request.scenes, views)
-    return GenerateReport(dataset.id, written, request.scenes - len(todo), views, time.perf_counter() - start)
+    seconds = time.perf_counter() - start
+    return GenerateReport(dataset_id, written, request.scenes - len(todo), views, seconds, dropped)

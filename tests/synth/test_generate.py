@@ -7,9 +7,14 @@ import json
 
 from sqlalchemy import func, select
 
+from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.models import Dataset, Label, Product, Scene, SceneObject, View
+from server.db.enums import DatasetKind
+from server.db.models import Dataset, Label, Product, Scene, SceneObject, User, View
+from server.schemas.datasets import DatasetCreate
+from server.services.datasets import create_dataset
 from tests.conftest import Run
+from tests.synthetic import Rendered
 
 ARGS = ("--scenes", "2", "--views", "2", "--objects", "2", "--seed", "5")
 
@@ -192,3 +197,28 @@ def test_a_seeded_dataset_is_what_it_was_before_the_layering(textpnp: Run, datab
     args = ("--scenes", "2", "--views", "3", "--objects", "3", "--seed", "11", "--brand-down", "0.5")
     textpnp("synth", "generate", "--dataset", "g", *args)
     assert _fingerprint(database, "g") == BEFORE_LAYERING
+
+
+def test_a_refused_label_is_counted_and_the_rest_of_the_scene_written(
+    database: Database, blobs: BlobStore, single_scenes: Rendered
+) -> None:
+    from dataclasses import replace
+
+    from labeling.records import LabelRecord
+    from labeling.vocabulary import LabelKind
+    from server.services.product_assets import install_demo_catalog
+    from server.services.synthetic import write_scene
+
+    scene = single_scenes.scenes[0]
+    first = scene.views[0]
+    bowtie = LabelRecord(LabelKind.object, first.labels[0].instance, [[(10, 10), (50, 30), (50, 10), (10, 30)]])
+    broken = replace(scene, views=(replace(first, labels=(*first.labels, bowtie)), *scene.views[1:]))
+    with database.write_session() as session:
+        install_demo_catalog(session, blobs)
+        user = session.scalars(select(User).where(User.name == "admin")).one()
+        dataset = create_dataset(session, DatasetCreate(name="broken", kind=DatasetKind.virtual_train))
+        views, dropped = write_scene(session, blobs, dataset.id, broken, user)
+    assert dropped == 1 and views == len(scene.views)
+    with database.read_session() as session:
+        stored = session.scalar(select(func.count()).select_from(Label)) or 0
+    assert stored == sum(len(v.labels) for v in scene.views)  # everything but the bowtie
