@@ -130,9 +130,10 @@ def run_(
     )
     db.dispose()
     dropped = result.get("labels_dropped", 0)
+    refused = f"; {dropped} refused by the label checks (see the log)" if dropped else ""
     typer.echo(
         f"{result['labels']} draft label(s) on {result['views']} view(s) in {result['seconds']:.1f} s "
-        f"({result['views_per_s']} views/s)" + (f"; {dropped} refused by the label checks (see the log)" if dropped else "")
+        f"({result['views_per_s']} views/s){refused}"
     )
 
 

@@ -158,7 +158,8 @@ def generate(
         db.dispose()
         if client is not None:
             client.close()  # type: ignore[no-untyped-call]
-    dropped = f"; {report.labels_dropped} label(s) refused by the label checks (see the log)" if report.labels_dropped else ""
+    count = report.labels_dropped
+    dropped = f"; {count} label(s) refused by the label checks (see the log)" if count else ""
     typer.echo(
         f"dataset {dataset}: {report.scenes_written} scene(s) written ({report.views_written} views), "
         f"{report.scenes_skipped} already there, {report.seconds:.1f} s{dropped}"
