@@ -160,6 +160,46 @@ def _convex_hull(xy: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.asarray(hull.exterior.coords, dtype=np.float64)[:-1]
 
 
+def _caliper_extents(
+    hull: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """For each hull edge's direction u (unit) and its normal v = (-u_y, u_x): the hull's least and greatest
+    projection on u and on v. Rotating calipers, vectorised: a convex polygon's support point in a direction is
+    found by binary search over its edges' normal angles, which increase around it; O(h log h) time and O(h)
+    memory for a hull of h vertices (the all-pairs projection matrix was h × h: 3.9 GB for 15,000 points)."""
+    if _signed_area(hull) < 0:
+        hull = hull[::-1]
+    edges = np.roll(hull, -1, axis=0) - hull
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    keep = lengths > 0
+    hull, edges, lengths = hull[keep], edges[keep], lengths[keep]
+    u = edges / lengths[:, None]
+    n = len(hull)
+    # Edge k runs from vertex k to k + 1; vertex j is the support point for the directions between the outward
+    # normals of edges j - 1 and j. The normals' angles, unwrapped to increase, over three turns for the lookups.
+    normal = np.unwrap(np.arctan2(edges[:, 1], edges[:, 0]) - np.pi / 2)
+    turns = np.concatenate([normal - 2 * np.pi, normal, normal + 2 * np.pi])
+
+    def support(angle: NDArray[np.float64]) -> NDArray[np.intp]:
+        return np.asarray(np.searchsorted(turns, angle) % n, dtype=np.intp)
+
+    theta = normal + np.pi / 2  # each edge's own direction
+    along_u = support(theta)
+    against_u = support(theta + np.pi)
+    along_v = support(theta + np.pi / 2)  # v points into the polygon (left of a counter-clockwise edge)
+    v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    hi_u = np.einsum("ij,ij->i", hull[along_u], u)
+    lo_u = np.einsum("ij,ij->i", hull[against_u], u)
+    hi_v = np.einsum("ij,ij->i", hull[along_v], v)
+    lo_v = np.einsum("ij,ij->i", hull, v)  # the edge itself lies on the rectangle's side
+    return u, lo_u, hi_u, lo_v, hi_v
+
+
+def _signed_area(ring: NDArray[np.float64]) -> float:
+    x, y = ring[:, 0], ring[:, 1]
+    return float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0
+
+
 def min_area_rect(points: Sequence[Point] | NDArray[np.floating[Any]]) -> RotatedRect:
     """Minimum-area rotated rectangle of a point set (rotating calipers over the convex hull).
 
@@ -168,7 +208,9 @@ def min_area_rect(points: Sequence[Point] | NDArray[np.floating[Any]]) -> Rotate
     """
     xy = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     hull = _convex_hull(xy)
-    if len(hull) < 3:
+    span = float(np.ptp(hull, axis=0).max()) if len(hull) else 0.0
+    if len(hull) < 3 or abs(_signed_area(hull)) <= 1e-9 * span * span:  # collinear, up to rounding
+        hull = hull[np.lexsort((hull[:, 1], hull[:, 0]))]
         # Degenerate (points on a line): a zero-height rectangle along the segment between its two end points.
         # ``hull`` is sorted lexicographically (x, then y), which is the order along any line, so its first and
         # last rows are the ends; per-axis min/max would lose the sign of a line rising to the right.
@@ -178,19 +220,13 @@ def min_area_rect(points: Sequence[Point] | NDArray[np.floating[Any]]) -> Rotate
         angle = wrap_angle(math.degrees(math.atan2(-d[1], d[0]))) if length > 0 else 0.0
         c = (p0 + p1) / 2.0
         return RotatedRect(float(c[0]), float(c[1]), length, 0.0, angle, True)
-    edges = np.roll(hull, -1, axis=0) - hull
-    lengths = np.hypot(edges[:, 0], edges[:, 1])
-    keep = lengths > 0
-    u = edges[keep] / lengths[keep, None]
+    u, lo_u, hi_u, lo_v, hi_v = _caliper_extents(hull)
     v = np.stack([-u[:, 1], u[:, 0]], axis=1)
-    proj_u = hull @ u.T  # (n_points, n_edges)
-    proj_v = hull @ v.T
-    extent_u = proj_u.max(axis=0) - proj_u.min(axis=0)
-    extent_v = proj_v.max(axis=0) - proj_v.min(axis=0)
+    extent_u, extent_v = hi_u - lo_u, hi_v - lo_v
     best = int(np.argmin(extent_u * extent_v))
     eu, ev = float(extent_u[best]), float(extent_v[best])
-    mid_u = (proj_u[:, best].max() + proj_u[:, best].min()) / 2.0
-    mid_v = (proj_v[:, best].max() + proj_v[:, best].min()) / 2.0
+    mid_u = (hi_u[best] + lo_u[best]) / 2.0
+    mid_v = (hi_v[best] + lo_v[best]) / 2.0
     centre = mid_u * u[best] + mid_v * v[best]
     long_dir = u[best] if eu >= ev else v[best]
     long_side, short_side = max(eu, ev), min(eu, ev)

@@ -123,3 +123,34 @@ def test_collinear_points_give_the_segment_angle_with_its_sign(angle: float) -> 
         assert rect.angle_deg == pytest.approx(angle, abs=1e-9)
         assert rect.width == pytest.approx(40.0) and rect.height == 0.0 and rect.near_square
         assert (rect.cx, rect.cy) == pytest.approx((40.0, 50.0))
+
+
+def _all_pairs_area(points: np.ndarray) -> float:
+    """The smallest box over every hull edge's direction, by the all-pairs projections (the slow reference)."""
+    from labeling.geometry import _convex_hull
+
+    hull = _convex_hull(points)
+    edges = np.roll(hull, -1, axis=0) - hull
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    u = edges[lengths > 0] / lengths[lengths > 0, None]
+    v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    pu, pv = hull @ u.T, hull @ v.T
+    return float(((pu.max(0) - pu.min(0)) * (pv.max(0) - pv.min(0))).min())
+
+
+def test_rotating_calipers_find_the_all_pairs_minimum() -> None:
+    rng = np.random.default_rng(3)
+    for trial in range(300):
+        points = rng.normal(size=(int(rng.integers(3, 120)), 2)) * rng.uniform(1, 80, 2)
+        if trial % 2:
+            points = points @ np.array([[1.0, 0.7], [0.1, 1.0]])
+        rect = min_area_rect(points)
+        assert rect.width * rect.height == pytest.approx(_all_pairs_area(points), rel=1e-9)
+
+
+def test_a_polygon_with_a_huge_hull_needs_no_quadratic_memory() -> None:
+    """200,000 points all on the hull: the all-pairs matrix would be 320 GB; the calipers need a few MB."""
+    theta = np.linspace(0, 2 * np.pi, 200_000, endpoint=False)
+    rect = min_area_rect(np.c_[np.cos(theta), np.sin(theta)] * 300 + 400)
+    assert rect.width == pytest.approx(600, rel=1e-6) and rect.height == pytest.approx(600, rel=1e-6)
+    assert rect.near_square
