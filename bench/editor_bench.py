@@ -123,7 +123,7 @@ def autosaves(page: Page, edits: int) -> tuple[list[float], list[int]]:
         timing = response.request.timing
         times.append(timing["responseStart"] - timing["requestStart"])
         sizes.append(len(response.body()))
-        page.wait_for_function("document.getElementById('save-state').textContent === 'saved'")
+        page.wait_for_function("() => document.getElementById('save-state').textContent === 'saved'")
     return times, sizes
 
 
@@ -186,7 +186,7 @@ def main() -> None:
                 for _ in range(3):
                     page.goto(f"{base}/views/{view_id}/edit")
                     page.wait_for_selector("body[data-ready='1']")
-                    page.wait_for_function(f"document.querySelectorAll('path.label').length === {args.polygons}")
+                    page.wait_for_function(f"() => document.querySelectorAll('path.label').length === {args.polygons}")
                     opens.append(page.evaluate("performance.now()"))
                 print(f"open {args.polygons} polygons: {min(opens):.0f} ms")
                 key = page.evaluate(

@@ -48,14 +48,29 @@ def _number(value: Any, field: str) -> float:
     return number
 
 
-def validate_polygon(raw: Any, width: int, height: int, field: str = "polygon") -> Parts:
+def validate_polygon(
+    raw: Any,
+    width: int,
+    height: int,
+    field: str = "polygon",
+    max_vertices: int | None = None,
+    max_parts: int | None = None,
+) -> Parts:
     """Check and normalise a multi-part polygon against an image of ``width`` × ``height`` px.
 
     Each part needs at least 3 points of finite numbers inside [0, width] × [0, height], must not
-    intersect itself and must enclose a positive area. Raises :class:`GeometryError` naming the field.
+    intersect itself and must enclose a positive area. With ``max_vertices`` (all parts together) and
+    ``max_parts``, a bigger polygon is refused before any point is looked at. Raises :class:`GeometryError`
+    naming the field.
     """
     if not isinstance(raw, list) or not raw:
         raise GeometryError(field, "must be a non-empty list of parts, each a list of [x, y] points")
+    if max_parts is not None and len(raw) > max_parts:
+        raise GeometryError(field, f"has {len(raw)} parts; a label may have at most {max_parts}")
+    if max_vertices is not None:
+        total = sum(len(part) if isinstance(part, list) else 0 for part in raw)
+        if total > max_vertices:
+            raise GeometryError(field, f"has {total} vertices; a label may have at most {max_vertices}")
     parts: Parts = []
     for p, raw_part in enumerate(raw):
         part_field = f"{field}[{p}]"

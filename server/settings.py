@@ -24,7 +24,14 @@ class Settings(BaseSettings):
     max_upload_mb: float = Field(default=64.0, gt=0, description="Largest accepted request body, MiB.")
     session_days: float = Field(default=14.0, gt=0, description="Lifetime of a browser login session, days.")
     thumbnail_px: int = Field(default=256, ge=32, le=1024, description="Longest side of a thumbnail, px.")
+    max_polygon_vertices: int = Field(
+        default=20_000, ge=3, description="Most vertices of one label, all its parts together (422 beyond)."
+    )
+    max_label_parts: int = Field(default=100, ge=1, description="Most parts (polygons) of one label (422 beyond).")
     secure_cookies: bool = Field(default=False, description="Mark the session cookie Secure (behind HTTPS).")
+    login_failures_per_user: int = Field(default=10, ge=1, description="Failed logins for one name per window.")
+    login_failures_per_address: int = Field(default=50, ge=1, description="Failed logins from one address per window.")
+    login_window_minutes: float = Field(default=15.0, gt=0, description="The window of those limits, minutes (429).")
     host: str = "127.0.0.1"
     port: int = 8000
 

@@ -7,11 +7,15 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
+import swagger_ui_bundle
 from fastapi import APIRouter, FastAPI
 from fastapi.staticfiles import StaticFiles
 
 import web
 from server.api import browse, errors, pages
+from server.api.csrf import OriginCheck
+from server.api.deps import SESSION_COOKIE
+from server.api.headers import SecurityHeaders
 from server.api.limits import BodySizeLimit
 from server.api.routes import datasets, exports, jobs, labels, prelabel, products, scenes, users, views
 from server.blobs import BlobStore
@@ -43,6 +47,8 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
         version="0.1.0",
         summary="Datasets and labels for pick-and-place with semantic labels (brand names, barcodes).",
         lifespan=lifespan,
+        docs_url=None,  # served below from local files: works offline and under the Content-Security-Policy
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.db = database
@@ -54,7 +60,10 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
     app.include_router(api)
     app.include_router(pages.router)
     app.include_router(browse.router)
+    app.mount("/static/swagger-ui", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger-ui")
     app.mount("/static", StaticFiles(directory=Path(web.__file__).parent / "static"), name="static")
     errors.install(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(OriginCheck, session_cookie=SESSION_COOKIE)
+    app.add_middleware(SecurityHeaders)
     return app

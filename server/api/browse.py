@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
@@ -12,7 +11,7 @@ from labeling.criteria import BRANDNAME_MAX_ABS_READING_DEG, BRANDNAME_MIN_VISIB
 from labeling.geometry import NEAR_SQUARE_RATIO
 from labeling.vocabulary import Environment, LabelKind, Subset
 from server.api.deps import SessionDep, SettingsDep
-from server.api.pages import page_user, templates, to_login
+from server.api.pages import page_json, page_user, templates, to_login
 from server.db.enums import ReviewStatus, Role
 from server.services import datasets as dataset_svc
 from server.services import prelabel_models as model_svc
@@ -119,5 +118,5 @@ def editor_page(request: Request, view_id: int, session: SessionDep, settings: S
         },
     }
     return templates.TemplateResponse(
-        request, "editor.html", {"user": user, "view": out, "config_json": json.dumps(config).replace("</", "<\\/")}
+        request, "editor.html", {"user": user, "view": out, "config_json": page_json(config)}
     )

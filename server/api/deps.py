@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from datetime import timedelta
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Query, Request
@@ -13,7 +14,7 @@ from server.db.engine import Database
 from server.db.enums import Role
 from server.db.models import User
 from server.services.queries import MAX_PAGE
-from server.services.users import require_role, user_for_token
+from server.services.users import LoginLimits, require_role, user_for_token
 from server.settings import Settings
 
 SESSION_COOKIE = "textpnp_session"
@@ -107,3 +108,15 @@ Reader = Annotated[User | None, Depends(reader)]
 
 Offset = Annotated[int, Query(ge=0, description="Items to skip.")]
 Limit = Annotated[int, Query(ge=1, le=MAX_PAGE, description="Items per page.")]
+
+
+def login_limits(settings: Settings) -> LoginLimits:
+    return LoginLimits(
+        settings.login_failures_per_user,
+        settings.login_failures_per_address,
+        timedelta(minutes=settings.login_window_minutes),
+    )
+
+
+def client_address(request: Request) -> str:
+    return request.client.host if request.client else ""

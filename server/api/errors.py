@@ -9,6 +9,7 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
+from sqlalchemy.exc import DataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from server.schemas.common import ConflictBody, ErrorBody
@@ -18,10 +19,18 @@ from server.services.errors import (
     NotFound,
     PermissionDenied,
     ServiceError,
+    TooManyRequests,
     Unauthenticated,
 )
 
-STATUS = {InvalidInput: 422, NotFound: 404, Conflict: 409, PermissionDenied: 403, Unauthenticated: 401}
+STATUS = {
+    InvalidInput: 422,
+    NotFound: 404,
+    Conflict: 409,
+    PermissionDenied: 403,
+    Unauthenticated: 401,
+    TooManyRequests: 429,
+}
 
 DOCUMENTED: dict[int | str, dict[str, Any]] = {
     400: {"model": ErrorBody, "description": "Malformed JSON"},
@@ -32,6 +41,9 @@ DOCUMENTED: dict[int | str, dict[str, Any]] = {
     413: {"model": ErrorBody, "description": "Request body over TEXTPNP_MAX_UPLOAD_MB"},
     422: {"model": ErrorBody, "description": "Invalid input; `errors` names each field and problem"},
 }
+
+
+OUT_OF_RANGE = "a number in the request is beyond what the database stores (ids and counts fit in 32 bits)"
 
 
 def field_path(loc: tuple[Any, ...] | list[Any]) -> str:
@@ -79,6 +91,8 @@ def install(app: FastAPI) -> None:
                 errors = [{"field": exc.field, "message": exc.message}]
             extra["current"] = jsonable_encoder(exc.current)
         headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
+        if isinstance(exc, TooManyRequests):
+            headers = {"Retry-After": str(exc.retry_after_s)}
         return JSONResponse(body(exc.message, errors, **extra), status_code=status, headers=headers)
 
     @app.exception_handler(RequestValidationError)
@@ -88,6 +102,18 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(ValidationError)
     async def _model_invalid(_request: Request, exc: ValidationError) -> JSONResponse:
         return validation_response(error_list(list(exc.errors())))
+
+    # A number the database cannot hold (an id, offset, instance or index past 64 bits on SQLite, 32 on
+    # PostgreSQL's integer columns) never names a stored row: the request is out of range, not a server error.
+    @app.exception_handler(OverflowError)
+    async def _overflow(_request: Request, exc: OverflowError) -> JSONResponse:
+        return JSONResponse(body(OUT_OF_RANGE, [{"field": "number", "message": OUT_OF_RANGE}]), status_code=422)
+
+    @app.exception_handler(DataError)
+    async def _data_error(_request: Request, exc: DataError) -> JSONResponse:
+        if "out of range" not in str(exc.orig):
+            raise exc
+        return JSONResponse(body(OUT_OF_RANGE, [{"field": "number", "message": OUT_OF_RANGE}]), status_code=422)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(_request: Request, exc: StarletteHTTPException) -> JSONResponse:

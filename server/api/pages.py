@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from datetime import timedelta
 from pathlib import Path
 from typing import Annotated
@@ -12,15 +13,31 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 import web
-from server.api.deps import SESSION_COOKIE, SessionDep, SettingsDep
+from server.api.deps import SESSION_COOKIE, SessionDep, SettingsDep, client_address, login_limits
 from server.api.routes.users import set_session_cookie
 from server.db.models import User
 from server.services import datasets as dataset_svc
 from server.services import users as user_svc
-from server.services.errors import Unauthenticated
+from server.services.errors import TooManyRequests, Unauthenticated
 
 router = APIRouter(include_in_schema=False)
 templates = Jinja2Templates(directory=Path(web.__file__).parent / "templates")
+
+
+def page_json(data: object) -> str:
+    """``data`` as JSON safe inside an HTML ``<script type="application/json">``: ``<``, ``>`` and ``&`` become
+    ``\\u003c`` … so no string in it (a product named ``</script>``, a comment ``<!--<script>``) can end the element
+    or switch the HTML parser into a script state; JSON.parse reads the same values back."""
+    text = json.dumps(data)
+    for char, escaped in (("<", "\\u003c"), (">", "\\u003e"), ("&", "\\u0026")):  # json.dumps escapes the rest
+        text = text.replace(char, escaped)
+    return text
+
+
+@router.get("/docs", response_class=HTMLResponse)
+def api_docs(request: Request) -> Response:
+    """The interactive API reference, from local Swagger UI files (works offline, no inline script)."""
+    return templates.TemplateResponse(request, "docs.html", {"openapi_url": request.app.openapi_url})
 
 
 def _safe_next(target: str | None) -> str:
@@ -45,10 +62,18 @@ def login_submit(
     next: Annotated[str | None, Form()] = None,
 ) -> Response:
     try:
-        token = user_svc.login(session, name, password, timedelta(days=settings.session_days))
-    except Unauthenticated as exc:
+        token = user_svc.login(
+            session,
+            name,
+            password,
+            timedelta(days=settings.session_days),
+            client_address(request),
+            login_limits(settings),
+        )
+    except (Unauthenticated, TooManyRequests) as exc:
         context = {"next": _safe_next(next), "error": exc.message, "name": name}
-        return templates.TemplateResponse(request, "login.html", context, status_code=401)
+        status = 429 if isinstance(exc, TooManyRequests) else 401
+        return templates.TemplateResponse(request, "login.html", context, status_code=status)
     response = RedirectResponse(_safe_next(next), status_code=303)
     set_session_cookie(response, token, settings.session_days, settings.secure_cookies)
     return response

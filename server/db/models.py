@@ -246,3 +246,15 @@ class PrelabelModel(Base):
     job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="SET NULL"), default=None)
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class LoginFailure(Base):
+    """A failed login, by user name and by client address; recent ones throttle further tries (in the database,
+    so every API worker sees the same count)."""
+
+    __tablename__ = "login_failures"
+    __table_args__ = AUTOINCREMENT
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    key: Mapped[str] = mapped_column(String(200), index=True)  # "user:<name>" or "addr:<ip>"
+    at: Mapped[datetime] = mapped_column(default=utcnow, index=True)

@@ -48,6 +48,14 @@ class Unauthenticated(ServiceError):
     """No valid credentials (HTTP 401)."""
 
 
+class TooManyRequests(ServiceError):
+    """Throttled (HTTP 429): try again in ``retry_after_s`` seconds."""
+
+    def __init__(self, message: str, retry_after_s: int) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
 class Cancelled(ServiceError):
     """Long work stopped because its job's cancel was requested."""
 

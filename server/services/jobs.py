@@ -12,10 +12,11 @@ from typing import Any
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from server.db.enums import FINISHED_JOB_STATUSES, JobStatus
+from server.db.enums import FINISHED_JOB_STATUSES, JobStatus, Role
 from server.db.models import Job, User
-from server.services.errors import Conflict, InvalidInput
+from server.services.errors import Conflict, InvalidInput, PermissionDenied
 from server.services.queries import get_or_404, paginate
+from server.services.users import has_role
 
 INTERRUPTED = "interrupted by a server restart"
 
@@ -83,8 +84,11 @@ def finish_job(
     return job
 
 
-def request_cancel(session: Session, job_id: int) -> Job:
+def request_cancel(session: Session, job_id: int, user: User) -> Job:
+    """Ask a job to stop; only the one who started it or an admin may."""
     job = get_job(session, job_id)
+    if job.created_by_id != user.id and not has_role(user, Role.admin):
+        raise PermissionDenied(f"job {job_id} was started by someone else: only they or an admin can cancel it")
     if job.status in FINISHED_JOB_STATUSES:
         raise Conflict(f"job {job_id} has already finished ({job.status.value})")
     job.cancel_requested = True

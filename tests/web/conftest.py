@@ -148,5 +148,6 @@ def click_at(page: Page, x: float, y: float) -> None:
 
 def wait_saved(page: Page) -> None:
     page.wait_for_function(
-        "document.getElementById('save-state').textContent === 'saved' && !window.editor.store.dirty"
+        # a function, not an expression: Playwright evaluates expressions with eval, which the CSP forbids
+        "() => document.getElementById('save-state').textContent === 'saved' && !window.editor.store.dirty"
     )

@@ -15,3 +15,7 @@ document.addEventListener("keydown", (event) => {
   links[next].focus();
   event.preventDefault();
 });
+// A filter applies as soon as it is chosen (a listener here, not an inline handler: the CSP allows no inline script).
+for (const select of document.querySelectorAll("form.filters select")) {
+  select.addEventListener("change", () => select.form.submit());
+}

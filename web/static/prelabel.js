@@ -10,8 +10,9 @@ function row(job) {
   if (!li) {
     li = document.createElement("li");
     li.dataset.job = job.id;
-    li.innerHTML = `<span class="what"></span> <progress max="1"></progress> <span class="message"></span>
-      <button class="bad cancel">Cancel</button>`;
+    const make = (tag, props) => Object.assign(document.createElement(tag), props);
+    li.append(make("span", { className: "what" }), " ", make("progress", { max: 1 }), " ",
+      make("span", { className: "message" }), " ", make("button", { className: "bad cancel", textContent: "Cancel" }));
     li.querySelector(".cancel").addEventListener("click", () => fetch(`/api/v1/jobs/${job.id}/cancel`, { method: "POST" }));
     list.prepend(li);
     shown.set(job.id, li);

@@ -30,5 +30,5 @@ def get_job(job_id: int, session: SessionDep, _: Reader) -> JobOut:
 
 
 @router.post("/{job_id}/cancel", response_model=JobOut)
-def cancel_job(job_id: int, session: SessionDep, _: CurrentUser) -> JobOut:
-    return JobOut.model_validate(svc.request_cancel(session, job_id))
+def cancel_job(job_id: int, session: SessionDep, user: CurrentUser) -> JobOut:
+    return JobOut.model_validate(svc.request_cancel(session, job_id, user))

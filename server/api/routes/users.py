@@ -5,7 +5,18 @@ from datetime import timedelta
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
 
-from server.api.deps import SESSION_COOKIE, AdminUser, CurrentUser, Limit, Offset, SessionDep, SettingsDep
+from server.api.deps import (
+    SESSION_COOKIE,
+    AdminUser,
+    CurrentUser,
+    Limit,
+    Offset,
+    SessionDep,
+    SettingsDep,
+    client_address,
+    credentials,
+    login_limits,
+)
 from server.schemas.common import Page
 from server.schemas.users import TokenOut, UserCreate, UserCreated, UserOut, UserUpdate
 from server.services import users as svc
@@ -31,9 +42,11 @@ def set_session_cookie(response: Response, token: str, days: float, secure: bool
 
 
 @router.post("/auth/login", response_model=UserOut)
-def login(data: LoginIn, response: Response, session: SessionDep, settings: SettingsDep) -> UserOut:
-    """Open a browser session: sets an HttpOnly cookie."""
-    token = svc.login(session, data.name, data.password, timedelta(days=settings.session_days))
+def login(data: LoginIn, request: Request, response: Response, session: SessionDep, settings: SettingsDep) -> UserOut:
+    """Open a browser session: sets an HttpOnly cookie. Failed logins are throttled per name and per address
+    (429 with Retry-After; ``TEXTPNP_LOGIN_FAILURES_PER_USER``, ``…_PER_ADDRESS``, ``TEXTPNP_LOGIN_WINDOW_MINUTES``)."""
+    days = timedelta(days=settings.session_days)
+    token = svc.login(session, data.name, data.password, days, client_address(request), login_limits(settings))
     set_session_cookie(response, token, settings.session_days, settings.secure_cookies)
     user = svc.user_for_token(session, token)
     return UserOut.model_validate(user)
@@ -71,5 +84,6 @@ def create_user(data: UserCreate, session: SessionDep, _: AdminUser) -> UserCrea
 
 
 @router.patch("/users/{user_id}", response_model=UserOut)
-def update_user(user_id: int, data: UserUpdate, session: SessionDep, _: AdminUser) -> UserOut:
-    return UserOut.model_validate(svc.update_user(session, user_id, data))
+def update_user(user_id: int, data: UserUpdate, request: Request, session: SessionDep, _: AdminUser) -> UserOut:
+    """Change a user; a new password ends their browser sessions (except the one making the change)."""
+    return UserOut.model_validate(svc.update_user(session, user_id, data, keep_token=credentials(request)))

@@ -230,3 +230,15 @@ def test_bad_scene_object_references(admin: Api, catalog: Catalog) -> None:
     unknown = admin.post("/api/v1/scenes", json={"dataset_id": 999, "name": "s2", "environment": "real"})
     assert unknown.json()["errors"][0]["field"] == "dataset_id"
     assert admin.get("/api/v1/scenes").json()["count"] == 1
+
+
+def test_numbers_beyond_the_database_answer_422_not_500(annotator: Api, catalog: Catalog) -> None:
+    huge = 99999999999999999999
+    for url in (f"/api/v1/views/{huge}", f"/api/v1/labels/{huge}", f"/api/v1/views?dataset_id={huge}"):
+        answer = annotator.get(url)
+        assert answer.status_code in (404, 422), (url, answer.status_code, answer.text)
+    for big in (2**31, 2**63):  # past PostgreSQL's integer, past SQLite's
+        answer = annotator.get(f"/api/v1/views/{big}")
+        assert answer.status_code in (404, 422), (big, answer.text)
+        patched = annotator.patch(f"/api/v1/labels/{big}", json={"revision": 1, "instance": 2})
+        assert patched.status_code in (404, 422), (big, patched.text)

@@ -141,7 +141,8 @@ function renderItem(key, label) {
   if (!li) {
     li = document.createElement("li");
     li.dataset.key = key;
-    li.innerHTML = `<button class="eye" title="hide / show">◉</button><span class="text"></span>`;
+    li.append(Object.assign(document.createElement("button"), { className: "eye", title: "hide / show", textContent: "◉" }),
+      Object.assign(document.createElement("span"), { className: "text" }));
     $("label-list").appendChild(li);
     ui.items.set(key, li);
   }
