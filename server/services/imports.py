@@ -1,4 +1,5 @@
-"""Imports of LabelMe folders and COCO files (a folder or a zip): checked whole, then written in one transaction.
+"""Imports of LabelMe folders and COCO files (a folder or a zip): checked whole, outside any transaction, then
+written in one transaction, one image in memory at a time.
 
 Every problem is collected with its file and field; if there is any, nothing is written. ``dry_run`` reports what
 would be imported. Views already in the dataset (same scene and index) are skipped, so re-runs resume.
@@ -8,12 +9,14 @@ from __future__ import annotations
 
 import base64
 import binascii
+import json
 import tempfile
 import zipfile
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path, PurePosixPath
 
 from sqlalchemy import select
@@ -60,9 +63,12 @@ class PlannedLabel:
 
 @dataclass
 class PlannedView:
+    """A view to import; its image is read again when it is written (``load``), so that an import holds one
+    image in memory at a time, not all of them."""
+
     scene: str
     index: int
-    image: bytes
+    load: Callable[[], bytes]
     width: int
     height: int
     labels: list[PlannedLabel]
@@ -147,6 +153,11 @@ def _image(data: bytes, width: int, height: int, where: str, problems: Problems)
     return True
 
 
+def _inline_image(path: Path) -> bytes:
+    """A LabelMe file's embedded image (``imageData``), decoded when its view is written."""
+    return base64.b64decode(json.loads(path.read_text())["imageData"], validate=True)
+
+
 def plan_labelme(
     root: Path, root_name: str, mapping: LabelMapping, products: set[str], problems: Problems, summary: ImportSummary
 ) -> list[PlannedView]:
@@ -161,14 +172,17 @@ def plan_labelme(
         if doc is None:
             continue
         scene = root_name if path.parent == root else path.parent.name
+        load: Callable[[], bytes]
         if doc.image_data:
             try:
                 image = base64.b64decode(doc.image_data, validate=True)
             except (binascii.Error, ValueError):
                 problems.add(f"{path}: imageData", "is not valid base64")
                 continue
+            load = partial(_inline_image, path)
         elif doc.image_path is not None and doc.image_path.is_file():
             image = doc.image_path.read_bytes()
+            load = doc.image_path.read_bytes
         else:
             problems.add(f"{path}: imagePath", f"image {doc.image_path} not found (and no imageData)")
             continue
@@ -184,7 +198,7 @@ def plan_labelme(
             ]
             if len(parts) == len(shapes) and isinstance(target, Target):
                 labels.append(PlannedLabel(target, group or 0, [part[0] for part in parts], shapes[0].attributes))
-        planned.append(PlannedView(scene, indices[scene], image, doc.width, doc.height, labels))
+        planned.append(PlannedView(scene, indices[scene], load, doc.width, doc.height, labels))
         indices[scene] += 1
     return planned
 
@@ -213,7 +227,7 @@ def plan_coco(
         if not _image(data, image.width, image.height, f"{json_path}: images[id={image.id}]", problems):
             continue
         scene = PurePosixPath(image.file_name).parent.name or json_path.stem
-        planned[image.id] = PlannedView(scene, indices[scene], data, image.width, image.height, [])
+        planned[image.id] = PlannedView(scene, indices[scene], file.read_bytes, image.width, image.height, [])
         indices[scene] += 1
     for n, ann in enumerate(doc.annotations):
         view = planned.get(ann.image_id)
@@ -249,17 +263,8 @@ def import_dataset(
     summary = ImportSummary(dry_run=dry_run)
     products = set(session.scalars(select(Product.slug)))
     product_ids = dict(session.execute(select(Product.slug, Product.id)).all())
-    with unpacked(path, problems) as root:
-        if root is None:
-            raise ImportProblems(problems)
-        if fmt == "labelme":
-            root_name = path.stem if path.is_file() else path.name
-            planned = plan_labelme(root, root_name, mapping or LabelMapping({}), products, problems, summary)
-        else:
-            planned = plan_coco(root, images_dir, mapping or LabelMapping({}), products, problems, summary)
-    if problems:
-        raise ImportProblems(problems)
     dataset = dataset_by_name(session, dataset_name)
+    dataset_id = dataset.id if dataset is not None else None
     scenes: dict[str, int] = {}
     if dataset is not None:
         scenes = dict(session.execute(select(Scene.name, Scene.id).where(Scene.dataset_id == dataset.id)).all())
@@ -268,26 +273,56 @@ def import_dataset(
         if scenes
         else set()
     )
-    todo = [v for v in planned if (scenes.get(v.scene), v.index) not in existing]
-    summary.skipped_views = len(planned) - len(todo)
-    summary.views = len(todo)
-    for view in todo:
-        summary.labels.update(label.target.kind for label in view.labels)
-    if dry_run:
-        return summary
+    # Checking every file and image takes long: not inside a transaction (on SQLite a write session holds the
+    # write lock from its first statement, and other writers would wait on it).
+    session.rollback()
+    with unpacked(path, problems) as root:
+        if root is None:
+            raise ImportProblems(problems)
+        if fmt == "labelme":
+            root_name = path.stem if path.is_file() else path.name
+            planned = plan_labelme(root, root_name, mapping or LabelMapping({}), products, problems, summary)
+        else:
+            planned = plan_coco(root, images_dir, mapping or LabelMapping({}), products, problems, summary)
+        if problems:
+            raise ImportProblems(problems)
+        todo = [v for v in planned if (scenes.get(v.scene), v.index) not in existing]
+        summary.skipped_views = len(planned) - len(todo)
+        summary.views = len(todo)
+        for view in todo:
+            summary.labels.update(label.target.kind for label in view.labels)
+        if not dry_run:
+            _write(session, blobs, todo, dataset_id, dataset_name, scenes, product_ids, user, status, kind, environment)
+    return summary
+
+
+def _write(
+    session: Session,
+    blobs: BlobStore,
+    todo: list[PlannedView],
+    dataset_id: int | None,
+    dataset_name: str,
+    scenes: dict[str, int],
+    product_ids: dict[str, int],
+    user: User,
+    status: LabelStatus,
+    kind: DatasetKind,
+    environment: Environment,
+) -> None:
+    """Write the planned views and their labels in one transaction: all or nothing."""
     try:
-        if dataset is None:
-            dataset = create_dataset(session, DatasetCreate(name=dataset_name, kind=kind), commit=False)
+        if dataset_id is None:
+            dataset_id = create_dataset(session, DatasetCreate(name=dataset_name, kind=kind), commit=False).id
         for view in todo:
             if view.scene not in scenes:
                 scene = create_scene(
-                    session, SceneCreate(dataset_id=dataset.id, name=view.scene, environment=environment), commit=False
+                    session, SceneCreate(dataset_id=dataset_id, name=view.scene, environment=environment), commit=False
                 )
                 scenes[view.scene] = scene.id
             meta = ViewMeta(
                 scene_id=scenes[view.scene], index=view.index, intrinsics=default_intrinsics(view.width, view.height)
             )
-            row = create_view(session, blobs, meta, view.image, commit=False)
+            row = create_view(session, blobs, meta, view.load(), commit=False)
             for label in view.labels:
                 fields = LabelFields(
                     kind=LabelKind(label.target.kind),
@@ -304,4 +339,3 @@ def import_dataset(
     except BaseException:
         session.rollback()
         raise
-    return summary
