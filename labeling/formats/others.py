@@ -64,13 +64,29 @@ def yolo_data_yaml(categories: list[Category], splits: dict[str, str]) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
+_CVAT_INSTANCE = (
+    "<attribute><name>instance</name><mutable>False</mutable><input_type>number</input_type>"
+    "<default_value>0</default_value><values>0;2147483647;1</values></attribute>"
+)
+_CVAT_READING = (
+    "<attribute><name>reading_deg</name><mutable>False</mutable><input_type>text</input_type>"
+    "<default_value></default_value><values></values></attribute>"
+)
+
+
 def cvat_xml(views: list[ExportView], categories: list[Category], name: str) -> bytes:
     """CVAT for images 1.1: one <image> per view, one <polygon> per part; parts of a label share group_id."""
     out = ['<?xml version="1.0" encoding="utf-8"?>', "<annotations>", "  <version>1.1</version>", "  <meta><task>"]
     out.append(f"    <name>{_esc(name)}</name><size>{len(views)}</size><mode>annotation</mode>")
     out.append("    <labels>")
     for c in categories:
-        out.append(f"      <label><name>{_esc(c.name)}</name><type>polygon</type><attributes /></label>")
+        # CVAT drops attributes a label does not declare: instance for every label, the reading direction
+        # (degrees, counter-clockwise from +x, y up) for brand names
+        attributes = [_CVAT_INSTANCE, *([_CVAT_READING] if c.kind == "brandname" else [])]
+        out.append(
+            f"      <label><name>{_esc(c.name)}</name><type>polygon</type>"
+            f"<attributes>{''.join(attributes)}</attributes></label>"
+        )
     out.append("    </labels>")
     out.append("  </task></meta>")
     group = 0
@@ -82,12 +98,17 @@ def cvat_xml(views: list[ExportView], categories: list[Category], name: str) -> 
         for label in view.labels:
             name_attr = quoteattr(f"{label.kind}/{label.product}" if label.product else label.kind)
             group += 1
+            reading = (
+                f'<attribute name="reading_deg">{label.reading_deg!r}</attribute>'
+                if label.kind == "brandname" and label.reading_deg is not None
+                else ""
+            )
             for part in label.parts:
                 points = ";".join(f"{x:.2f},{y:.2f}" for x, y in part)
                 out.append(
                     f'    <polygon label={name_attr} source={quoteattr(label.source)} occluded="0" '
                     f'points="{points}" z_order="0" group_id="{group}">'
-                    f'<attribute name="instance">{label.instance}</attribute></polygon>'
+                    f'<attribute name="instance">{label.instance}</attribute>{reading}</polygon>'
                 )
         out.append("  </image>")
     out.append("</annotations>")

@@ -191,3 +191,23 @@ def test_sink_refuses_escaping_paths(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="escapes"), FolderSink(tmp_path / "o") as sink:
         sink.write("../evil.txt", b"x")
     assert not (tmp_path / "evil.txt").exists()
+
+
+def test_cvat_declares_its_attributes_and_carries_the_reading_direction() -> None:
+    import xml.etree.ElementTree as ET
+
+    from labeling.formats.model import ExportLabel, ExportView, categories_for
+    from labeling.formats.others import cvat_xml
+
+    square = [[(1.0, 1.0), (9.0, 1.0), (9.0, 5.0), (1.0, 5.0)]]
+    brand = ExportLabel(1, "brandname", "aurora", 2, square, reading_deg=-170.5)
+    obj = ExportLabel(2, "object", "aurora", 2, square)
+    view = ExportView(1, 1, "s", 0, 16, 16, 10, 10, 8, 8, labels=(brand, obj))
+    root = ET.fromstring(cvat_xml([view], categories_for([(1, "aurora")]), "t"))
+    declared = {
+        label.findtext("name"): [a.findtext("name") for a in label.iter("attribute")] for label in root.iter("label")
+    }
+    assert declared["brandname/aurora"] == ["instance", "reading_deg"] and declared["object/aurora"] == ["instance"]
+    polygons = {p.get("label"): {a.get("name"): a.text for a in p.iter("attribute")} for p in root.iter("polygon")}
+    assert polygons["brandname/aurora"] == {"instance": "2", "reading_deg": "-170.5"}
+    assert polygons["object/aurora"] == {"instance": "2"}
