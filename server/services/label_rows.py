@@ -179,7 +179,7 @@ def label_changes(label: Label, view: View, values: dict[str, Any], user: User, 
     return changes
 
 
-def _user_names(session: Session, ids: Iterable[int | None]) -> dict[int, str]:
+def user_names(session: Session, ids: Iterable[int | None]) -> dict[int, str]:
     wanted = {i for i in ids if i is not None}
     if not wanted:
         return {}
@@ -189,7 +189,7 @@ def _user_names(session: Session, ids: Iterable[int | None]) -> dict[int, str]:
 def labels_out(session: Session, labels: Sequence[Any]) -> list[LabelOut]:
     """Shape stored labels (``Label`` objects or rows of its columns) for the API. They were validated on the
     way in, so they are not validated again (a view of 3,000 polygons would spend a quarter of a second on it)."""
-    names = _user_names(session, (label.author_id for label in labels))
+    names = user_names(session, (label.author_id for label in labels))
     return [
         LabelOut.model_construct(
             id=label.id,

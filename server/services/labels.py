@@ -41,6 +41,7 @@ from server.services.label_rows import (
     label_row,
     now,
     record,
+    user_names,
 )
 from server.services.label_rows import labels_out as labels_out  # the routes shape labels through here
 from server.services.queries import get_or_404, paginate
@@ -344,8 +345,7 @@ def label_history(session: Session, label_id: int) -> list[LabelHistoryEntry]:
     )
     if not rows:
         raise NotFound("label", label_id)
-    ids = {r.author_id for r in rows if r.author_id is not None}
-    names = dict(session.execute(select(User.id, User.name).where(User.id.in_(ids))).all()) if ids else {}
+    names = user_names(session, (r.author_id for r in rows))
     return [
         LabelHistoryEntry(
             revision=r.revision,
