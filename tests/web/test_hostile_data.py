@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from playwright.sync_api import expect
+from playwright.sync_api import Dialog, expect
 
 from tests.conftest import Api
 from tests.web.conftest import Login, open_editor
@@ -62,7 +62,12 @@ def test_markup_in_names_and_comments_stays_text(
     assert review.status_code == 200, review.text
     page = login("anna")
     dialogs: list[str] = []
-    page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
+
+    def on_dialog(dialog: Dialog) -> None:
+        dialogs.append(dialog.message)
+        dialog.dismiss()
+
+    page.on("dialog", on_dialog)
     page.goto(f"/datasets/{editor_view['dataset']}")
     open_editor(page, editor_view["view"])  # the editor starts although its page data holds the comment
     expect(page.locator("#review-comment")).to_contain_text(COMMENT)

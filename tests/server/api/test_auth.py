@@ -146,7 +146,7 @@ def test_a_cookie_write_from_another_origin_is_refused(client: TestClient, catal
 def test_failed_logins_are_throttled_per_user_and_unknown_names_cost_a_password_check(
     client: TestClient, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from server.services import users
+    from server.services import security
 
     def attempt(name: str, password: str) -> int:
         return client.post("/api/v1/auth/login", json={"name": name, "password": password}).status_code
@@ -159,8 +159,12 @@ def test_failed_logins_are_throttled_per_user_and_unknown_names_cost_a_password_
     assert attempt("rita", "rita-password") == 200  # another name is not throttled by anna's failures
     # an unknown name goes through the same scrypt check as a known one, so its answer takes as long
     checked: list[str] = []
-    real = users.verify_password
-    monkeypatch.setattr(users, "verify_password", lambda pw, stored: checked.append(stored) or real(pw, stored))
+
+    def counted(password: str, stored: str) -> bool:
+        checked.append(stored)
+        return security.verify_password(password, stored)
+
+    monkeypatch.setattr("server.services.users.verify_password", counted)
     assert attempt("nobody-here", "wrong") == 401 and attempt("otto", "wrong") == 401
     assert len(checked) == 2 and all(stored.startswith("scrypt$") for stored in checked)
 
