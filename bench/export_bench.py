@@ -1,7 +1,11 @@
 """Export and evaluation at the paper's scale.
 
-1. COCO export of a catalog the size of the real training set (28,498 views with images, 42,760 polygons) by
-   ``textpnp export coco`` in its own process: wall time and peak memory (targets ≤ 20 s, ≤ 600 MB).
+1. COCO export of a catalog the size of the real training set (920 scenes: 28,498 views with images, 42,760
+   polygons) by ``textpnp export coco`` in its own process: wall time, MB/s written, and the export process's own
+   peak memory (``ru_maxrss`` from ``os.wait4`` on it). Every view has its own camera-like images, as the real set:
+   a 640 × 480 colour PNG (≈ 440 KB) and a 16-bit depth PNG (≈ 175 KB), distinct per view (``ImagePool`` in
+   ``catalog_seed``), ≈ 17.5 GB in all, and the zip holds them again: the bench needs about twice that free in
+   the temporary folder and says so before seeding if it is not there (``--scenes`` makes a smaller catalog).
 2. Table II evaluation (``evaluate_segmentation``: labels from the database, a COCO results file, matching,
    rotated rectangles) of a 2,000-view benchmark over the six subsets (target ≤ 2 s).
 
@@ -15,7 +19,7 @@ import json
 import logging
 import os
 import random
-import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -23,7 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from catalog_seed import PAPER, colour_png, seed
+from catalog_seed import PAPER, VIEWS_PER_SCENE, ImagePool, colour_png, seed
 
 from labeling.formats.model import categories_for
 from labeling.masks import polygon_rle
@@ -49,14 +53,36 @@ from server.services.views import create_view
 SUBSETS = list(Subset)
 
 
+VIEW_BYTES = 615_000  # a pooled view's colour + depth PNGs
+
+
+def _missing(scenes: int) -> int:
+    """Views the hardware lost (the last 22 at the paper's size), as ``catalog_seed.seed`` makes them."""
+    return scenes * VIEWS_PER_SCENE - min(round(PAPER["object"] * scenes / PAPER["scenes"]), scenes * VIEWS_PER_SCENE)
+
+
 def bench_export(tmp: Path, scenes: int) -> None:
+    views = scenes * VIEWS_PER_SCENE - _missing(scenes)
+    need = 2 * views * VIEW_BYTES + 2 * 1024**3  # the blobs, the zip, room for the database and the rest
+    free = shutil.disk_usage(tmp).free
+    print(f"coco export catalog: {scenes} scenes, {views} views with images")
+    if free < need:
+        fits = int(scenes * (free - 2 * 1024**3) / (need - 2 * 1024**3))
+        raise SystemExit(
+            f"export bench: {need / 1e9:.1f} GB needed in {tmp}, {free / 1e9:.1f} GB free: "
+            f"run with --scenes {max(fits, 1)} or free some space"
+        )
     url = f"sqlite:///{tmp}/export.db"
     migrate.upgrade(url)
     db = Database(url)
     start = time.perf_counter()
-    seed(db, BlobStore(tmp / "blobs"), scenes, status=LabelStatus.accepted)
+    pool = ImagePool()
+    blobs = BlobStore(tmp / "blobs")
+    seed(db, blobs, scenes, status=LabelStatus.accepted, images=pool)
     db.dispose()
     print(f"seeding time: {time.perf_counter() - start:.1f} s")
+    stored = sum(f.stat().st_size for f in (tmp / "blobs").rglob("*") if f.is_file())
+    print(f"seeded image blobs: {stored / 1e9:.2f} GB")
     env = {
         **os.environ,
         "TEXTPNP_DATABASE_URL": url,
@@ -65,23 +91,31 @@ def bench_export(tmp: Path, scenes: int) -> None:
     }
     textpnp = Path(sys.executable).with_name("textpnp")
     out = tmp / "coco.zip"
-    start = time.perf_counter()
-    done = subprocess.run(
-        [str(textpnp), "export", "coco", "--dataset", "real-train", "--out", str(out)],
-        env=env,
-        capture_output=True,
-        text=True,
-    )
-    elapsed = time.perf_counter() - start
-    if done.returncode != 0:
-        raise SystemExit(done.stderr)
-    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    logging.info(done.stdout.strip())
-    print(f"coco export views: {done.stdout.split(': ')[1].split(' view')[0]} views")
-    print(f"coco export polygons: {done.stdout.split(', ')[1].split(' label')[0]} polygons")
+    stdout, stderr = tmp / "export.out", tmp / "export.err"
+    with stdout.open("w") as out_file, stderr.open("w") as err_file:
+        start = time.perf_counter()
+        proc = subprocess.Popen(
+            [str(textpnp), "export", "coco", "--dataset", "real-train", "--out", str(out)],
+            env=env,
+            stdout=out_file,
+            stderr=err_file,
+            text=True,
+        )
+        _, status, usage = os.wait4(proc.pid, 0)  # this child's own rusage: its peak resident memory
+        elapsed = time.perf_counter() - start
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise SystemExit(stderr.read_text())
+    answer = stdout.read_text()
+    peak_mb = usage.ru_maxrss / 1024  # KiB on Linux
+    logging.info(answer.strip())
+    size = out.stat().st_size
+    print(f"coco export views: {answer.split(': ')[1].split(' view')[0]} views")
+    print(f"coco export polygons: {answer.split(', ')[1].split(' label')[0]} polygons")
     print(f"coco export time: {elapsed:.1f} s")
+    print(f"coco export throughput: {size / 1e6 / elapsed:.0f} MB/s")
     print(f"coco export peak memory: {peak_mb:.0f} MB")
-    print(f"coco export size: {out.stat().st_size / 1e6:.1f} MB")
+    print(f"coco export size: {size / 1e6:.1f} MB")
 
 
 def _quad(x: float, y: float, w: float, h: float) -> list[list[float]]:
@@ -110,7 +144,7 @@ def bench_table2(tmp: Path, n_views: int) -> None:
             )
             for i in range(20)
         ]
-        categories = {c.name: c.id for c in categories_for([p.slug for p in products])}
+        categories = {c.name: c.id for c in categories_for([(p.id, p.slug) for p in products])}
         dataset = create_dataset(session, DatasetCreate(name="benchmark", kind=DatasetKind.benchmark))
         views_per_scene = 10
         for s in range(n_views // views_per_scene):
@@ -168,7 +202,7 @@ def bench_table2(tmp: Path, n_views: int) -> None:
         with db.read_session() as session:
             evaluate_segmentation(session, dataset.id, pred)  # warm-up
             start = time.perf_counter()
-            rows = evaluate_segmentation(session, dataset.id, pred)
+            rows = evaluate_segmentation(session, dataset.id, pred).rows
             elapsed = time.perf_counter() - start
         if name == "polygon":
             print(f"table2 visible brand names: {rows[-1].visible} brandnames")

@@ -2,8 +2,8 @@
 visible fractions, polygons, PNG, written to the database), for 1, 3 and 7 objects with 1 and 2 workers, and
 the time for the paper's 43,200-image virtual set (200 scenes × 54 views × 4 augmentations) projected from a
 measured run of ≥ 10 scenes. Target on a 2-core machine: ≥ 20 base views/s with 2 workers, the set in ≤ 15 min.
-For scale, BlenderProc's Cycles takes about 7.5 s per 640 × 480 frame on such a CPU (a quoted figure: BlenderProc
-is not installed here, so that ratio is against it, not a run of it).
+No ratio to BlenderProc / Cycles is printed: BlenderProc is not installed here, and a ratio to a figure that was
+never run in the same bench would not be a measurement.
 
     python bench/synth_bench.py [--scenes 10] [--views 54]
 """
@@ -24,7 +24,6 @@ from server.services.synthetic import generate
 from synth.generate import GenerateRequest
 
 PAPER_SCENES, PAPER_VIEWS, PAPER_AUGMENTED = 200, 54, 4
-CYCLES_S_PER_FRAME = 7.5  # BlenderProc / Cycles at 640 × 480 on this kind of CPU (quoted in the issue)
 
 
 def main() -> None:
@@ -40,7 +39,6 @@ def main() -> None:
             user = session.get(User, user_id)
             assert user is not None
             session.expunge(user)
-        rates: dict[tuple[int, int], float] = {}
         for objects in (1, 3, 7):
             for workers in (1, 2):
                 request = GenerateRequest(
@@ -50,8 +48,7 @@ def main() -> None:
                     start = time.perf_counter()
                     report = generate(session, blobs, request, user)
                     elapsed = time.perf_counter() - start
-                rates[(objects, workers)] = report.views_written / elapsed
-                rate = rates[(objects, workers)]
+                rate = report.views_written / elapsed
                 print(f"annotated base views/s, {objects} objects, {workers} workers: {rate:.1f} views/s")
         with db.write_session() as session:
             request = GenerateRequest("augmented", args.scenes, args.views, 3, augment=True, workers=2)
@@ -61,8 +58,6 @@ def main() -> None:
         db.dispose()
     projected_min = PAPER_SCENES * PAPER_VIEWS * per_view / 60
     print(f"projected 43,200-image virtual set (3 objects, 2 workers, with augmentation): {projected_min:.1f} min")
-    best = rates[(3, 2)]
-    print(f"3 objects, 2 workers vs Cycles' quoted {CYCLES_S_PER_FRAME} s/frame: {best * CYCLES_S_PER_FRAME:.0f}x")
 
 
 if __name__ == "__main__":
