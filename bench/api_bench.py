@@ -2,7 +2,9 @@
 
 Seeds 920 scenes × 31 views = 28,520 views with 28,498 object, 8,576 brand-name and 5,686 barcode labels through
 the service layer, starts ``textpnp serve`` in its own process, then measures listing a page of 100 views and
-saving a label (PATCH with its revision) with 1 and 20 concurrent clients, and counts lost writes.
+saving a label (PATCH with its revision) with 1 and 20 concurrent clients, and counts failed requests and lost
+writes. Every request is checked: one that raised or answered neither 2xx nor an expected (and retried) 409 conflict
+is a failed request, and a failed write is a lost write, as is one that did not land.
 Targets on a 2-core machine: label save p99 ≤ 25 ms single client, view page p99 ≤ 50 ms, 0 lost writes.
 
     python bench/api_bench.py [--scenes 920] [--database-url URL]
@@ -22,6 +24,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
@@ -58,71 +61,130 @@ def _serve(env: dict[str, str], port: int) -> subprocess.Popen[bytes]:
     raise RuntimeError("server did not start")
 
 
-def _timed(fn: object) -> float:
-    start = time.perf_counter()
-    fn()  # type: ignore[operator]
-    return (time.perf_counter() - start) * 1000
+class Failures:
+    """Every failed request of the run (an exception, or an answer that is not 2xx and not an expected 409), by
+    kind: a failed write is a lost write (the client's edit did not land), a failed read is counted apart; and the
+    writes never sent because the read they needed failed (lost too, but no request of their own)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.writes: list[str] = []
+        self.reads: list[str] = []
+        self.unsent: list[str] = []
+
+    def add(self, write: bool, what: str) -> None:
+        with self._lock:
+            (self.writes if write else self.reads).append(what)
+
+    def skip(self, what: str) -> None:
+        with self._lock:
+            self.unsent.append(what)
 
 
-def bench_pages(http: httpx.Client, base: str, views: int, n: int) -> list[float]:
+def _send(
+    http: httpx.Client, failures: Failures, method: str, url: str, retry_409: bool = False, **kwargs: Any
+) -> httpx.Response | None:
+    """One request; None (and counted in ``failures``) when it raised or answered neither 2xx nor (with
+    ``retry_409``) the 409 conflict the caller retries."""
+    write = method != "GET"
+    try:
+        answer = http.request(method, url, **kwargs)
+    except httpx.HTTPError as exc:
+        failures.add(write, f"{method} {url}: {exc.__class__.__name__}")
+        return None
+    if answer.is_success or (retry_409 and answer.status_code == 409):
+        return answer
+    failures.add(write, f"{method} {url}: {answer.status_code}")
+    return None
+
+
+def bench_pages(http: httpx.Client, base: str, views: int, n: int, failures: Failures) -> list[float]:
     rng = random.Random(1)
     out = []
     for _ in range(n):
         offset = rng.randrange(0, max(views - 100, 1))
-        ms = _timed(
-            lambda o=offset: http.get(
-                f"{base}/api/v1/views", params={"dataset_id": 1, "offset": o, "limit": 100}
-            ).raise_for_status()
+        start = time.perf_counter()
+        answer = _send(
+            http, failures, "GET", f"{base}/api/v1/views", params={"dataset_id": 1, "offset": offset, "limit": 100}
         )
-        out.append(ms)
+        if answer is not None:
+            out.append((time.perf_counter() - start) * 1000)
     return out
 
 
-def _save_loop(base: str, token: str, label_ids: list[int], n: int, latencies: list[float], lost: list[int]) -> None:
-    """Move polygons of our own labels n times; afterwards every label must hold our last write."""
+def _save_loop(
+    base: str, token: str, label_ids: list[int], n: int, latencies: list[float], lost: list[int], failures: Failures
+) -> None:
+    """Move polygons of our own labels n times; afterwards every label must hold our last write.
+
+    A failed save is a lost write (counted in ``failures``; the label's revision is read again and the loop goes
+    on); a label whose stored polygon is not our last successful write, or cannot be read back, goes to ``lost``.
+    """
     rng = random.Random(label_ids[0])
     last: dict[int, list[list[list[float]]]] = {}
     with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=60) as http:
-        revisions = {i: http.get(f"{base}/api/v1/labels/{i}").json()["revision"] for i in label_ids}
+
+        def revision(label_id: int) -> int | None:
+            answer = _send(http, failures, "GET", f"{base}/api/v1/labels/{label_id}")
+            return int(answer.json()["revision"]) if answer is not None else None
+
+        revisions = {i: revision(i) for i in label_ids}
         for k in range(n):
             label_id = label_ids[k % len(label_ids)]
             polygon = box(rng)
+            seen = revisions[label_id]
+            if seen is None:  # its revision could not be read: the write cannot be made
+                failures.skip(f"PATCH {base}/api/v1/labels/{label_id}: revision unknown")
+                revisions[label_id] = revision(label_id)
+                continue
             start = time.perf_counter()
-            answer = http.patch(
-                f"{base}/api/v1/labels/{label_id}", json={"revision": revisions[label_id], "polygon": polygon}
+            answer = _send(
+                http, failures, "PATCH", f"{base}/api/v1/labels/{label_id}", json={"revision": seen, "polygon": polygon}
             )
+            if answer is None:
+                revisions[label_id] = revision(label_id)
+                continue
             latencies.append((time.perf_counter() - start) * 1000)
-            answer.raise_for_status()
             revisions[label_id] = answer.json()["revision"]
             last[label_id] = answer.json()["polygon"]
         for label_id, polygon in last.items():
-            if http.get(f"{base}/api/v1/labels/{label_id}").json()["polygon"] != polygon:
+            stored = _send(http, failures, "GET", f"{base}/api/v1/labels/{label_id}")
+            if stored is None or stored.json()["polygon"] != polygon:
                 lost.append(label_id)
 
 
-def bench_contended(base: str, token: str, label_id: int, clients: int, each: int) -> int:
-    """Clients increment one label's instance with read-modify-write and retry on 409; returns lost increments."""
+def bench_contended(base: str, token: str, label_id: int, clients: int, each: int, failures: Failures) -> int:
+    """Clients increment one label's instance with read-modify-write and retry on 409; returns the increments
+    lost: those that did not land, or, where more, those given up after a failed request (in ``failures``)."""
+    given_up: list[int] = []
 
     def worker(_: int) -> None:
         with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=60) as http:
             for _ in range(each):
                 while True:
-                    seen = http.get(f"{base}/api/v1/labels/{label_id}").json()
-                    answer = http.patch(
-                        f"{base}/api/v1/labels/{label_id}",
-                        json={"revision": seen["revision"], "instance": seen["instance"] + 1},
-                    )
-                    if answer.status_code == 200:
+                    seen = _send(http, failures, "GET", f"{base}/api/v1/labels/{label_id}")
+                    if seen is None:
+                        given_up.append(1)
                         break
-                    if answer.status_code != 409:
-                        answer.raise_for_status()
+                    answer = _send(
+                        http,
+                        failures,
+                        "PATCH",
+                        f"{base}/api/v1/labels/{label_id}",
+                        retry_409=True,
+                        json={"revision": seen.json()["revision"], "instance": seen.json()["instance"] + 1},
+                    )
+                    if answer is None:
+                        given_up.append(1)
+                    if answer is None or answer.status_code != 409:
+                        break
 
-    with httpx.Client(headers={"Authorization": f"Bearer {token}"}) as http:
-        start = http.get(f"{base}/api/v1/labels/{label_id}").json()["instance"]
+    with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=60) as http:
+        start = http.get(f"{base}/api/v1/labels/{label_id}").raise_for_status().json()["instance"]
         with ThreadPoolExecutor(clients) as pool:
             list(pool.map(worker, range(clients)))
-        end = http.get(f"{base}/api/v1/labels/{label_id}").json()["instance"]
-    return clients * each - (int(end) - int(start))
+        end = http.get(f"{base}/api/v1/labels/{label_id}").raise_for_status().json()["instance"]
+    return max(clients * each - (int(end) - int(start)), len(given_up))
 
 
 def main() -> None:
@@ -155,16 +217,17 @@ def main() -> None:
         }
         proc = _serve(env, port)
         base = f"http://127.0.0.1:{port}"
+        reads, saves, contended = Failures(), Failures(), Failures()
         try:
             with httpx.Client(headers={"Authorization": f"Bearer {token}"}, timeout=60) as http:
-                bench_pages(http, base, views, 20)  # warm-up
-                pages = bench_pages(http, base, views, 300)
+                bench_pages(http, base, views, 20, reads)  # warm-up
+                pages = bench_pages(http, base, views, 300, reads)
             print(f"view page p50: {_percentile(pages, 50):.1f} ms")
             print(f"view page p99: {_percentile(pages, 99):.1f} ms")
             single: list[float] = []
             lost: list[int] = []
-            _save_loop(base, token, brand_ids[:50], 30, [], [])  # warm-up
-            _save_loop(base, token, brand_ids[50:100], args.saves, single, lost)
+            _save_loop(base, token, brand_ids[:50], 30, [], lost, saves)  # warm-up: its writes count too
+            _save_loop(base, token, brand_ids[50:100], args.saves, single, lost, saves)
             print(f"label save p50 single client: {_percentile(single, 50):.1f} ms")
             print(f"label save p99 single client: {_percentile(single, 99):.1f} ms")
             concurrent: list[float] = []
@@ -172,6 +235,7 @@ def main() -> None:
                 threading.Thread(
                     target=_save_loop,
                     args=(base, token, brand_ids[200 + 10 * c : 210 + 10 * c], args.saves // 4, concurrent, lost),
+                    kwargs={"failures": saves},
                 )
                 for c in range(20)
             ]
@@ -184,8 +248,12 @@ def main() -> None:
             print(f"label save p50 20 clients: {_percentile(concurrent, 50):.1f} ms")
             print(f"label save p99 20 clients: {_percentile(concurrent, 99):.1f} ms")
             print(f"label saves/s 20 clients: {len(concurrent) / elapsed:.0f} saves/s")
-            lost_increments = bench_contended(base, token, brand_ids[0], 20, 10)
-            print(f"lost writes: {len(lost) + lost_increments} writes")
+            lost_increments = bench_contended(base, token, brand_ids[0], 20, 10, contended)
+            failed = [*reads.reads, *reads.writes, *saves.reads, *saves.writes, *contended.reads, *contended.writes]
+            for what in failed[:10]:
+                logging.warning("failed request: %s", what)
+            print(f"failed requests: {len(failed)} requests")
+            print(f"lost writes: {len(lost) + len(saves.writes) + len(saves.unsent) + lost_increments} writes")
         finally:
             proc.terminate()
             proc.wait(timeout=20)

@@ -2,6 +2,14 @@
 
 The logits are upsampled bilinearly to the view's full resolution before thresholding at 0 (probability 0.5),
 which puts the outline between network pixels (4 view pixels apart at scale 0.25) instead of on their staircase.
+
+A net with a second output map also predicts each instance's *boundary band* (the ``inputs.INTERIOR_PX`` of
+its mask along its outline): in a view of several objects, touching objects make one connected object area, but
+a band runs between them. Where the band is surely absent (logit under ``SEED_LOGIT``), eroded by
+``SEED_ERODE_PX`` so that a gap in a predicted band does not join two objects, the connected areas seed the
+instances; the seeds then grow back over the object area by rising band level (a watershed in ``LEVELS`` steps:
+the surest interior first, the band last, where the seeds meet), and object areas no seed reaches are instances
+of their own.
 """
 
 from __future__ import annotations
@@ -19,6 +27,12 @@ from labeling.prelabel.nets import UNet, for_inference
 from labeling.prelabel.training import bf16_available
 
 MIN_AREA_FRACTION = 0.002  # areas under 0.2% of the view are noise, not objects
+MIN_SEED_FRACTION = 0.0005  # interior areas under 0.05% of the view seed nothing
+SEED_LOGIT = -3.0  # boundary-band probability under 5%: sure interior (set on development scenes)
+SEED_ERODE_PX = 4
+LEVELS = (-2.0, -1.0, 0.0, 1.0, 2.0, float("inf"))  # boundary-band logits the seeds grow up to, in turn
+GROW_STEPS = 40  # seeds grow at most this many pixels over the object area per level
+WORK_SCALE = 0.5  # instances are split on a grid of half the view's resolution
 
 
 @dataclass(frozen=True)
@@ -37,32 +51,93 @@ class ObjectMask:
     score: float
 
 
-def logits(net: UNet, inputs: Sequence[NDArray[np.float32]]) -> NDArray[np.float32]:
-    """Object logits ``(N, h, w)`` at network resolution for a batch of same-sized inputs."""
+def all_logits(net: UNet, inputs: Sequence[NDArray[np.float32]]) -> NDArray[np.float32]:
+    """Every output map's logits ``(N, C, h, w)`` at network resolution for a batch of same-sized inputs."""
     x = torch.from_numpy(np.stack(inputs))
     with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16_available()):
         out = for_inference(net)(x).float()
-    return np.ascontiguousarray(out[:, 0].numpy())
+    return np.ascontiguousarray(out.numpy())
 
 
-def instances(logit: NDArray[np.float32], size: tuple[int, int], objects: int | None) -> list[ObjectMask]:
+def logits(net: UNet, inputs: Sequence[NDArray[np.float32]]) -> NDArray[np.float32]:
+    """Object logits ``(N, h, w)`` at network resolution for a batch of same-sized inputs."""
+    return np.ascontiguousarray(all_logits(net, inputs)[:, 0])
+
+
+def _grown(seeds: NDArray[np.int32], area: NDArray[np.bool_], steps: int = GROW_STEPS) -> NDArray[np.int32]:
+    """``seeds`` (0 = none) grown pixel by pixel over ``area``, each pixel taking the label that reaches it first."""
+    labels = seeds.astype(np.float32)  # exact for fewer than 2**24 seeds
+    kernel = np.ones((3, 3), np.uint8)
+    for _ in range(steps):
+        near = cv2.dilate(labels, kernel)
+        reached = area & (labels == 0) & (near > 0)
+        if not reached.any():
+            break
+        labels[reached] = near[reached]
+    return labels.astype(np.int32)
+
+
+def _split(fg: NDArray[np.bool_], band: NDArray[np.float32], erode_px: int) -> NDArray[np.int32]:
+    """Seeds where the band is surely absent, eroded, grown back over ``fg`` by rising band level."""
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1, 2 * erode_px + 1))
+    sure = cv2.erode((fg & (band < SEED_LOGIT)).astype(np.uint8), kernel)
+    _, seeds, stats, _ = cv2.connectedComponentsWithStats(sure, connectivity=8)
+    small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < MIN_SEED_FRACTION * fg.size)
+    labels = np.asarray(seeds, np.int32)
+    labels[np.isin(labels, small[small > 0])] = 0
+    for level in LEVELS:
+        labels = _grown(labels, fg & (band < level))
+    return labels
+
+
+def _areas(
+    full: NDArray[np.float32], logit: NDArray[np.float32], band_logit: NDArray[np.float32] | None
+) -> NDArray[np.int32]:
+    """A label image of the instance areas at full resolution (0 background): the object areas of ``full``, or,
+    with ``band_logit``, those split by the boundary band, on a grid of ``WORK_SCALE`` of the view's (a quarter
+    of the pixels to grow over), taken back to full resolution and grown over what that grid missed."""
+    fg = full > 0
+    _, areas = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)
+    if band_logit is None:
+        return np.asarray(areas, np.int32)
+    height, width = full.shape
+    work = (max(1, round(width * WORK_SCALE)), max(1, round(height * WORK_SCALE)))
+    small_fg = cv2.resize(logit, work, interpolation=cv2.INTER_LINEAR) > 0
+    small_band = np.asarray(cv2.resize(band_logit, work, interpolation=cv2.INTER_LINEAR), np.float32)
+    small = _split(small_fg, small_band, max(1, round(SEED_ERODE_PX * WORK_SCALE)))
+    back = cv2.resize(small.astype(np.float32), (width, height), interpolation=cv2.INTER_NEAREST)
+    labels = np.where(fg, back, 0).astype(np.int32)
+    labels = _grown(labels, fg, steps=round(2 / WORK_SCALE))
+    unseeded = fg & (labels == 0)  # object areas without a seed: instances of their own
+    labels[unseeded] = np.asarray(areas, np.int32)[unseeded] + int(small.max()) + 1
+    return labels
+
+
+def instances(
+    logit: NDArray[np.float32],
+    size: tuple[int, int],
+    objects: int | None,
+    band_logit: NDArray[np.float32] | None = None,
+) -> list[ObjectMask]:
     """Connected areas where the logit upsampled to ``size`` = (width, height) is > 0 (probability > 0.5): the
-    largest ``objects`` of them (all when unknown), largest first."""
-    full = cv2.resize(logit, size, interpolation=cv2.INTER_LINEAR)  # half-pixel centres, as the coverage target
-    fg = (full > 0).astype(np.uint8)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
-    if count <= 1:
+    largest ``objects`` of them (all when unknown), largest first. With ``band_logit`` (the boundary-band map)
+    and more than one object, the areas are split into instances (see the module's doc)."""
+    # bilinear with half-pixel centres, as the coverage target
+    full = np.asarray(cv2.resize(logit, size, interpolation=cv2.INTER_LINEAR), np.float32)
+    labels = _areas(full, logit, band_logit if objects != 1 else None)
+    ids, areas = np.unique(labels[labels > 0], return_counts=True)
+    if ids.size == 0:
         return []
-    min_area = MIN_AREA_FRACTION * full.size
-    order = [1 + int(i) for i in np.argsort(-stats[1:, cv2.CC_STAT_AREA])]
-    keep = [c for c in order if stats[c, cv2.CC_STAT_AREA] >= min_area]
+    order = [int(ids[i]) for i in np.argsort(-areas, kind="stable")]
+    big = {int(i) for i, a in zip(ids, areas, strict=True) if a >= MIN_AREA_FRACTION * full.size}
+    keep = [c for c in order if c in big]
     if objects is not None:
         keep = keep[: max(objects, 1)] or order[:1]
+    prob = 1.0 / (1.0 + np.exp(-full))
     out = []
     for c in keep:
         mask = labels == c
-        score = float(np.mean(1.0 / (1.0 + np.exp(-full[mask]))))
-        out.append(ObjectMask(mask, score))
+        out.append(ObjectMask(mask, float(np.mean(prob[mask]))))
     return out
 
 
@@ -79,13 +154,16 @@ def predict_objects(net: UNet, views: Sequence[ViewImages], batch_size: int = 32
         found: dict[int, list[ObjectMask]] = {}
         for size, members in by_size.items():
             inputs = [
-                v.inputs
-                if v.inputs is not None
-                else object_input(v.colour, v.depth_mm, config.scale, config.uses_depth)
+                (
+                    v.inputs
+                    if v.inputs is not None
+                    else object_input(v.colour, v.depth_mm, config.scale, config.uses_depth)
+                )[: config.in_channels]  # a net from before the depth edge and known channels reads RGB-D only
                 for v in (chunk[i] for i in members)
             ]
-            batch = logits(net, inputs)
+            batch = all_logits(net, inputs)
             for k, i in enumerate(members):
-                found[i] = instances(batch[k], size, chunk[i].objects)
+                band = batch[k, 1] if batch.shape[1] > 1 else None
+                found[i] = instances(batch[k, 0], size, chunk[i].objects, band)
         results.extend(found[i] for i in range(len(chunk)))
     return results

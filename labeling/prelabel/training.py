@@ -1,8 +1,9 @@
 """Training a pre-labeller net from scratch on a handful of labelled views.
 
-Object nets learn a soft per-pixel coverage with BCE + soft Dice; brand-name nets learn class probabilities with
-cross-entropy + Dice on the brand pixels. Object samples get dihedral flips and photometric jitter; brand-name
-samples only photometric jitter, because the net must stay rotation-variant (it fires on upright text only).
+Object nets learn a soft per-pixel coverage (and, with a second map, the instances' boundary bands) with BCE +
+soft Dice per map; brand-name nets learn class probabilities with cross-entropy + Dice on the brand pixels. Object
+samples get dihedral flips and photometric jitter; brand-name samples only photometric jitter, because the net
+must stay rotation-variant (it fires on upright text only).
 Computation runs under bf16 autocast on CPUs that have it (AMX), where it is about twice as fast as fp32.
 """
 
@@ -99,10 +100,10 @@ def _augment(x: Tensor, y: Tensor, kind: str, rng: np.random.Generator) -> tuple
 
 def _loss(logits: Tensor, target: Tensor, kind: str) -> Tensor:
     if kind == "object":
-        prob = torch.sigmoid(logits)
+        prob = torch.sigmoid(logits)  # per map: objects, and the boundary bands where the net has that map
         bce = F.binary_cross_entropy_with_logits(logits, target)
-        inter = (prob * target).sum(dim=(1, 2, 3))
-        dice = 1 - (2 * inter + 1) / (prob.sum(dim=(1, 2, 3)) + target.sum(dim=(1, 2, 3)) + 1)
+        inter = (prob * target).sum(dim=(2, 3))
+        dice = 1 - (2 * inter + 1) / (prob.sum(dim=(2, 3)) + target.sum(dim=(2, 3)) + 1)
         return bce + dice.mean()
     ce = -(target * F.log_softmax(logits, dim=1)).sum(dim=1).mean()
     fg_prob = 1 - torch.softmax(logits, dim=1)[:, 0]

@@ -17,10 +17,11 @@ from sqlalchemy import select
 
 from labeling.masks import iou, polygon_mask
 from labeling.prelabel.brandnames import segment_brandnames
-from labeling.prelabel.inputs import class_target, coverage, gray_input, object_input
+from labeling.prelabel.inputs import DEPTH_CHANNELS, class_target, gray_input, object_input, object_target
 from labeling.prelabel.nets import NetConfig, UNet
 from labeling.prelabel.objects import ViewImages, predict_objects
 from labeling.prelabel.training import Sample, TrainingCancelled, TrainOptions, train
+from labeling.splits import split_by_scene
 from labeling.vocabulary import LabelKind
 from server.blobs import BlobStore
 from server.db.engine import Database
@@ -36,15 +37,17 @@ Report = Callable[[float, str], bool]
 
 OBJECT_SCALE = 0.25  # 640 × 480 seen at 160 × 120
 OBJECT_BASE = 12  # as accurate as 16 base channels here (IoU 0.970 both, 50 labels), 1.5× faster
+OBJECT_MAPS = 2  # object vs background, and the instances' boundary bands (separate touching objects)
 BRAND_SCALE = 0.5  # brand names are ~15 px high at full resolution: keep 7
 BRAND_BASE = 8  # 21 maps at 320 × 240 through /32: 16 base channels cost 1.1 s a step on 2 cores
-MIN_HOLDOUT_VIEWS = 5  # below this many labelled views every view trains
+MIN_HOLDOUT_VIEWS = 5  # below this many labelled views (or with one scene) every view trains
 
 
 @dataclass(frozen=True)
 class TrainRequest:
     """What to train. ``epochs`` overrides ``steps`` (optimiser steps of ``batch_size`` views); ``holdout`` is the
-    fraction of labelled views kept out of training to score the model; ``max_views`` caps the training views."""
+    fraction of the labelled views' *scenes* whose views are kept out of training to score the model (at least one
+    scene when above 0; a scene never trains and scores both); ``max_views`` caps the training views."""
 
     dataset_id: int
     kind: ModelKind = ModelKind.object
@@ -78,6 +81,11 @@ def _truth(ref: ViewRef, kind: LabelKind) -> NDArray[np.bool_]:
     return mask
 
 
+def _instance_masks(ref: ViewRef) -> list[NDArray[np.bool_]]:
+    """The view's object labels, one mask each (a label is one instance, its parts one object)."""
+    return [polygon_mask(lb.polygon, ref.width, ref.height) for lb in ref.labels if lb.kind is LabelKind.object]
+
+
 def _brand_masks(ref: ViewRef, classes: tuple[str, ...]) -> list[tuple[int, NDArray[np.bool_]]]:
     index = {slug: i + 1 for i, slug in enumerate(classes)}
     return [
@@ -87,11 +95,19 @@ def _brand_masks(ref: ViewRef, classes: tuple[str, ...]) -> list[tuple[int, NDAr
     ]
 
 
-def _split(refs: list[ViewRef], request: TrainRequest) -> tuple[list[ViewRef], list[ViewRef]]:
+def split_views(refs: list[ViewRef], request: TrainRequest) -> tuple[list[ViewRef], list[ViewRef]]:
+    """Training and held-out views, split by scene (``labeling.splits``): views of one scene look alike, so a
+    held-out view whose scene also trained the model would score memory, not generalisation."""
+    scenes = sorted({r.scene_id for r in refs})
+    held_scenes: set[int] = set()
+    if request.holdout > 0 and len(refs) >= MIN_HOLDOUT_VIEWS and len(scenes) >= 2:
+        count = min(max(1, round(request.holdout * len(scenes))), len(scenes) - 1)
+        fraction = count / len(scenes)
+        held_scenes = split_by_scene(scenes, {"heldout": fraction, "train": 1.0 - fraction}, request.seed)["heldout"]
+    held_out = [r for r in refs if r.scene_id in held_scenes]
+    rest = [r for r in refs if r.scene_id not in held_scenes]
     rng = np.random.default_rng(request.seed)
-    order = [refs[i] for i in rng.permutation(len(refs))]
-    held = round(request.holdout * len(order)) if len(order) >= MIN_HOLDOUT_VIEWS else 0
-    held_out, rest = order[:held], order[held:]
+    rest = [rest[i] for i in rng.permutation(len(rest))]
     if request.max_views is not None:
         rest = rest[: request.max_views]
     return rest, held_out
@@ -135,11 +151,16 @@ def train_model(
         raise InvalidInput(
             "dataset_id", f"dataset {dataset_name!r} has no accepted or synthetic {request.kind.value} labels"
         )
-    train_refs, held_refs = _split(refs, request)
+    train_refs, held_refs = split_views(refs, request)
     uses_depth = request.kind is ModelKind.object and request.depth and all(r.depth_blob for r in train_refs)
     if request.kind is ModelKind.object:
         config = NetConfig(
-            "object", 4 if uses_depth else 3, 1, base=OBJECT_BASE, scale=OBJECT_SCALE, uses_depth=uses_depth
+            "object",
+            3 + DEPTH_CHANNELS if uses_depth else 3,
+            OBJECT_MAPS,
+            base=OBJECT_BASE,
+            scale=OBJECT_SCALE,
+            uses_depth=uses_depth,
         )
     else:
         config = NetConfig("brandname", 1, len(slugs) + 1, base=BRAND_BASE, levels=5, scale=BRAND_SCALE, classes=slugs)
@@ -147,7 +168,7 @@ def train_model(
     for i, (ref, colour, depth) in enumerate(load_images(blobs, train_refs, uses_depth)):
         if config.kind == "object":
             inputs = object_input(colour, depth, config.scale, uses_depth)
-            target = coverage(_truth(ref, LabelKind.object), config.scale)[None]
+            target = object_target(_instance_masks(ref), (ref.height, ref.width), config.scale)
         else:
             inputs = gray_input(colour, config.scale)
             target = class_target(_brand_masks(ref, slugs), len(slugs), (ref.height, ref.width), config.scale)
@@ -164,6 +185,7 @@ def train_model(
     metrics = {
         "heldout_iou": heldout,
         "heldout_views": [r.id for r in held_refs],
+        "heldout_scenes": sorted({r.scene_id for r in held_refs}),
         "train_views": [r.id for r in train_refs],
         "train_seconds": round(result.seconds, 2),
         "total_seconds": round(time.perf_counter() - start, 2),

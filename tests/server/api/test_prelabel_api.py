@@ -30,7 +30,7 @@ def _wait(api: Api, job_id: int, timeout_s: float = 120) -> dict[str, Any]:
 def test_reviewer_trains_then_prelabels_through_jobs(
     reviewer: Api, annotator: Api, database: Database, single_dataset: int
 ) -> None:
-    body = {"dataset_id": single_dataset, "kind": "object", "steps": 8}
+    body = {"dataset_id": single_dataset, "kind": "object", "steps": 20}  # enough to find both views' objects
     assert annotator.post("/api/v1/prelabel/train", json=body).status_code == 403
     started = reviewer.post("/api/v1/prelabel/train", json=body)
     assert started.status_code == 202, started.text
@@ -53,8 +53,8 @@ def test_reviewer_trains_then_prelabels_through_jobs(
     assert done["status"] == "succeeded" and done["result"]["views"] == 2, done
     assert "views 2/2" in done["message"] or done["message"] == "done"
     with database.read_session() as session:
-        drafted = set(session.scalars(select(Label.view_id).where(Label.source == LabelSource.prelabel)))
-    assert drafted <= set(views)
+        drafts = session.scalars(select(Label).where(Label.source == LabelSource.prelabel)).all()
+    assert {d.view_id for d in drafts} == set(views) and len(drafts) == done["result"]["labels"]
 
 
 def test_training_job_can_be_cancelled(reviewer: Api, single_dataset: int) -> None:

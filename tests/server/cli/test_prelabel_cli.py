@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -23,10 +24,13 @@ pytestmark = pytest.mark.sqlite_only
 
 def test_train_and_list(textpnp: Run, single_dataset: int) -> None:
     trained = textpnp("prelabel", "train", "--dataset", "single", "--kind", "object", "--steps", "6")
-    assert "model 1: trained on 32 views" in trained.stdout and "held-out IoU 0." in trained.stdout
+    # 10% of the 6 scenes, at least one, is held out whole: 30 of the 36 views train
+    assert "model 1: trained on 30 views" in trained.stdout
     assert "prelabel-train" in trained.stderr  # the progress bar
     listed = json.loads(textpnp("prelabel", "models", "--json").stdout)
-    assert [(m["id"], m["kind"]) for m in listed] == [(1, "object")] and listed[0]["labels"] == 32
+    assert [(m["id"], m["kind"]) for m in listed] == [(1, "object")] and listed[0]["labels"] == 30
+    printed = re.search(r"held-out IoU (\d\.\d{3})", trained.stdout)
+    assert printed is not None and printed.group(1) == f"{listed[0]['heldout_iou']:.3f}"  # the model's own figure
     assert "1 model(s)" in textpnp("prelabel", "models").stdout
 
 
