@@ -8,10 +8,14 @@ from dataclasses import dataclass
 
 from PIL import Image, UnidentifiedImageError
 
+from server.settings import get_settings
+
 COLOUR_FORMATS = {"PNG": "png", "JPEG": "jpeg"}
 MEDIA_TYPES = {"png": "image/png", "jpeg": "image/jpeg"}
 DEPTH_MODES = {"I;16", "I;16B", "I;16L"}
-MAX_IMAGE_PIXELS = 100_000_000
+# Pillow's own decompression-bomb guard, for images opened without ``_open`` (stored blobs): it raises past twice
+# this. Uploads are held to ``Settings.max_image_pixels`` before any pixel is decoded.
+PILLOW_MAX_IMAGE_PIXELS = 100_000_000
 
 
 class ImageError(ValueError):
@@ -30,17 +34,30 @@ class DecodedImage:
 
 
 def _open(data: bytes, field: str) -> Image.Image:
+    """Open and fully decode an upload, refusing one of more than ``Settings.max_image_pixels`` pixels from its
+    header, before a decoded pixel takes memory (a 100 Mpx RGBA PNG decodes to 400 MB)."""
     if not data:
         raise ImageError(field, "is empty")
+    limit = get_settings().max_image_pixels
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)
             image = Image.open(io.BytesIO(data))
+            if image.width * image.height > limit:
+                raise ImageError(
+                    field,
+                    f"is {image.width} × {image.height} px, more than the limit of {limit:,} pixels "
+                    "(TEXTPNP_MAX_IMAGE_PIXELS)",
+                )
             image.load()
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Image.DecompressionBombWarning) as exc:
+    except (UnidentifiedImageError, OSError, SyntaxError, Image.DecompressionBombWarning) as exc:
         raise ImageError(field, f"is not a decodable image ({exc.__class__.__name__}: {exc})") from None
     except Image.DecompressionBombError:
-        raise ImageError(field, f"has more than {MAX_IMAGE_PIXELS} pixels") from None
+        raise ImageError(field, f"has more than {limit:,} pixels (TEXTPNP_MAX_IMAGE_PIXELS)") from None
+    except ImageError:
+        raise
+    except ValueError as exc:
+        raise ImageError(field, f"is not a decodable image ({exc.__class__.__name__}: {exc})") from None
     return image
 
 
@@ -96,4 +113,4 @@ def depth_preview(data: bytes) -> bytes:
     return out.getvalue()
 
 
-Image.MAX_IMAGE_PIXELS = MAX_IMAGE_PIXELS
+Image.MAX_IMAGE_PIXELS = PILLOW_MAX_IMAGE_PIXELS

@@ -3,13 +3,16 @@
 Layout: either ``DIR/*.png|jpg`` (one scene named after the folder) or ``DIR/<scene>/*.png|jpg`` (one scene per
 sub-folder). An optional ``intrinsics.json`` (``{"fx", "fy", "cx", "cy"}`` in px) in a scene folder or in DIR
 applies to its images; without one, SR300-like intrinsics scaled to the image width are assumed.
-The import is one transaction: a bad file stops it and nothing is stored. Re-running skips views already there.
+Every image (and depth image, and intrinsics file) is checked first, outside any transaction: a bad file stops the
+import and nothing is stored. The views are then written in short transactions of at most ``WRITE_BATCH`` views of
+one scene (so an API server on the same SQLite file is not kept waiting); re-running skips views already there, so
+an import interrupted while writing continues where it stopped.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,8 +23,9 @@ from labeling.vocabulary import Environment
 from server.blobs import BlobStore
 from server.db.enums import DatasetKind
 from server.db.models import Scene, View
-from server.images import ImageError, decode_colour
+from server.images import ImageError, decode_colour, decode_depth
 from server.schemas.datasets import DatasetCreate
+from server.schemas.names import check_name
 from server.schemas.scenes import SceneCreate
 from server.schemas.views import Intrinsics, ViewMeta
 from server.services.datasets import create_dataset, dataset_by_name
@@ -32,6 +36,7 @@ from server.services.views import create_view
 COLOUR_SUFFIXES = (".png", ".jpg", ".jpeg")
 DEPTH_SUFFIX = "_depth.png"
 SR300_FX_AT_640 = 615.0
+WRITE_BATCH = 32  # views per transaction: short enough that other writers do not wait past their busy timeout
 
 Progress = Callable[[int, int, str], None]
 
@@ -98,63 +103,123 @@ def import_views(
     environment: Environment = Environment.real,
     progress: Progress | None = None,
 ) -> ImportReport:
-    """Import the images under ``root`` into dataset ``dataset_name`` (created when missing)."""
+    """Import the images under ``root`` into dataset ``dataset_name`` (created when missing).
+
+    ``progress(done, total, file name)`` is called while checking (first pass) and while writing (second pass).
+    """
     folders = _scene_folders(root)
+    for folder in folders:
+        try:
+            check_name(folder.name)
+        except ValueError as exc:
+            raise ImportFailed(folder, f"scene name {folder.name!r}: {exc}") from None
+    dataset = dataset_by_name(session, dataset_name)
+    scene_ids: dict[str, int] = {}
+    existing: set[tuple[int, int]] = set()
+    if dataset is not None:
+        scene_ids = dict(session.execute(select(Scene.name, Scene.id).where(Scene.dataset_id == dataset.id)).all())
+        if scene_ids:
+            rows = session.execute(select(View.scene_id, View.index).where(View.scene_id.in_(scene_ids.values())))
+            existing = {(scene_id, index) for scene_id, index in rows.all()}
+    session.rollback()  # checking reads every image: not inside a transaction (SQLite's write lock)
     plan = [(folder, index, path) for folder in folders for index, path in enumerate(_colour_files(folder))]
-    created = skipped = 0
-    try:
-        dataset = dataset_by_name(session, dataset_name) or create_dataset(
-            session, DatasetCreate(name=dataset_name, kind=kind), commit=False
-        )
-        scenes: dict[Path, Scene] = {}
-        for done, (folder, index, path) in enumerate(plan):
-            if progress:
-                progress(done, len(plan), path.name)
-            if folder not in scenes:
-                existing = session.scalar(
-                    select(Scene).where(Scene.dataset_id == dataset.id, Scene.name == folder.name)
-                )
-                scenes[folder] = existing or create_scene(
-                    session,
-                    SceneCreate(dataset_id=dataset.id, name=folder.name, environment=environment),
-                    commit=False,
-                )
-            scene = scenes[folder]
-            if session.scalar(select(View.id).where(View.scene_id == scene.id, View.index == index)) is not None:
-                skipped += 1
-                continue
-            _import_one(session, blobs, root, folder, path, scene.id, index)
-            created += 1
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
+    todo = [item for item in plan if (scene_ids.get(item[0].name), item[1]) not in existing]
+    intrinsics = {folder: _intrinsics(folder, root) for folder in folders}
+    checked: list[_Checked] = []
+    for done, (folder, index, path) in enumerate(todo):
+        if progress:
+            progress(done, 2 * len(todo), f"checking {path.name}")
+        checked.append(_check_one(folder, index, path, intrinsics[folder]))
+    dataset_id = dataset.id if dataset is not None else None
+    written = 0
+    for batch in _batches(checked):
+        dataset_id = _write_batch(session, blobs, batch, dataset_id, dataset_name, kind, environment, scene_ids)
+        written += len(batch)
+        if progress:
+            progress(len(todo) + written, 2 * len(todo), batch[-1].path.name)
+    if dataset_id is None:  # nothing to write: the dataset is still made, as an empty import asks
+        dataset_id = _write_batch(session, blobs, [], None, dataset_name, kind, environment, scene_ids)
     if progress:
-        progress(len(plan), len(plan), "done")
-    return ImportReport(dataset.id, len(folders), created, skipped)
+        progress(2 * len(todo), 2 * len(todo), "done")
+    return ImportReport(dataset_id, len(folders), len(todo), len(plan) - len(todo))
 
 
-def _import_one(
-    session: Session, blobs: BlobStore, root: Path, folder: Path, path: Path, scene_id: int, index: int
-) -> None:
-    colour = path.read_bytes()
+@dataclass(frozen=True)
+class _Checked:
+    """A colour image (and depth image) found decodable and consistent, with its view's intrinsics."""
+
+    folder: Path
+    index: int
+    path: Path
+    depth_path: Path | None
+    intrinsics: Intrinsics
+
+
+def _check_one(folder: Path, index: int, path: Path, given: dict[str, float] | None) -> _Checked:
     depth_path = path.with_name(path.stem + DEPTH_SUFFIX)
-    depth = depth_path.read_bytes() if depth_path.is_file() else None
     try:
-        decoded = decode_colour(colour)
+        decoded = decode_colour(path.read_bytes())
     except ImageError as exc:
         raise ImportFailed(path, exc.message) from None
-    given = _intrinsics(folder, root)
+    if depth_path.is_file():
+        try:
+            decode_depth(depth_path.read_bytes(), decoded.width, decoded.height)
+        except ImageError as exc:
+            raise ImportFailed(depth_path, exc.message) from None
     intrinsics = Intrinsics(**given) if given else default_intrinsics(decoded.width, decoded.height)
+    return _Checked(folder, index, path, depth_path if depth_path.is_file() else None, intrinsics)
+
+
+def _batches(checked: list[_Checked]) -> Iterator[list[_Checked]]:
+    batch: list[_Checked] = []
+    for item in checked:
+        if batch and (len(batch) == WRITE_BATCH or batch[0].folder != item.folder):
+            yield batch
+            batch = []
+        batch.append(item)
+    if batch:
+        yield batch
+
+
+def _write_batch(
+    session: Session,
+    blobs: BlobStore,
+    batch: list[_Checked],
+    dataset_id: int | None,
+    dataset_name: str,
+    kind: DatasetKind,
+    environment: Environment,
+    scene_ids: dict[str, int],
+) -> int:
+    """Write one batch (views of one scene) in one transaction; the dataset's id (created with the first batch)."""
+    try:
+        if dataset_id is None:
+            dataset_id = create_dataset(session, DatasetCreate(name=dataset_name, kind=kind), commit=False).id
+        for item in batch:
+            name = item.folder.name
+            if name not in scene_ids:
+                created = SceneCreate(dataset_id=dataset_id, name=name, environment=environment)
+                scene_ids[name] = create_scene(session, created, commit=False).id
+            _import_one(session, blobs, item, scene_ids[name])
+        session.commit()
+    except BaseException:
+        session.rollback()  # the import stops; earlier batches stay and a re-run continues after them
+        raise
+    return dataset_id
+
+
+def _import_one(session: Session, blobs: BlobStore, item: _Checked, scene_id: int) -> None:
+    colour = item.path.read_bytes()
+    depth = item.depth_path.read_bytes() if item.depth_path else None
     try:
         create_view(
             session,
             blobs,
-            ViewMeta(scene_id=scene_id, index=index, intrinsics=intrinsics),
+            ViewMeta(scene_id=scene_id, index=item.index, intrinsics=item.intrinsics),
             colour,
             depth,
             commit=False,
         )
     except InvalidInput as exc:
-        bad = depth_path if exc.field.startswith("depth") else path
+        bad = item.depth_path if exc.field.startswith("depth") and item.depth_path else item.path
         raise ImportFailed(bad, f"{exc.field}: {exc.field_message}") from None

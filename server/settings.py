@@ -28,6 +28,16 @@ class Settings(BaseSettings):
         default=20_000, ge=3, description="Most vertices of one label, all its parts together (422 beyond)."
     )
     max_label_parts: int = Field(default=100, ge=1, description="Most parts (polygons) of one label (422 beyond).")
+    max_image_pixels: int = Field(
+        default=40_000_000, ge=1, description="Most pixels (width × height) of an uploaded or imported image."
+    )
+    max_archive_mb: float = Field(
+        default=8192.0, gt=0, description="Most bytes, MiB, that an imported zip may inflate to (all members)."
+    )
+    max_archive_ratio: float = Field(
+        default=100.0, gt=1, description="Largest inflated / compressed size of a zip member of 1 MiB or more."
+    )
+    max_archive_members: int = Field(default=200_000, ge=1, description="Most files in an imported zip.")
     secure_cookies: bool = Field(default=False, description="Mark the session cookie Secure (behind HTTPS).")
     login_failures_per_user: int = Field(default=10, ge=1, description="Failed logins for one name per window.")
     login_failures_per_address: int = Field(default=50, ge=1, description="Failed logins from one address per window.")

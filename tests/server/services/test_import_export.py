@@ -365,6 +365,5 @@ def test_reading_directions_and_visible_fractions_survive_export_and_import(
     export(database, blobs, fmt, tmp_path / "out", include_failing_brandnames=True)
     with database.write_session() as session:
         target = tmp_path / "out" / ("annotations/all.json" if fmt == "coco" else "images")
-        images = tmp_path / "out" if fmt == "coco" else None
-        import_dataset(session, blobs, fmt, target, "again", admin_user, images_dir=images)
+        import_dataset(session, blobs, fmt, target, "again", admin_user)  # COCO: images found without --images
     assert stored("again") == first
