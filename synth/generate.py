@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
-from collections.abc import Iterator
+from collections.abc import Generator
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
@@ -29,8 +29,11 @@ AUGMENTATIONS_PER_VIEW = 4
 class GenerateRequest:
     """What to generate: ``scenes`` scenes of ``views`` views with ``objects`` objects each, into ``dataset``.
 
-    ``brand_down`` is the probability that an object lands brand down; ``tote_mm`` is the tote's inner length,
-    width and height (mm); ``workers`` is the number of rendering processes when no executor is given.
+    ``brand_down`` is the probability that an object lands brand down; ``one_product`` makes every object of a
+    scene a copy of one product; ``tote_mm`` is the tote's inner length, width and height (mm); ``workers`` is the
+    number of rendering processes when no executor is given. ``camera`` is ``"sphere"`` (``views`` poses on the
+    view sphere, the training sets) or ``"overhead"`` (one view from the robot's camera straight above the tote,
+    the benchmark's; ``views`` must then be 1).
     """
 
     dataset: str
@@ -43,6 +46,8 @@ class GenerateRequest:
     seed: int = 0
     workers: int = 1
     tote_mm: tuple[float, float, float] = (400.0, 300.0, 150.0)
+    one_product: bool = False
+    camera: str = "sphere"
 
 
 @dataclass(frozen=True)
@@ -107,11 +112,13 @@ def render_scene(number: int, request: GenerateRequest, catalog: list[CatalogPro
     from synth.augment import augmentations
     from synth.render import Placed, SceneRenderer
     from synth.scene import ProductShape, sample_scene
-    from synth.views import view_sphere
+    from synth.views import overhead_camera, view_sphere
 
     rng = np.random.default_rng([request.seed, number])
     shapes = [ProductShape(p.slug, p.shape, p.size_mm, p.brand_region) for p in catalog]
-    spec = sample_scene(shapes, rng, request.objects, request.tote_mm, request.duplicates, request.brand_down)
+    spec = sample_scene(
+        shapes, rng, request.objects, request.tote_mm, request.duplicates, request.brand_down, request.one_product
+    )
     by_slug = {p.slug: p for p in catalog}
     placed = [
         Placed(
@@ -128,7 +135,8 @@ def render_scene(number: int, request: GenerateRequest, catalog: list[CatalogPro
     renderer = SceneRenderer(placed, request.tote_mm, spec.light_rgb, spec.light_intensity)
     views = []
     try:
-        for index, cam in enumerate(view_sphere(request.views)):
+        cameras = [overhead_camera(request.tote_mm)] if request.camera == "overhead" else view_sphere(request.views)
+        for index, cam in enumerate(cameras):
             frame = renderer.render(cam)
             labels = annotate(renderer, cam, frame.code, [o.instance for o in spec.objects], depth_mm=frame.depth_mm)
             views.append(
@@ -169,7 +177,7 @@ def _executor(workers: int) -> Executor:
 
 def render_scenes(
     numbers: list[int], request: GenerateRequest, catalog: list[CatalogProduct], executor: Executor | None = None
-) -> Iterator[SceneRecord]:
+) -> Generator[SceneRecord, None, None]:
     """Render the scenes ``numbers`` and yield each as it is finished (in completion order, not number order).
 
     ``executor`` (any ``concurrent.futures`` Executor, e.g. a Dask cluster's) runs the rendering; without one, a

@@ -44,15 +44,21 @@ def sample_scene(
     tote_mm: tuple[float, float, float],
     duplicates: bool = False,
     brand_down: float = 0.0,
+    one_product: bool = False,
 ) -> SceneSpec:
-    """Drop ``objects`` products (with repeats if ``duplicates``) into the tote and settle them.
+    """Drop ``objects`` products (with repeats if ``duplicates``; copies of one product if ``one_product``) into
+    the tote and settle them.
 
     Each is turned brand up, or down with probability ``brand_down``, yawed at random and dropped from a stack
     of heights so that nothing starts inside anything. Light: random hue at low saturation, random intensity.
     """
     if not duplicates and objects > len(products):
         raise ValueError(f"objects: {objects} distinct products asked, the catalog has {len(products)}")
-    chosen = rng.choice(len(products), size=objects, replace=duplicates)
+    chosen = (
+        [int(rng.integers(len(products)))] * objects
+        if one_product
+        else rng.choice(len(products), size=objects, replace=duplicates)
+    )
     length, width, _ = tote_mm
     bodies, facings = [], []
     z = 0.0

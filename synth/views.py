@@ -37,6 +37,17 @@ def straight_down(height_mm: float) -> Camera:
     return Camera(T_world_cam=T, **SR300)  # type: ignore[arg-type]
 
 
+OVERHEAD_MARGIN = 1.15  # the tote's rim plus a margin fills the image
+
+
+def overhead_camera(tote_mm: tuple[float, float, float]) -> Camera:
+    """The robot cell's fixed camera straight above the tote's centre (image x = world x), as high as it must be for
+    the tote's opening plus a 15% margin to fill the SR300-like image: the benchmark's one view per scene."""
+    length, width, depth = tote_mm
+    fit = max(length / (SR300["width"] / SR300["fx"]), width / (SR300["height"] / SR300["fy"]))
+    return straight_down(depth + OVERHEAD_MARGIN * fit)
+
+
 def view_sphere(
     count: int = 54,
     radius_mm: float = 650.0,

@@ -1,6 +1,9 @@
 """COCO instance segmentation: write (polygons, iscrowd 0, ids from 1) and read (polygons and RLE).
 
-Areas and boxes are pycocotools' own (RLE area, ``toBbox``), so COCOeval agrees with the file.
+Vertices are rounded to :data:`DECIMALS` first and areas and boxes are pycocotools' own (RLE area, ``toBbox``) of
+the polygon *as written*, so pycocotools' rasterised area of every annotation equals its ``area``.
+``file_name`` is relative to the export's ``images/`` folder, the sibling of the ``annotations/`` folder the file
+lies in (the COCO layout datumaro and detectron2 expect).
 """
 
 from __future__ import annotations
@@ -17,21 +20,35 @@ from labeling.formats.problems import Problems, read_json
 from labeling.geometry import Parts
 from labeling.masks import mask_polygon, polygon_rle, rle_area, rle_bbox, rle_mask
 
+DECIMALS = 3
+"""Vertices are written to 0.001 px: finer than any labelling tool places them, and the file stays small."""
+
+
+def rounded(parts: Parts) -> Parts:
+    """``parts`` with every coordinate rounded to :data:`DECIMALS`, as a COCO file holds them."""
+    return [[(round(x, DECIMALS), round(y, DECIMALS)) for x, y in part] for part in parts]
+
 
 def coco_document(views: Iterable[ExportView], categories: list[Category]) -> dict[str, Any]:
+    """A COCO instances document of ``views``, listing ``categories`` (each label's category must be there).
+
+    Image ids are the view ids (≥ 1, unique across the splits of an export, and the ids a results file for
+    ``textpnp eval`` uses); annotation ids run from 1 within the document.
+    """
     by_name = {(c.kind, c.product): c.id for c in categories}
     images: list[dict[str, Any]] = []
     annotations: list[dict[str, Any]] = []
     for view in views:
-        images.append({"id": view.id, "file_name": view.image_path, "width": view.width, "height": view.height})
+        images.append({"id": view.id, "file_name": view.image_name, "width": view.width, "height": view.height})
         for label in view.labels:
-            rle = polygon_rle(label.parts, view.width, view.height)
+            parts = rounded(label.parts)  # round first: area and bbox describe the polygon as written
+            rle = polygon_rle(parts, view.width, view.height)
             annotations.append(
                 {
-                    "id": label.id,
+                    "id": len(annotations) + 1,
                     "image_id": view.id,
                     "category_id": by_name[(label.kind, label.product)],
-                    "segmentation": [[round(c, 3) for p in part for c in p] for part in label.parts],
+                    "segmentation": [[c for p in part for c in p] for part in parts],
                     "area": rle_area(rle),
                     "bbox": rle_bbox(rle),
                     "iscrowd": 0,

@@ -4,6 +4,10 @@
 instance 0 gets a fresh group); on import shapes sharing (label, group_id) become one multi-part label.
 Unknown top-level and shape keys are kept by labelme itself; we read the ones we need and ignore the rest.
 A brand name's reading direction and visible fraction ride on each of its shapes (``labeling.formats.attributes``).
+
+Pixel conventions differ (ours along pixel edges, labelme's Pillow rasteriser on integer vertices and pixel
+centres): every part is converted on the way out and back on the way in (``labeling.formats.labelme_pixels``), so
+that labelme rasterises our polygons to our pixels and an export read back gives the same vertices.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from labeling.formats.attributes import ReadAttributes, label_attributes, read_attributes
+from labeling.formats.labelme_pixels import EXACT_KEY, INSET_PX, OFFSET_KEY, exact_points, fit_points, from_labelme
 from labeling.formats.model import ExportView
 from labeling.formats.problems import Problems, read_json
 from labeling.geometry import Part
@@ -30,16 +35,19 @@ def labelme_document(view: ExportView, image_relpath: str) -> dict[str, Any]:
             group, next_group = next_group, next_group + 1
         name = f"{label.kind}/{label.product}" if label.product else label.kind
         for part in label.parts:
+            points, inset = fit_points(part)
             shapes.append(
                 {
                     "label": name,
-                    "points": [[x, y] for x, y in part],
+                    "points": points,
                     "group_id": group,
                     "description": "",
                     "shape_type": "polygon",
                     "flags": {},
                     "mask": None,
                     **label_attributes(label),
+                    **({} if inset == INSET_PX else {OFFSET_KEY: inset}),
+                    EXACT_KEY: [[x, y] for x, y in part],  # ours, exact: read back while the points stay put
                 }
             )
     return {
@@ -118,6 +126,11 @@ def read_labelme(path: Path, problems: Problems) -> LabelmeFile | None:
             ok = False
             continue
         points = [(float(x), float(y)) for x, y in raw]
+        inset = shape.get(OFFSET_KEY, INSET_PX)
+        if not _number(inset) or not 0 <= inset <= 1:
+            problems.add(f"{field}.{OFFSET_KEY}", f"must be a number of pixels in [0, 1], got {inset!r}")
+            ok = False
+            continue
         if kind == "rectangle":
             if len(points) != 2:
                 problems.add(f"{field}.points", "a rectangle has 2 points")
@@ -125,6 +138,8 @@ def read_labelme(path: Path, problems: Problems) -> LabelmeFile | None:
                 continue
             (x0, y0), (x1, y1) = points
             points = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        exact = exact_points(shape, points) if kind == "polygon" else None
+        points = exact or from_labelme(points, float(inset))  # labelme's pixel convention → ours
         group = shape.get("group_id")
         if group is not None and (isinstance(group, bool) or not isinstance(group, int)):
             problems.add(f"{field}.group_id", "must be an integer or null")

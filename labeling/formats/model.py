@@ -5,7 +5,7 @@ Pixel coordinates, origin top-left; poses are 4 × 4 row-major ``T_a_b`` in mm.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 from labeling.geometry import Parts
@@ -61,6 +61,13 @@ def categories_for(products: Sequence[tuple[int, str]]) -> list[Category]:
         for product_id, slug in products:
             out.append(Category(category_id(kind, product_id), kind, slug, product_id))
     return out
+
+
+def held_categories(categories: Sequence[Category], views: Iterable[ExportView]) -> list[Category]:
+    """The categories (in ``categories``' order) that at least one label of ``views`` falls in: what an export
+    lists (COCO categories, CVAT labels, YOLO names), so that no class is a placeholder. Ids stay the catalog's."""
+    used = {(label.kind, label.product) for view in views for label in view.labels}
+    return [c for c in categories if (c.kind, c.product) in used]
 
 
 def view_stem(scene: str, index: int) -> str:
@@ -126,8 +133,13 @@ class ExportView:
         return view_stem(self.scene, self.index)
 
     @property
+    def image_name(self) -> str:
+        """The colour image's path relative to the export's ``images/`` folder (COCO ``file_name``, CVAT name)."""
+        return f"{self.stem}.{self.colour_ext}"
+
+    @property
     def image_path(self) -> str:
-        return f"images/{self.stem}.{self.colour_ext}"
+        return f"images/{self.image_name}"
 
     @property
     def depth_path(self) -> str:

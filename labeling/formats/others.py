@@ -1,4 +1,4 @@
-"""Semantic masks (the paper's training maps), BOP scene files, YOLO segmentation and CVAT XML 1.1."""
+"""Semantic masks (the paper's training maps), YOLO segmentation and CVAT XML 1.1 (BOP: ``bop.py``)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from PIL import Image
 
-from labeling.formats.model import Category, ExportView
-from labeling.masks import polygon_mask, polygon_rle, rle_area, rle_bbox
+from labeling.formats.attributes import READING_DEG, READING_GUESSED, VISIBLE_FRACTION, label_attributes
+from labeling.formats.model import Category, ExportLabel, ExportView
+from labeling.masks import polygon_mask
 
 
 def png(array: np.ndarray[Any, Any]) -> bytes:
@@ -58,57 +59,112 @@ def yolo_lines(view: ExportView, categories: list[Category]) -> str:
     return "\n".join(lines) + ("\n" if lines else "")
 
 
-def yolo_data_yaml(categories: list[Category], splits: dict[str, str]) -> bytes:
-    lines = ["path: .", *(f"{name}: {listing}" for name, listing in splits.items()), "names:"]
-    lines += [f"  {i}: {json.dumps(c.name)}" for i, c in enumerate(categories)]
-    return ("\n".join(lines) + "\n").encode()
+YOLO_ROLES = ("train", "val", "test")
 
 
+def _yaml_paths(paths: list[str]) -> str:
+    """One folder as a plain YAML string, several as a flow list (ultralytics takes both)."""
+    return json.dumps(paths[0] if len(paths) == 1 else paths)
+
+
+def yolo_data_yamls(categories: list[Category], splits: dict[str, int]) -> dict[str, bytes]:
+    """ultralytics data YAMLs for the splits (name → number of views), keyed by file name.
+
+    There is no ``path`` key: ultralytics then resolves ``images/<split>`` against the YAML's own folder, from any
+    working directory (a relative ``path`` would resolve against the caller's). Splits named ``train``/``val``/
+    ``test`` fill those keys of ``data.yaml``; k-fold splits ``foldK_train``/``foldK_val`` get ``data_foldK.yaml``
+    each (and ``data.yaml`` is fold 0). Without a ``train`` split every split trains; without a ``val`` split the
+    ``test`` split, else the training splits, validate (ultralytics refuses a YAML without both). Empty splits
+    are left out (ultralytics refuses a missing folder).
+    """
+    groups: dict[str, dict[str, list[str]]] = {}
+    for name, count in splits.items():
+        if not count:
+            continue
+        prefix, _, role = name.rpartition("_")
+        if role not in YOLO_ROLES:
+            prefix, role = ("", name) if name in YOLO_ROLES else ("", "")
+        groups.setdefault(prefix, {}).setdefault(role, []).append(f"images/{name}")
+    files: dict[str, bytes] = {}
+    for prefix, roles in groups.items():
+        train = roles.get("train") or roles.get("") or roles.get("val") or roles.get("test") or []
+        val = roles.get("val") or roles.get("test") or train
+        lines = [f"train: {_yaml_paths(train)}", f"val: {_yaml_paths(val)}"]
+        if roles.get("test"):
+            lines.append(f"test: {_yaml_paths(roles['test'])}")
+        lines.append("names:")
+        lines += [f"  {i}: {json.dumps(c.name)}" for i, c in enumerate(categories)]
+        files[f"data_{prefix}.yaml" if prefix else "data.yaml"] = ("\n".join(lines) + "\n").encode()
+    if "data.yaml" not in files and files:
+        files["data.yaml"] = files[sorted(files)[0]]
+    return files
+
+
+# CVAT's own values for a shape's ``source``; ours map onto them (a pre-label a person accepted is semi-automatic)
+CVAT_SOURCES = {"manual": "manual", "prelabel": "semi-auto", "synthetic": "auto", "imported": "file"}
 _CVAT_INSTANCE = (
     "<attribute><name>instance</name><mutable>False</mutable><input_type>number</input_type>"
     "<default_value>0</default_value><values>0;2147483647;1</values></attribute>"
 )
-_CVAT_READING = (
-    "<attribute><name>reading_deg</name><mutable>False</mutable><input_type>text</input_type>"
-    "<default_value></default_value><values></values></attribute>"
-)
+
+
+def _cvat_text_attribute(name: str) -> str:
+    # text, not number: CVAT's number attributes step in integers, and an angle of 45.0000001° must stay exact
+    return (
+        f"<attribute><name>{name}</name><mutable>False</mutable><input_type>text</input_type>"
+        "<default_value></default_value><values></values></attribute>"
+    )
+
+
+def _cvat_attributes(kind: str) -> list[str]:
+    """The attributes a label of ``kind`` declares: CVAT drops the ones a label does not declare."""
+    out = [_CVAT_INSTANCE]
+    if kind == "brandname":
+        out += [_cvat_text_attribute(READING_DEG), _cvat_text_attribute(READING_GUESSED)]
+    return [*out, _cvat_text_attribute(VISIBLE_FRACTION)]
+
+
+def _cvat_values(label: ExportLabel) -> str:
+    values = {"instance": str(label.instance)}
+    for key, value in label_attributes(label).items():
+        if key != VISIBLE_FRACTION and label.kind != "brandname":
+            continue  # only brand names declare a reading direction
+        values[key] = ("true" if value else "false") if isinstance(value, bool) else repr(value)
+    return "".join(f"<attribute name={quoteattr(k)}>{_esc(v)}</attribute>" for k, v in values.items())
 
 
 def cvat_xml(views: list[ExportView], categories: list[Category], name: str) -> bytes:
-    """CVAT for images 1.1: one <image> per view, one <polygon> per part; parts of a label share group_id."""
+    """CVAT for images 1.1: one <image> per view, one <polygon> per part; parts of a label share group_id.
+
+    Image names are relative to the ``images/`` folder beside the XML (datumaro's and CVAT's layout). Every label
+    declares ``instance`` and ``textpnp:visible_fraction``, brand names also their reading direction
+    (``textpnp:reading_deg``, degrees counter-clockwise from +x with y up, and ``textpnp:reading_guessed``).
+    """
     out = ['<?xml version="1.0" encoding="utf-8"?>', "<annotations>", "  <version>1.1</version>", "  <meta><task>"]
     out.append(f"    <name>{_esc(name)}</name><size>{len(views)}</size><mode>annotation</mode>")
     out.append("    <labels>")
     for c in categories:
-        # CVAT drops attributes a label does not declare: instance for every label, the reading direction
-        # (degrees, counter-clockwise from +x, y up) for brand names
-        attributes = [_CVAT_INSTANCE, *([_CVAT_READING] if c.kind == "brandname" else [])]
         out.append(
             f"      <label><name>{_esc(c.name)}</name><type>polygon</type>"
-            f"<attributes>{''.join(attributes)}</attributes></label>"
+            f"<attributes>{''.join(_cvat_attributes(c.kind))}</attributes></label>"
         )
     out.append("    </labels>")
     out.append("  </task></meta>")
     group = 0
     for i, view in enumerate(views):
         out.append(
-            f"  <image id={quoteattr(str(i))} name={quoteattr(view.image_path)} "
+            f"  <image id={quoteattr(str(i))} name={quoteattr(view.image_name)} "
             f'width="{view.width}" height="{view.height}">'
         )
         for label in view.labels:
             name_attr = quoteattr(f"{label.kind}/{label.product}" if label.product else label.kind)
             group += 1
-            reading = (
-                f'<attribute name="reading_deg">{label.reading_deg!r}</attribute>'
-                if label.kind == "brandname" and label.reading_deg is not None
-                else ""
-            )
+            source = quoteattr(CVAT_SOURCES.get(label.source, "manual"))
             for part in label.parts:
-                points = ";".join(f"{x:.2f},{y:.2f}" for x, y in part)
+                points = ";".join(f"{x:.3f},{y:.3f}" for x, y in part)
                 out.append(
-                    f'    <polygon label={name_attr} source={quoteattr(label.source)} occluded="0" '
-                    f'points="{points}" z_order="0" group_id="{group}">'
-                    f'<attribute name="instance">{label.instance}</attribute>{reading}</polygon>'
+                    f'    <polygon label={name_attr} source={source} occluded="0" '
+                    f'points="{points}" z_order="0" group_id="{group}">{_cvat_values(label)}</polygon>'
                 )
         out.append("  </image>")
     out.append("</annotations>")
@@ -117,62 +173,3 @@ def cvat_xml(views: list[ExportView], categories: list[Category], name: str) -> 
 
 def _esc(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-
-
-def _inverse(T: list[list[float]]) -> np.ndarray[Any, Any]:
-    m = np.asarray(T, dtype=np.float64)
-    inv = np.eye(4)
-    inv[:3, :3] = m[:3, :3].T
-    inv[:3, 3] = -m[:3, :3].T @ m[:3, 3]
-    return inv
-
-
-def bop_scene(views: list[ExportView], products: list[str]) -> dict[str, bytes]:
-    """BOP ``scene_camera.json``, ``scene_gt.json`` and ``scene_gt_info.json`` for the views of one scene.
-
-    ``obj_id`` is the product's 1-based catalog index. Poses appear where both ``T_world_cam`` and the object's
-    ``T_world_obj`` are known. ``visib_fract`` is the object label's visible fraction where known (the synthetic
-    generator records it), and the visible pixel count and box come from the object label's mask.
-    """
-    camera: dict[str, Any] = {}
-    gt: dict[str, Any] = {}
-    info: dict[str, Any] = {}
-    for view in views:
-        key = str(view.index)
-        entry: dict[str, Any] = {
-            "cam_K": [view.fx, 0.0, view.cx, 0.0, view.fy, view.cy, 0.0, 0.0, 1.0],
-            "depth_scale": 1.0,
-        }
-        T_cam_world = _inverse(view.T_world_cam) if view.T_world_cam else None
-        if T_cam_world is not None:
-            entry["cam_R_w2c"] = T_cam_world[:3, :3].reshape(-1).tolist()
-            entry["cam_t_w2c"] = T_cam_world[:3, 3].tolist()
-        camera[key] = entry
-        objects = []
-        infos = []
-        for obj in view.objects:
-            pose: dict[str, Any] = {"obj_id": products.index(obj.product) + 1 if obj.product in products else 0}
-            if T_cam_world is not None and obj.T_world_obj is not None:
-                T_m2c = T_cam_world @ np.asarray(obj.T_world_obj, dtype=np.float64)
-                pose["cam_R_m2c"] = T_m2c[:3, :3].reshape(-1).tolist()
-                pose["cam_t_m2c"] = T_m2c[:3, 3].tolist()
-            objects.append(pose)
-            label = next((lb for lb in view.labels if lb.kind == "object" and lb.instance == obj.instance), None)
-            if label is None:
-                infos.append({"bbox_visib": [-1, -1, -1, -1], "px_count_visib": 0, "visib_fract": 0.0})
-                continue
-            rle = polygon_rle(label.parts, view.width, view.height)
-            infos.append(
-                {
-                    "bbox_visib": [int(v) for v in rle_bbox(rle)],
-                    "px_count_visib": rle_area(rle),
-                    "visib_fract": label.visible_fraction if label.visible_fraction is not None else None,
-                }
-            )
-        gt[key] = objects
-        info[key] = infos
-    return {
-        "scene_camera.json": json.dumps(camera, indent=1).encode(),
-        "scene_gt.json": json.dumps(gt, indent=1).encode(),
-        "scene_gt_info.json": json.dumps(info, indent=1).encode(),
-    }

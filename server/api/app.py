@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -16,7 +17,7 @@ from server.api import browse, errors, pages
 from server.api.csrf import OriginCheck
 from server.api.deps import SESSION_COOKIE
 from server.api.headers import SecurityHeaders
-from server.api.limits import BodySizeLimit
+from server.api.limits import BodySizeLimit, PointBudget
 from server.api.routes import datasets, exports, jobs, labels, prelabel, products, scenes, users, views
 from server.blobs import BlobStore
 from server.db.engine import Database
@@ -38,6 +39,12 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
             interrupted = fail_interrupted_jobs(session)
         if interrupted:
             log.warning("marked %d job(s) failed: interrupted by a server restart", interrupted)
+        # Everything loaded so far (numpy, torch, shapely, SQLAlchemy's mappers: ~300,000 objects) lives as long
+        # as the process; out of the collector's sight, a request that allocates many containers (a 100,000-point
+        # polygon is 100,000 lists) no longer pays full collections over all of it: parsing that body took
+        # 150 ms, 30 ms frozen.
+        gc.collect()
+        gc.freeze()
         yield
         if db is None:
             database.dispose()
@@ -63,7 +70,9 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
     app.mount("/static/swagger-ui", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="swagger-ui")
     app.mount("/static", StaticFiles(directory=Path(web.__file__).parent / "static"), name="static")
     errors.install(app)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    max_vertices, max_parts = settings.max_polygon_vertices, settings.max_label_parts
+    app.add_middleware(PointBudget, max_vertices=max_vertices, max_parts=max_parts, prefix=API_PREFIX)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outside PointBudget: caps what it holds
     app.add_middleware(OriginCheck, session_cookie=SESSION_COOKIE)
     app.add_middleware(SecurityHeaders)
     return app

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import HTMLResponse, Response
@@ -13,6 +13,7 @@ from labeling.vocabulary import Environment, LabelKind, Subset
 from server.api.deps import SessionDep, SettingsDep
 from server.api.pages import page_json, page_user, templates, to_login
 from server.db.enums import ReviewStatus, Role
+from server.services import benchmark as benchmark_svc
 from server.services import datasets as dataset_svc
 from server.services import prelabel_models as model_svc
 from server.services import products as product_svc
@@ -50,17 +51,43 @@ def dataset_page(
         return to_login(request)
     dataset = dataset_svc.get_dataset(session, dataset_id)
     products, _ = product_svc.list_products(session, 0, 1000)
-    product_id = next((p.id for p in products if p.slug == product), None)
     scenes, _ = scene_svc.list_scenes(session, 0, 100_000, dataset_id=dataset_id)
     scene_names = {sc.id: sc.name for sc in scenes}
-    scene_id = next((sid for sid, name in scene_names.items() if name == scene), None)
+    choices = {
+        "scene": list(scene_names.values()),
+        "subset": [s.value for s in Subset],
+        "environment": [e.value for e in Environment],
+        "state": list(STATES),
+        "kind": [k.value for k in LabelKind],
+        "product": [p.slug for p in products],
+    }
+    given = {
+        "scene": scene,
+        "subset": subset,
+        "environment": environment,
+        "state": state,
+        "kind": kind,
+        "product": product,
+    }
+    # An unknown filter value is refused (400 naming it), as the API refuses it: ignoring it would show every view
+    # under a filter that selects none, and a bad enum value would end in a 500.
+    wrong = [name for name, value in given.items() if value and value not in choices[name]]
+    if wrong:
+        message = "; ".join(f"{name}: unknown value {given[name]!s:.80}" for name in wrong)
+        error: dict[str, Any] = {
+            "user": user,
+            "title": "Unknown filter",
+            "message": message,
+            "back": f"/datasets/{dataset_id}",
+        }
+        return templates.TemplateResponse(request, "error.html", error, status_code=400)
     filters = view_svc.ViewFilter(
         dataset_id=dataset_id,
-        scene_id=scene_id,
+        scene_id=next((sid for sid, name in scene_names.items() if name == scene), None),
         subset=Subset(subset) if subset else None,
         environment=Environment(environment) if environment else None,
         kind=LabelKind(kind) if kind else None,
-        product_id=product_id,
+        product_id=next((p.id for p in products if p.slug == product), None),
         **STATES.get(state or "", {}),  # type: ignore[arg-type]
     )
     rows, count = view_svc.list_views(session, page * PAGE, PAGE, filters)
@@ -84,16 +111,21 @@ def dataset_page(
             "kind": kind,
             "product": product,
         },
-        "choices": {
-            "scene": list(scene_names.values()),
-            "subset": [s.value for s in Subset],
-            "environment": [e.value for e in Environment],
-            "state": list(STATES),
-            "kind": [k.value for k in LabelKind],
-            "product": [p.slug for p in products],
-        },
+        "choices": choices,
     }
     return templates.TemplateResponse(request, "dataset.html", context)
+
+
+@router.get("/datasets/{dataset_id}/benchmark", response_class=HTMLResponse)
+def benchmark_page(request: Request, dataset_id: int, session: SessionDep, settings: SettingsDep) -> Response:
+    """The benchmark's subsets: counts beside the paper's, and a sample view of each."""
+    user = page_user(request, session, settings)
+    if user is None and not settings.public_read:
+        return to_login(request)
+    dataset = dataset_svc.get_dataset(session, dataset_id)
+    rows = benchmark_svc.benchmark_out(session, dataset_id)
+    context = {"user": user, "dataset": dataset, "rows": rows}
+    return templates.TemplateResponse(request, "benchmark.html", context)
 
 
 @router.get("/views/{view_id}/edit", response_class=HTMLResponse)

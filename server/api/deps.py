@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from datetime import timedelta
+from datetime import UTC, datetime, timedelta
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Query, Request
@@ -14,7 +14,7 @@ from server.db.engine import Database
 from server.db.enums import Role
 from server.db.models import User
 from server.services.queries import MAX_PAGE
-from server.services.users import LoginLimits, require_role, user_for_token
+from server.services.users import LoginLimits, record_token_use, require_role, token_row, use_needs_recording
 from server.settings import Settings
 
 SESSION_COOKIE = "textpnp_session"
@@ -62,13 +62,18 @@ def credentials(request: Request) -> str | None:
 
 
 def optional_user(request: Request, session: SessionDep) -> User | None:
+    """The user of the request's API token or session cookie; 401 saying why for an unknown, revoked or expired
+    one. An API token's last write is recorded as its last use (10-minute resolution)."""
     token = credentials(request)
     if token is None:
         return None
-    user = user_for_token(session, token)
-    if user is None:
-        raise HTTPException(401, "Authorization: unknown, revoked or expired token", {"WWW-Authenticate": "Bearer"})
-    return user
+    row = token_row(session, token)
+    now = datetime.now(UTC)
+    # Recorded on writes only, in the request's own write transaction: a read recording it would need a write
+    # session of its own and could wait behind a long writer (a training job) for the SQLite write lock.
+    if request.method not in SAFE_METHODS and use_needs_recording(row, now):
+        record_token_use(session, row.id, now)  # committed with the request's own write
+    return row.user
 
 
 def current_user(user: Annotated[User | None, Depends(optional_user)]) -> User:

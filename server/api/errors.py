@@ -57,6 +57,17 @@ def field_path(loc: tuple[Any, ...] | list[Any]) -> str:
     return out or "body"
 
 
+# Pydantic prefixes what a validator's ValueError / AssertionError says; the client needs only the message.
+_PYTHON_PREFIXES = ("Value error, ", "Assertion failed, ")
+
+
+def clean_message(message: str) -> str:
+    for prefix in _PYTHON_PREFIXES:
+        if message.startswith(prefix):
+            return message[len(prefix) :]
+    return message
+
+
 def error_list(errors: list[Any]) -> list[dict[str, str]]:
     out = []
     for err in errors:
@@ -64,7 +75,7 @@ def error_list(errors: list[Any]) -> list[dict[str, str]]:
             message = f"malformed JSON ({err.get('ctx', {}).get('error', 'cannot be parsed')})"
             out.append({"field": "body", "message": message})
             continue
-        out.append({"field": field_path(err.get("loc", ())), "message": err.get("msg", "invalid")})
+        out.append({"field": field_path(err.get("loc", ())), "message": clean_message(str(err.get("msg", "invalid")))})
     return out
 
 

@@ -17,6 +17,7 @@ from server.db import migrate
 from server.db.engine import Database
 from server.db.enums import Role
 from server.db.models import User
+from server.schemas.names import check_name
 from server.services.errors import ServiceError
 from server.settings import Settings, get_settings
 
@@ -44,7 +45,16 @@ def fail(message: str) -> typer.Exit:
 def invalid(exc: ValidationError) -> typer.Exit:
     """The first validation error of CLI input as a one-line failure naming the field."""
     err = exc.errors()[0]
-    return fail(f"{'.'.join(str(p) for p in err['loc'])}: {err['msg']}")
+    message = str(err["msg"]).removeprefix("Value error, ")
+    return fail(f"{'.'.join(str(p) for p in err['loc'])}: {message}")
+
+
+def checked_name(value: str, option: str) -> str:
+    """``value`` if it is a safe dataset or scene name (server.schemas.names), else a one-line failure."""
+    try:
+        return check_name(value)
+    except ValueError as exc:
+        raise fail(f"{option}: {exc}") from None
 
 
 def run(fn: Callable[..., T], *args: object, **kwargs: object) -> T:

@@ -81,11 +81,19 @@ def export(
 def _import(
     fmt: str, path: Path, dataset: str, mapping: Path | None, images: Path | None, dry_run: bool, status: LabelStatus
 ) -> None:
+    common.checked_name(dataset, "--dataset")
     try:
         label_mapping = LabelMapping.load(mapping)
     except MappingError as exc:
         raise common.fail(f"mapping: {exc}") from None
-    with common.session(write=True) as session:
+    bar = tqdm(total=0, unit="view", desc=f"import {fmt}", disable=dry_run)
+
+    def progress(done: int, total: int, scene: str) -> None:
+        bar.total = total
+        bar.set_postfix_str(scene, refresh=False)
+        bar.update(done - bar.n)
+
+    with common.session(write=True) as session, bar:
         summary = common.run(
             import_dataset,
             session,
@@ -98,6 +106,7 @@ def _import(
             images_dir=images,
             dry_run=dry_run,
             status=status,
+            progress=progress,
         )
     for line in summary.lines():
         typer.echo(line)
@@ -111,7 +120,8 @@ def import_labelme(
     dry_run: Annotated[bool, typer.Option(help="Check and report, store nothing.")] = False,
     status: Annotated[LabelStatus, typer.Option(help="Status of the imported labels.")] = LabelStatus.accepted,
 ) -> None:
-    """Import LabelMe files; all or nothing, every problem reported with its file and field."""
+    """Import LabelMe files: every file checked first (any problem, reported with its file and field, stores
+    nothing), then written scene by scene; a re-run continues where an interrupted one stopped."""
     _import("labelme", path, dataset, mapping, None, dry_run, status)
 
 
@@ -126,7 +136,7 @@ def import_coco(
     dry_run: Annotated[bool, typer.Option(help="Check and report, store nothing.")] = False,
     status: Annotated[LabelStatus, typer.Option(help="Status of the imported labels.")] = LabelStatus.accepted,
 ) -> None:
-    """Import a COCO file (polygons and RLE); all or nothing."""
+    """Import a COCO file (polygons and RLE): checked whole first, then written scene by scene; re-runs resume."""
     _import("coco", path, dataset, mapping, images, dry_run, status)
 
 

@@ -127,6 +127,7 @@ def generate(
     from server.services.synthetic import generate as run_generate
     from synth.generate import GenerateRequest
 
+    common.checked_name(dataset, "--dataset")
     request = GenerateRequest(dataset, scenes, views, objects, duplicates, brand_down, augment, seed, workers)
     s = common.settings()
     common.upgrade(s)

@@ -24,6 +24,7 @@ def import_(
     environment: Annotated[Environment, typer.Option(help="real or virtual.")] = Environment.real,
 ) -> None:
     """Import colour images with optional ``*_depth.png`` beside them; all or nothing, re-runs skip what is there."""
+    common.checked_name(dataset, "--dataset")
     s = common.settings()
     common.upgrade(s)
     db = common.database(s)

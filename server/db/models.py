@@ -51,6 +51,8 @@ class AuthToken(Base):
     label: Mapped[str] = mapped_column(String(128), default="")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     expires_at: Mapped[datetime | None] = mapped_column(default=None)
+    # API tokens only, to the nearest TOKEN_USE_RESOLUTION (services.users): a write per use would be too many
+    last_used_at: Mapped[datetime | None] = mapped_column(default=None)
 
     user: Mapped[User] = relationship(lazy="joined")
 

@@ -7,21 +7,20 @@ from datetime import datetime
 from pydantic import BaseModel, Field
 
 from server.db.enums import DatasetKind
-from server.schemas.common import OrmModel
+from server.schemas.common import TEXT_MAX, InputModel, OrmModel
+from server.schemas.names import SafeName
 
-NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9 _.-]{0,127}$"
 
-
-class DatasetCreate(BaseModel):
-    name: str = Field(pattern=NAME_PATTERN)
+class DatasetCreate(InputModel):
+    name: SafeName
     kind: DatasetKind
-    description: str = ""
+    description: str = Field(default="", max_length=TEXT_MAX)
 
 
-class DatasetUpdate(BaseModel):
-    name: str | None = Field(default=None, pattern=NAME_PATTERN)
+class DatasetUpdate(InputModel):
+    name: SafeName | None = None
     kind: DatasetKind | None = None
-    description: str | None = None
+    description: str | None = Field(default=None, max_length=TEXT_MAX)
 
 
 class DatasetOut(OrmModel):

@@ -12,8 +12,9 @@ from pydantic import BaseModel, Field
 
 from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.db.enums import HistoryAction
+from server.schemas.common import INT32_MAX, InputModel
 
-INSTANCE_MAX = 2_147_483_647  # the database's integer column, on SQLite and PostgreSQL alike
+INSTANCE_MAX = INT32_MAX  # the database's integer column, on SQLite and PostgreSQL alike
 POLYGON_DOC = "Parts, each a list of [x, y] points in pixels (origin top-left); at least 3 points a part."
 POLYGON_EXAMPLE = [[[100.0, 100.0], [300.0, 110.0], [298.0, 160.0], [98.0, 150.0]]]
 READING_DOC = (
@@ -24,7 +25,7 @@ READING_DOC = (
 Reading = Annotated[float | None, Field(default=None, ge=-180, le=180, allow_inf_nan=False, description=READING_DOC)]
 
 
-class LabelFields(BaseModel):
+class LabelFields(InputModel):
     kind: LabelKind
     product_id: int | None = None
     instance: int = Field(
@@ -42,7 +43,7 @@ class LabelCreate(LabelFields):
     view_id: int
 
 
-class LabelUpdate(BaseModel):
+class LabelUpdate(InputModel):
     """A partial update; ``revision`` is the revision the client last saw."""
 
     revision: int
@@ -62,7 +63,7 @@ class LabelSetItem(LabelFields):
     id: int | None = None
 
 
-class LabelPatch(BaseModel):
+class LabelPatch(InputModel):
     """One label's changed fields in a save of changes; ``revision`` is the label's revision its author saw."""
 
     id: int
@@ -78,12 +79,12 @@ class LabelPatch(BaseModel):
     reading_deg: Reading = None
 
 
-class LabelDeletion(BaseModel):
+class LabelDeletion(InputModel):
     id: int
     revision: int = Field(description="The label's revision its author saw.")
 
 
-class LabelChanges(BaseModel):
+class LabelChanges(InputModel):
     """What changed in a view's labels since ``labels_revision``: the editor's autosave."""
 
     labels_revision: int
@@ -92,7 +93,7 @@ class LabelChanges(BaseModel):
     delete: list[LabelDeletion] = Field(default_factory=list)
 
 
-class LabelSetReplace(BaseModel):
+class LabelSetReplace(InputModel):
     labels_revision: int
     labels: list[LabelSetItem]
 

@@ -8,25 +8,29 @@ from typing import Any
 from pydantic import BaseModel, Field
 
 from server.db.enums import ModelKind
-from server.schemas.common import OrmModel
+from server.schemas.common import INT32_MAX, InputModel, OrmModel, Seed
 
 
-class TrainIn(BaseModel):
+class TrainIn(InputModel):
     dataset_id: int
     kind: ModelKind = ModelKind.object
-    epochs: int | None = Field(default=None, ge=1, description="Epochs; default: about `steps` optimiser steps.")
+    epochs: int | None = Field(
+        default=None, ge=1, le=10_000, description="Epochs; default: about `steps` optimiser steps."
+    )
     steps: int = Field(default=500, ge=1, le=100_000, description="Optimiser steps (batches) when epochs is unset.")
     holdout: float = Field(default=0.1, ge=0, lt=1, description="Fraction of labelled views held out to score.")
-    max_views: int | None = Field(default=None, ge=1, description="Train on at most this many labelled views.")
+    max_views: int | None = Field(
+        default=None, ge=1, le=INT32_MAX, description="Train on at most this many labelled views."
+    )
     depth: bool = Field(default=True, description="Depth as an extra input channel (object nets).")
-    seed: int = 0
+    seed: Seed = 0
     name: str | None = Field(default=None, max_length=128)
 
 
-class RunIn(BaseModel):
+class RunIn(InputModel):
     dataset_id: int
     model_id: int
-    limit: int | None = Field(default=None, ge=1, description="Pre-label at most this many views.")
+    limit: int | None = Field(default=None, ge=1, le=INT32_MAX, description="Pre-label at most this many views.")
 
 
 class ModelOut(OrmModel):
@@ -41,7 +45,7 @@ class ModelOut(OrmModel):
     created_at: datetime
 
 
-class ClickIn(BaseModel):
+class ClickIn(InputModel):
     x: float = Field(description="Click position, px from the left edge.")
     y: float = Field(description="Click position, px from the top edge.")
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from pydantic import BaseModel, Field, model_validator
+from pydantic import Field, model_validator
 
 from labeling.vocabulary import ProductShape
-from server.schemas.common import OrmModel
+from server.schemas.common import InputModel, OrmModel
 
 SLUG_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"
 BOX_FACES = ("front", "back", "left", "right", "top", "bottom")
@@ -16,10 +16,10 @@ SIZE_KEYS = {ProductShape.box: ("width", "depth", "height"), ProductShape.cylind
 FACES = {ProductShape.box: BOX_FACES, ProductShape.cylinder: CYLINDER_FACES}
 
 
-class Region(BaseModel):
+class Region(InputModel):
     """A rectangle on one face: ``u0 < u1``, ``v0 < v1`` in [0, 1], v down the texture image."""
 
-    face: str
+    face: str = Field(max_length=16)
     u0: float = Field(ge=0, le=1)
     v0: float = Field(ge=0, le=1)
     u1: float = Field(ge=0, le=1)
@@ -32,7 +32,7 @@ class Region(BaseModel):
         return self
 
 
-class ProductBase(BaseModel):
+class ProductBase(InputModel):
     brand_text: str = Field(min_length=1, max_length=128)
     size_mm: dict[str, float]
     brand_region: Region | None = None
@@ -46,7 +46,7 @@ class ProductCreate(ProductBase):
     shape: ProductShape
 
 
-class ProductUpdate(BaseModel):
+class ProductUpdate(InputModel):
     brand_text: str | None = Field(default=None, min_length=1, max_length=128)
     size_mm: dict[str, float] | None = None
     brand_region: Region | None = None

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from pydantic import BaseModel, Field
+from pydantic import Field
 
 from labeling.vocabulary import BrandFacing, Environment, Subset
-from server.schemas.common import OrmModel
+from server.schemas.common import INT32_MAX, InputModel, OrmModel
+from server.schemas.names import SafeName
 
 
-class SceneObjectIn(BaseModel):
+class SceneObjectIn(InputModel):
     product_id: int
-    instance: int = Field(ge=0)
+    instance: int = Field(ge=0, le=INT32_MAX)
     T_world_obj: list[list[float]] | None = None
     brand_facing: BrandFacing | None = None
 
@@ -24,20 +25,20 @@ class SceneObjectOut(OrmModel):
     brand_facing: BrandFacing | None
 
 
-class SceneCreate(BaseModel):
+class SceneCreate(InputModel):
     dataset_id: int
-    name: str = Field(min_length=1, max_length=128)
+    name: SafeName
     environment: Environment
     subset: Subset | None = None
-    seed: int | None = None
-    objects: list[SceneObjectIn] = []
+    seed: int | None = Field(default=None, ge=-INT32_MAX - 1, le=INT32_MAX)
+    objects: list[SceneObjectIn] = Field(default_factory=list)
 
 
-class SceneUpdate(BaseModel):
-    name: str | None = Field(default=None, min_length=1, max_length=128)
+class SceneUpdate(InputModel):
+    name: SafeName | None = None
     environment: Environment | None = None
     subset: Subset | None = None
-    seed: int | None = None
+    seed: int | None = Field(default=None, ge=-INT32_MAX - 1, le=INT32_MAX)
     objects: list[SceneObjectIn] | None = None
 
 

@@ -8,24 +8,25 @@ from pydantic import BaseModel, Field
 
 from labeling.vocabulary import ViewStatus
 from server.db.enums import ReviewStatus
+from server.schemas.common import INT32_MAX, InputModel
 
 
-class Intrinsics(BaseModel):
+class Intrinsics(InputModel):
     """Pinhole intrinsics in px; ``width``/``height`` must match the image when given."""
 
     fx: float = Field(gt=0, allow_inf_nan=False)
     fy: float = Field(gt=0, allow_inf_nan=False)
     cx: float = Field(allow_inf_nan=False)
     cy: float = Field(allow_inf_nan=False)
-    width: int | None = Field(default=None, gt=0)
-    height: int | None = Field(default=None, gt=0)
+    width: int | None = Field(default=None, gt=0, le=INT32_MAX)
+    height: int | None = Field(default=None, gt=0, le=INT32_MAX)
 
 
-class ViewMeta(BaseModel):
+class ViewMeta(InputModel):
     """The non-image fields of a view upload (sent as form fields beside the files)."""
 
     scene_id: int
-    index: int = Field(ge=0)
+    index: int = Field(ge=0, le=INT32_MAX)
     intrinsics: Intrinsics
     T_world_cam: list[list[float]] | None = None
     status: ViewStatus = ViewStatus.ok
@@ -33,14 +34,14 @@ class ViewMeta(BaseModel):
     parent_view_id: int | None = None
 
 
-class ViewUpdate(BaseModel):
-    index: int | None = Field(default=None, ge=0)
+class ViewUpdate(InputModel):
+    index: int | None = Field(default=None, ge=0, le=INT32_MAX)
     intrinsics: Intrinsics | None = None
     T_world_cam: list[list[float]] | None = None
     augmentation: str | None = Field(default=None, max_length=32)
 
 
-class ReviewIn(BaseModel):
+class ReviewIn(InputModel):
     status: ReviewStatus
     comment: str = Field(default="", max_length=4000)
     labels_revision: int = Field(description="The view's label-set revision the reviewer looked at.")

@@ -16,6 +16,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from labeling.criteria import meets_brandname_criterion
+from labeling.formats.bop import ProductModel
 from labeling.formats.export import FORMATS, write_export
 from labeling.formats.model import ExportLabel, ExportObject, ExportView
 from labeling.formats.sinks import open_sink
@@ -53,6 +54,12 @@ def catalog_products(session: Session) -> list[str]:
 def catalog_entries(session: Session) -> list[tuple[int, str]]:
     """(product id, slug) in catalog (id) order: what ``categories_for`` numbers categories from."""
     return [(int(pid), slug) for pid, slug in session.execute(select(Product.id, Product.slug).order_by(Product.id))]
+
+
+def product_models(session: Session) -> dict[str, ProductModel]:
+    """Each product's shape and size (mm) by slug: BOP's models and silhouettes."""
+    rows = session.execute(select(Product.slug, Product.shape, Product.size_mm)).all()
+    return {slug: ProductModel(shape.value, dict(size)) for slug, shape, size in rows}
 
 
 def collect_views(
@@ -227,5 +234,13 @@ def run_export(
     with sink:
         entries = catalog_entries(session)
         return write_export(
-            request.format, views, [s for _, s in entries], sink, load, splits, progress, [i for i, _ in entries]
+            request.format,
+            views,
+            [s for _, s in entries],
+            sink,
+            load,
+            splits,
+            progress,
+            [i for i, _ in entries],
+            product_models(session) if request.format == "bop" else None,
         )

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from labeling.vocabulary import Environment, LabelSource, ViewStatus
+from labeling.vocabulary import Environment, LabelSource, LabelStatus, Subset, ViewStatus
 from server.blobs import BlobStore
 from server.db.enums import DatasetKind
 from server.db.models import Product, Scene, User
@@ -68,12 +68,20 @@ def load_catalog(session: Session, blobs: BlobStore) -> list[CatalogProduct]:
 
 
 def write_scene(
-    session: Session, blobs: BlobStore, dataset_id: int, record: SceneRecord, user: User
+    session: Session,
+    blobs: BlobStore,
+    dataset_id: int,
+    record: SceneRecord,
+    user: User,
+    *,
+    subset: Subset | None = None,
+    status: LabelStatus = LabelStatus.draft,
 ) -> tuple[int, int]:
     """Write a rendered scene, its views, their augmented children and all labels in one short transaction.
 
     Returns (views written, labels dropped). A label whose outline the service refuses is logged, counted and
-    left out; the scene itself is never half-written.
+    left out; the scene itself is never half-written. ``subset`` tags a benchmark scene; ``status`` is its labels'
+    (a benchmark's are accepted: they are the ground truth).
     """
     product_ids = dict(session.execute(select(Product.slug, Product.id)).all())
     try:
@@ -83,6 +91,7 @@ def write_scene(
                 dataset_id=dataset_id,
                 name=record.name,
                 environment=Environment.virtual,
+                subset=subset,
                 seed=record.seed,
                 objects=[
                     SceneObjectIn(
@@ -129,6 +138,7 @@ def write_scene(
                     instance=label.instance,
                     polygon=label.parts,
                     source=LabelSource.synthetic,
+                    status=status,
                     visible_fraction=None if label.visible_fraction is None else round(label.visible_fraction, 4),
                     reading_deg=None if label.reading_deg is None else round(label.reading_deg, 3),
                 )
@@ -163,6 +173,8 @@ def generate(
         raise InvalidInput("scenes", "scenes, views and objects must be at least 1")
     if not 0.0 <= request.brand_down <= 1.0:
         raise InvalidInput("brand_down", "is a probability in [0, 1]")
+    if request.camera not in ("sphere", "overhead") or (request.camera == "overhead" and request.views != 1):
+        raise InvalidInput("camera", "is 'sphere' (views on the view sphere) or 'overhead' (exactly one view)")
     start = time.perf_counter()
     catalog = load_catalog(session, blobs)
     dataset = dataset_by_name(session, request.dataset) or create_dataset(

@@ -11,7 +11,14 @@ from sqlalchemy.orm import Session
 from server.db.enums import ROLE_RANK, Role, TokenKind
 from server.db.models import AuthToken, LoginFailure, User
 from server.schemas.users import UserCreate, UserUpdate
-from server.services.errors import Conflict, PermissionDenied, TooManyRequests, Unauthenticated
+from server.services.errors import (
+    Conflict,
+    InvalidInput,
+    NotFound,
+    PermissionDenied,
+    TooManyRequests,
+    Unauthenticated,
+)
 from server.services.queries import get_or_404, paginate
 from server.services.security import hash_password, hash_token, new_password, new_token, verify_password
 
@@ -53,10 +60,19 @@ def create_user(session: Session, data: UserCreate) -> CreatedUser:
     return CreatedUser(user=user, token=token, password=password)
 
 
-def update_user(session: Session, user_id: int, data: UserUpdate, keep_token: str | None = None) -> User:
+def update_user(
+    session: Session, user_id: int, data: UserUpdate, keep_token: str | None = None, actor: User | None = None
+) -> User:
     """Change a user's role, activity or password. A new password ends the user's browser sessions (but the one
-    of ``keep_token``, the session making the change): whoever knew the old one is logged out everywhere."""
+    of ``keep_token``, the session making the change): whoever knew the old one is logged out everywhere.
+
+    An admin (``actor``) cannot deactivate or demote themselves: that would lock the last admin out for good."""
     user = get_or_404(session, User, user_id, "user")
+    if actor is not None and actor.id == user.id:
+        if data.active is False:
+            raise InvalidInput("active", "you cannot deactivate yourself: another admin must")
+        if data.role is not None and not has_role_value(data.role, actor.role):
+            raise InvalidInput("role", f"you cannot lower your own role ({actor.role.value}): another admin must")
     if data.role is not None:
         user.role = data.role
     if data.active is not None:
@@ -73,14 +89,74 @@ def update_user(session: Session, user_id: int, data: UserUpdate, keep_token: st
     return user
 
 
+def has_role_value(role: Role, at_least: Role) -> bool:
+    return ROLE_RANK[role] >= ROLE_RANK[at_least]
+
+
 def list_users(session: Session, offset: int, limit: int) -> tuple[list[User], int]:
     return paginate(session, select(User).order_by(User.id), offset, limit)
 
 
-def issue_api_token(session: Session, user: User, label: str = "") -> str:
-    token = _issue_token(session, user, TokenKind.api, label, None)
+def issue_api_token(session: Session, user: User, label: str = "", ttl: timedelta | None = None) -> str:
+    """A new API token for ``user``, valid for ``ttl`` (forever when None); returns its secret."""
+    token = _issue_token(session, user, TokenKind.api, label, ttl)
     session.commit()
     return token
+
+
+def new_api_token(session: Session, user: User, label: str = "", ttl: timedelta | None = None) -> tuple[AuthToken, str]:
+    """Like :func:`issue_api_token`, also returning the stored row (its id, times; never the secret)."""
+    token = _issue_token(session, user, TokenKind.api, label, ttl)
+    session.flush()
+    row = session.scalars(select(AuthToken).where(AuthToken.token_hash == hash_token(token))).one()
+    session.commit()
+    return row, token
+
+
+def list_api_tokens(session: Session, user_id: int) -> list[AuthToken]:
+    """The API tokens of user ``user_id``, oldest first (browser sessions are not listed)."""
+    get_or_404(session, User, user_id, "user")
+    stmt = select(AuthToken).where(AuthToken.user_id == user_id, AuthToken.kind == TokenKind.api)
+    return list(session.scalars(stmt.order_by(AuthToken.id)))
+
+
+def revoke_api_token(session: Session, user_id: int, token_id: int) -> None:
+    """Revoke one API token of user ``user_id``; a token of someone else is reported as missing (404), so that
+    ids of other users' tokens cannot be probed."""
+    row = session.get(AuthToken, token_id)
+    if row is None or row.user_id != user_id or row.kind != TokenKind.api:
+        raise NotFound("API token", token_id)
+    session.delete(row)
+    session.commit()
+
+
+def is_expired(row: AuthToken, now: datetime | None = None) -> bool:
+    if row.expires_at is None:
+        return False
+    expires = row.expires_at if row.expires_at.tzinfo else row.expires_at.replace(tzinfo=UTC)
+    return expires <= (now or datetime.now(UTC))
+
+
+# How finely ``last_used_at`` is kept: one write per token per 10 minutes at most, not one per request.
+TOKEN_USE_RESOLUTION = timedelta(minutes=10)
+
+
+def use_needs_recording(row: AuthToken, now: datetime) -> bool:
+    if row.kind != TokenKind.api:
+        return False
+    last = row.last_used_at
+    if last is None:
+        return True
+    last = last if last.tzinfo else last.replace(tzinfo=UTC)
+    return now - last >= TOKEN_USE_RESOLUTION
+
+
+def record_token_use(session: Session, token_id: int, now: datetime) -> None:
+    """Store ``now`` as the token's last use (committed by the caller's session)."""
+    row = session.get(AuthToken, token_id)
+    if row is not None:
+        row.last_used_at = now
+        session.flush()
 
 
 # Checked against when the name is unknown, so that an unknown user costs the same scrypt time as a known one
@@ -145,13 +221,25 @@ def logout(session: Session, token: str) -> None:
     session.commit()
 
 
+def token_row(session: Session, token: str) -> AuthToken:
+    """The stored token or session of secret ``token``; :class:`Unauthenticated` saying why when it is unknown
+    (or revoked), expired, or its user deactivated."""
+    row = session.scalar(select(AuthToken).where(AuthToken.token_hash == hash_token(token)))
+    if row is None:
+        raise Unauthenticated("Authorization: unknown or revoked token")
+    if is_expired(row):
+        assert row.expires_at is not None
+        when = row.expires_at.strftime("%Y-%m-%d %H:%M UTC")
+        what = "API token" if row.kind == TokenKind.api else "login session"
+        raise Unauthenticated(f"Authorization: this {what} expired at {when}; get a new one")
+    if not row.user.active:
+        raise Unauthenticated("Authorization: this user is deactivated")
+    return row
+
+
 def user_for_token(session: Session, token: str) -> User | None:
     """The active user behind an API token or session secret, or None when it is unknown or expired."""
-    row = session.scalar(select(AuthToken).where(AuthToken.token_hash == hash_token(token)))
-    if row is None or not row.user.active:
+    try:
+        return token_row(session, token).user
+    except Unauthenticated:
         return None
-    if row.expires_at is not None:
-        expires = row.expires_at if row.expires_at.tzinfo else row.expires_at.replace(tzinfo=UTC)
-        if expires < datetime.now(UTC):
-            return None
-    return row.user

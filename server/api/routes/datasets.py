@@ -3,8 +3,10 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from server.api.deps import AdminUser, Limit, Offset, Reader, SessionDep
+from server.schemas.benchmark import BenchmarkSubsetOut
 from server.schemas.common import Page
 from server.schemas.datasets import DatasetCreate, DatasetOut, DatasetStats, DatasetUpdate
+from server.services import benchmark as benchmark_svc
 from server.services import datasets as svc
 
 router = APIRouter(prefix="/datasets", tags=["datasets"])
@@ -29,6 +31,12 @@ def get_dataset(dataset_id: int, session: SessionDep, _: Reader) -> DatasetOut:
 @router.get("/{dataset_id}/stats", response_model=DatasetStats)
 def dataset_stats(dataset_id: int, session: SessionDep, _: Reader) -> DatasetStats:
     return svc.dataset_stats(session, dataset_id)
+
+
+@router.get("/{dataset_id}/benchmark", response_model=list[BenchmarkSubsetOut])
+def benchmark(dataset_id: int, session: SessionDep, _: Reader) -> list[BenchmarkSubsetOut]:
+    """Per benchmark subset: scenes, objects and visible brand names beside the paper's, and a sample view."""
+    return benchmark_svc.benchmark_out(session, dataset_id)
 
 
 @router.patch("/{dataset_id}", response_model=DatasetOut)

@@ -19,7 +19,8 @@ router = APIRouter(prefix="/exports", tags=["exports"])
 @router.get("/categories", response_model=list[CategoryOut])
 def categories(session: SessionDep, _: Reader) -> list[CategoryOut]:
     """The export's category ids for the current catalog (COCO ids, fixed per kind and product id: see
-    ``CATEGORY_KIND_STRIDE``); a YOLO class is a category's 0-based position in this list."""
+    ``CATEGORY_KIND_STRIDE``). An export lists the ones it holds, in this order: a YOLO class is a category's 0-based
+    position among those (``exported_categories`` in the export's ``export.json``)."""
     return [
         CategoryOut(id=c.id, name=c.name, kind=c.kind, product=c.product)
         for c in categories_for(svc.catalog_entries(session))

@@ -1,9 +1,10 @@
 from __future__ import annotations
 
-from datetime import timedelta
+from datetime import UTC, datetime, timedelta
+from typing import Annotated
 
-from fastapi import APIRouter, Request, Response
-from pydantic import BaseModel
+from fastapi import APIRouter, Query, Request, Response
+from pydantic import BaseModel, Field
 
 from server.api.deps import (
     SESSION_COOKIE,
@@ -17,16 +18,42 @@ from server.api.deps import (
     credentials,
     login_limits,
 )
+from server.db.models import AuthToken
 from server.schemas.common import Page
-from server.schemas.users import TokenOut, UserCreate, UserCreated, UserOut, UserUpdate
+from server.schemas.users import (
+    TOKEN_LABEL_MAX,
+    TOKEN_MAX_DAYS,
+    TokenInfo,
+    TokenOut,
+    UserCreate,
+    UserCreated,
+    UserOut,
+    UserUpdate,
+)
 from server.services import users as svc
 
 router = APIRouter(tags=["users"])
 
 
 class LoginIn(BaseModel):
-    name: str
-    password: str
+    name: str = Field(max_length=64)
+    password: str = Field(max_length=256)
+
+
+def _utc(when: datetime | None) -> datetime | None:
+    # SQLite hands timestamps back without their zone; they were written in UTC
+    return when.replace(tzinfo=UTC) if when is not None and when.tzinfo is None else when
+
+
+def token_info(row: AuthToken) -> TokenInfo:
+    return TokenInfo(
+        id=row.id,
+        label=row.label,
+        created_at=_utc(row.created_at) or row.created_at,
+        expires_at=_utc(row.expires_at),
+        last_used_at=_utc(row.last_used_at),
+        expired=svc.is_expired(row, datetime.now(UTC)),
+    )
 
 
 def set_session_cookie(response: Response, token: str, days: float, secure: bool) -> None:
@@ -65,10 +92,45 @@ def me(user: CurrentUser) -> UserOut:
     return UserOut.model_validate(user)
 
 
+TokenLabel = Annotated[str, Query(max_length=TOKEN_LABEL_MAX, description="What the token is for.")]
+ExpiresDays = Annotated[
+    float | None,
+    Query(gt=0, le=TOKEN_MAX_DAYS, allow_inf_nan=False, description="Days until it expires; never when left out."),
+]
+
+
 @router.post("/users/me/tokens", response_model=TokenOut, status_code=201)
-def new_token(session: SessionDep, user: CurrentUser, label: str = "") -> TokenOut:
-    """Issue another API token for yourself; it is shown only in this answer."""
-    return TokenOut(token=svc.issue_api_token(session, user, label))
+def new_token(
+    session: SessionDep, user: CurrentUser, label: TokenLabel = "", expires_days: ExpiresDays = None
+) -> TokenOut:
+    """Issue another API token for yourself, optionally expiring; its secret is shown only in this answer."""
+    ttl = timedelta(days=expires_days) if expires_days is not None else None
+    row, secret = svc.new_api_token(session, user, label, ttl)
+    return TokenOut(**token_info(row).model_dump(), token=secret)
+
+
+@router.get("/users/me/tokens", response_model=list[TokenInfo])
+def my_tokens(session: SessionDep, user: CurrentUser) -> list[TokenInfo]:
+    """Your API tokens (id, label, created, expires, last used; never the secret), oldest first."""
+    return [token_info(row) for row in svc.list_api_tokens(session, user.id)]
+
+
+@router.delete("/users/me/tokens/{token_id}", status_code=204)
+def revoke_my_token(token_id: int, session: SessionDep, user: CurrentUser) -> None:
+    """Revoke one of your API tokens; requests with it are refused (401) from now on."""
+    svc.revoke_api_token(session, user.id, token_id)
+
+
+@router.get("/users/{user_id}/tokens", response_model=list[TokenInfo])
+def user_tokens(user_id: int, session: SessionDep, _: AdminUser) -> list[TokenInfo]:
+    """A user's API tokens, for an admin (never the secrets)."""
+    return [token_info(row) for row in svc.list_api_tokens(session, user_id)]
+
+
+@router.delete("/users/{user_id}/tokens/{token_id}", status_code=204)
+def revoke_user_token(user_id: int, token_id: int, session: SessionDep, _: AdminUser) -> None:
+    """Revoke one API token of a user, for an admin."""
+    svc.revoke_api_token(session, user_id, token_id)
 
 
 @router.get("/users", response_model=Page[UserOut])
@@ -84,6 +146,8 @@ def create_user(data: UserCreate, session: SessionDep, _: AdminUser) -> UserCrea
 
 
 @router.patch("/users/{user_id}", response_model=UserOut)
-def update_user(user_id: int, data: UserUpdate, request: Request, session: SessionDep, _: AdminUser) -> UserOut:
-    """Change a user; a new password ends their browser sessions (except the one making the change)."""
-    return UserOut.model_validate(svc.update_user(session, user_id, data, keep_token=credentials(request)))
+def update_user(user_id: int, data: UserUpdate, request: Request, session: SessionDep, admin: AdminUser) -> UserOut:
+    """Change a user; a new password ends their browser sessions (except the one making the change). Admins
+    cannot deactivate or demote themselves (422)."""
+    updated = svc.update_user(session, user_id, data, keep_token=credentials(request), actor=admin)
+    return UserOut.model_validate(updated)

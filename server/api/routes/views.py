@@ -8,6 +8,7 @@ from pydantic import ValidationError
 
 from labeling.vocabulary import Environment, LabelKind, Subset, ViewStatus
 from server.api.deps import AdminUser, BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SettingsDep
+from server.api.errors import clean_message, field_path
 from server.db.enums import ReviewStatus
 from server.schemas.common import Page
 from server.schemas.labels import LabelChanges, LabelSetChanged, LabelSetOut, LabelSetReplace
@@ -86,8 +87,7 @@ def create_view(
         meta = ViewMeta.model_validate(raw)
     except ValidationError as exc:
         first = exc.errors()[0]
-        field = ".".join(str(p) for p in first["loc"])
-        raise InvalidInput(field, first["msg"]) from None
+        raise InvalidInput(field_path(first["loc"]), clean_message(first["msg"])) from None
     colour_bytes = colour.file.read() if colour is not None else None
     depth_bytes = depth.file.read() if depth is not None else None
     view = svc.create_view(session, blobs, meta, colour_bytes, depth_bytes)

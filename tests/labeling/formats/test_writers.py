@@ -11,11 +11,13 @@ import pytest
 from PIL import Image
 from pycocotools.coco import COCO
 
+from labeling.formats.bop import ProductModel, bop_view, scene_files
 from labeling.formats.coco import coco_document
 from labeling.formats.export import write_export
 from labeling.formats.labelme import labelme_document
+from labeling.formats.labelme_pixels import pillow_mask
 from labeling.formats.model import ExportLabel, ExportObject, ExportView, categories_for
-from labeling.formats.others import bop_scene, cvat_xml, semantic_maps, yolo_lines
+from labeling.formats.others import cvat_xml, semantic_maps, yolo_lines
 from labeling.formats.sinks import FolderSink, ZipSink
 from labeling.masks import polygon_rle
 from labeling.metrics.coco_ap import coco_ap
@@ -50,7 +52,7 @@ def test_category_ids_are_stable_and_start_at_one() -> None:
 
 def test_coco_loads_in_pycocotools_without_warnings_and_scores_perfect_prediction_ap_1() -> None:
     doc = coco_document([view(1), view(2, 2)], categories_for(CATALOG))
-    doc["annotations"][2]["id"], doc["annotations"][3]["id"] = 3, 4
+    assert [a["id"] for a in doc["annotations"]] == [1, 2, 3, 4]  # from 1 within the document
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         coco = COCO()
@@ -91,7 +93,10 @@ def test_labelme_document_is_exactly_labelme_shaped() -> None:
     assert [s["label"] for s in doc["shapes"]] == ["object/aurora", "brandname/borealis", "brandname/borealis"]
     assert [s["group_id"] for s in doc["shapes"]] == [1, 2, 2]
     assert {"label", "points", "group_id", "shape_type", "flags", "description"} <= set(doc["shapes"][0])
-    assert doc["shapes"][0]["points"][1] == [30.0, 10.0]
+    # points fitted to labelme's rasteriser (labeling.formats.labelme_pixels), our exact vertices beside them
+    assert doc["shapes"][0]["textpnp:points"] == [list(p) for p in SQUARE]
+    assert all(isinstance(c, int) for p in doc["shapes"][0]["points"] for c in p)
+    assert pillow_mask(doc["shapes"][0]["points"], 64, 48).sum() == 400
 
 
 def test_multi_part_label_of_instance_zero_gets_its_own_group() -> None:
@@ -115,7 +120,7 @@ def test_cvat_xml_parses_with_polygons() -> None:
     assert root.findtext("version") == "1.1"
     polygons = root.findall("./image/polygon")
     assert [p.get("label") for p in polygons] == ["object/aurora", "brandname/borealis", "brandname/borealis"]
-    assert polygons[0].get("points") == "10.00,10.00;30.00,10.00;30.00,30.00;10.00,30.00"
+    assert polygons[0].get("points") == "10.000,10.000;30.000,10.000;30.000,30.000;10.000,30.000"
     assert polygons[1].get("group_id") == polygons[2].get("group_id")
 
 
@@ -148,13 +153,16 @@ def test_bop_pose_is_object_in_camera() -> None:
         labels=(ExportLabel(1, "object", "aurora", 1, [SQUARE], visible_fraction=0.8),),
         objects=(ExportObject("aurora", 1, T_world_obj),),
     )
-    files = bop_scene([v], PRODUCTS)
+    records = bop_view(
+        v, {"aurora": ProductModel("box", {"width": 20, "depth": 20, "height": 20})}, {"aurora": 1}, None
+    )
+    files = scene_files({0: records})
     gt = json.loads(files["scene_gt.json"])["0"][0]
     assert gt["obj_id"] == 1
     assert gt["cam_t_m2c"] == pytest.approx([10.0, -20.0, 670.0])
     info = json.loads(files["scene_gt_info.json"])["0"][0]
-    assert info["px_count_visib"] == 400 and info["visib_fract"] == 0.8
-    assert json.loads(files["scene_camera.json"])["0"]["cam_K"][0] == 60
+    assert info["px_count_visib"] == 400 and info["bbox_visib"] == [10, 10, 20, 20]
+    assert json.loads(files["scene_camera.json"])["0"]["cam_K"][:3] == [60, 0.0, 31.5]  # OpenCV: centres at integers
 
 
 def _png() -> bytes:
@@ -207,7 +215,17 @@ def test_cvat_declares_its_attributes_and_carries_the_reading_direction() -> Non
     declared = {
         label.findtext("name"): [a.findtext("name") for a in label.iter("attribute")] for label in root.iter("label")
     }
-    assert declared["brandname/aurora"] == ["instance", "reading_deg"] and declared["object/aurora"] == ["instance"]
+    assert declared["brandname/aurora"] == [
+        "instance",
+        "textpnp:reading_deg",
+        "textpnp:reading_guessed",
+        "textpnp:visible_fraction",
+    ]
+    assert declared["object/aurora"] == ["instance", "textpnp:visible_fraction"]
     polygons = {p.get("label"): {a.get("name"): a.text for a in p.iter("attribute")} for p in root.iter("polygon")}
-    assert polygons["brandname/aurora"] == {"instance": "2", "reading_deg": "-170.5"}
+    assert polygons["brandname/aurora"] == {
+        "instance": "2",
+        "textpnp:reading_deg": "-170.5",
+        "textpnp:reading_guessed": "false",
+    }
     assert polygons["object/aurora"] == {"instance": "2"}

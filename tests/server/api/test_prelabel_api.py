@@ -72,6 +72,8 @@ def test_training_job_can_be_cancelled(reviewer: Api, single_dataset: int) -> No
 def test_bad_requests_name_the_field(reviewer: Api, single_dataset: int) -> None:
     bad = reviewer.post("/api/v1/prelabel/train", json={"dataset_id": single_dataset, "holdout": 2})
     assert bad.status_code == 422 and bad.json()["errors"][0]["field"].endswith("holdout")
+    no_steps = reviewer.post("/api/v1/prelabel/train", json={"dataset_id": single_dataset, "steps": 0})
+    assert no_steps.status_code == 422 and no_steps.json()["errors"][0]["field"].endswith("steps")
     assert reviewer.post("/api/v1/prelabel/train", json={"dataset_id": 999}).status_code == 404
     assert reviewer.post("/api/v1/prelabel/run", json={"dataset_id": single_dataset, "model_id": 5}).status_code == 404
     corrupt = reviewer.post(

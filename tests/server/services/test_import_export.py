@@ -14,7 +14,9 @@ import pytest
 from PIL import Image
 from sqlalchemy import func, select
 
+from labeling.formats.labelme import read_labelme
 from labeling.formats.mapping import LabelMapping
+from labeling.formats.problems import Problems
 from labeling.masks import mask_rle, polygon_rle, rle_area, rle_bbox
 from labeling.metrics.coco_ap import coco_ap
 from labeling.vocabulary import LabelStatus
@@ -96,10 +98,15 @@ def test_labelme_round_trip_keeps_shapes(
             again = json.loads((tmp_path / "out" / "images" / f"scene{s}" / f"{v:04d}.json").read_text())
             assert again["imagePath"] == f"{v:04d}.png" and (again["imageWidth"], again["imageHeight"]) == (W, H)
             assert (tmp_path / "out" / "images" / f"scene{s}" / f"{v:04d}.png").read_bytes() == png(10 * s + v)
-            key = lambda sh: (sh["label"], sh["points"][0])  # noqa: E731
-            for a, b in zip(sorted(original, key=key), sorted(again["shapes"], key=key), strict=True):
-                assert a["label"] == b["label"] and a["group_id"] == b["group_id"]
-                assert np.allclose(a["points"], b["points"], atol=1e-6)
+            # the points are fitted to labelme's rasteriser (labeling.formats.labelme_pixels); read back, the
+            # shapes are the ones the first import read
+            first = read_labelme(source / f"scene{s}" / f"v{v}.json", Problems())
+            second = read_labelme(tmp_path / "out" / "images" / f"scene{s}" / f"{v:04d}.json", Problems())
+            assert first is not None and second is not None and len(again["shapes"]) == len(original)
+            key = lambda sh: (sh.label, sh.points[0])  # noqa: E731
+            for a, b in zip(sorted(first.shapes, key=key), sorted(second.shapes, key=key), strict=True):
+                assert a.label == b.label and a.group_id == b.group_id
+                assert np.allclose(a.points, b.points, atol=1e-6)
 
 
 def test_coco_round_trip_keeps_areas_and_boxes(
@@ -323,7 +330,7 @@ def test_export_filters_status_and_brandname_criterion(
     scenes = split["split_scenes"]
     assert isinstance(scenes, dict) and not set(scenes["train"]) & set(scenes["val"])
     assert split["splits"] == {"train": 2, "val": 1}
-    assert (tmp_path / "split" / "data.yaml").read_text().startswith("path: .")
+    assert (tmp_path / "split" / "data.yaml").read_text().startswith('train: "images/train"')  # no cwd-bound path
 
 
 @pytest.mark.parametrize("fmt", ["labelme", "coco"])

@@ -71,7 +71,8 @@ def test_a_split_coco_export_imports_every_split(
 ) -> None:
     out = tmp_path / "out"
     manifest = export(database, blobs, "coco", out, split="train=0.5,val=0.5", seed=1)
-    assert len([n for n in manifest["splits"] if manifest["splits"][n]]) == 2  # type: ignore[index, union-attr]
+    splits = manifest["splits"]
+    assert isinstance(splits, dict) and len([n for n, views in splits.items() if views]) == 2
     assert len(list((out / "annotations").glob("*.json"))) == 2
     summary = again(database, blobs, admin_user, "coco", out, "back")
     assert summary.views == 4
