@@ -48,10 +48,46 @@ def _number(value: Any, field: str) -> float:
     return number
 
 
+_COORDINATE_TYPES = (int, float)
+
+
+def _checked_points(raw_part: list[Any], part_field: str, width: float, height: float) -> NDArray[np.float64]:
+    """One part's points as an (n, 2) array, each checked as a pair of finite numbers inside the image.
+
+    The usual input (lists of two JSON numbers) is checked by type in one pass and by value in numpy; anything
+    else takes the point-by-point path, which names the first bad point.
+    """
+    exact = all(
+        type(pt) is list and len(pt) == 2 and type(pt[0]) in _COORDINATE_TYPES and type(pt[1]) in _COORDINATE_TYPES
+        for pt in raw_part
+    )
+    if exact:
+        xy = np.array(raw_part, dtype=np.float64)
+        inside = np.isfinite(xy).all(axis=1) & (xy >= 0).all(axis=1) & (xy[:, 0] <= width) & (xy[:, 1] <= height)
+        if inside.all():
+            return xy
+        first = int(np.flatnonzero(~inside)[0])
+        raw_part = raw_part[first:]  # the slow path below finds and names it
+        offset = first
+    else:
+        offset = 0
+    out: list[Point] = []
+    for i, raw_point in enumerate(raw_part, start=offset):
+        point_field = f"{part_field}[{i}]"
+        if not isinstance(raw_point, list | tuple) or len(raw_point) != 2:
+            raise GeometryError(point_field, "must be a pair [x, y]")
+        x = _number(raw_point[0], point_field)
+        y = _number(raw_point[1], point_field)
+        if not (0.0 <= x <= width and 0.0 <= y <= height):
+            raise GeometryError(point_field, f"point ({x:g}, {y:g}) lies outside the {width} × {height} image")
+        out.append((x, y))
+    return np.asarray(out, dtype=np.float64)
+
+
 def validate_polygon(
     raw: Any,
-    width: int,
-    height: int,
+    width: float,
+    height: float,
     field: str = "polygon",
     max_vertices: int | None = None,
     max_parts: int | None = None,
@@ -78,25 +114,15 @@ def validate_polygon(
             raise GeometryError(part_field, "must be a list of [x, y] points")
         if len(raw_part) < 3:
             raise GeometryError(part_field, f"has {len(raw_part)} points; a polygon needs at least 3")
-        part: Part = []
-        for i, raw_point in enumerate(raw_part):
-            point_field = f"{part_field}[{i}]"
-            if not isinstance(raw_point, list | tuple) or len(raw_point) != 2:
-                raise GeometryError(point_field, "must be a pair [x, y]")
-            x = _number(raw_point[0], point_field)
-            y = _number(raw_point[1], point_field)
-            if not (0.0 <= x <= width and 0.0 <= y <= height):
-                raise GeometryError(point_field, f"point ({x:g}, {y:g}) lies outside the {width} × {height} image")
-            part.append((x, y))
-        xy = np.asarray(part)
+        xy = _checked_points(raw_part, part_field, width, height)
         if np.linalg.matrix_rank(xy - xy.mean(axis=0), tol=1e-9) < 2:
             raise GeometryError(part_field, "has zero area (all points on one line)")
-        shape = ShapelyPolygon(part)
-        if not shape.is_valid:
+        shape = shapely.polygons(xy)
+        if not shapely.is_valid(shape):
             raise GeometryError(part_field, "intersects itself")
-        if shape.area < MIN_AREA_PX:
+        if shapely.area(shape) < MIN_AREA_PX:
             raise GeometryError(part_field, "has zero area")
-        parts.append(part)
+        parts.append(list(map(tuple, xy.tolist())))
     return parts
 
 
@@ -169,7 +195,11 @@ def _convex_hull(xy: NDArray[np.float64]) -> NDArray[np.float64]:
         starts = np.flatnonzero(np.r_[True, pts[1:, 0] != pts[:-1, 0]])
         ends = np.r_[starts[1:], len(pts)] - 1
         candidates = np.concatenate([pts[starts], pts[ends]])
-    hull = shapely.convex_hull(shapely.multipoints(candidates))
+    if len(candidates) < 3:
+        return np.unique(candidates, axis=0)
+    # one line string through the candidates: GEOS builds it from the array at once (a multipoint of tens of
+    # thousands of points costs tens of milliseconds to build), and its hull is the points' hull
+    hull = shapely.convex_hull(shapely.linestrings(candidates))
     if not isinstance(hull, ShapelyPolygon):  # fewer than 3 distinct or collinear points
         return np.unique(candidates, axis=0)
     return np.asarray(hull.exterior.coords, dtype=np.float64)[:-1]

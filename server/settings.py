@@ -25,7 +25,7 @@ class Settings(BaseSettings):
     session_days: float = Field(default=14.0, gt=0, description="Lifetime of a browser login session, days.")
     thumbnail_px: int = Field(default=256, ge=32, le=1024, description="Longest side of a thumbnail, px.")
     max_polygon_vertices: int = Field(
-        default=20_000, ge=3, description="Most vertices of one label, all its parts together (422 beyond)."
+        default=10_000, ge=3, description="Most vertices of one label, all its parts together (422 beyond)."
     )
     max_label_parts: int = Field(default=100, ge=1, description="Most parts (polygons) of one label (422 beyond).")
     max_image_pixels: int = Field(

@@ -9,6 +9,7 @@ from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep
 from server.schemas.common import Page
 from server.schemas.labels import LabelCreate, LabelHistoryEntry, LabelOut, LabelUpdate, LabelWriteOut
 from server.services import labels as svc
+from server.services.validation import polygons_checked_first
 
 router = APIRouter(prefix="/labels", tags=["labels"])
 
@@ -49,7 +50,8 @@ def list_labels(
 
 @router.post("", response_model=LabelWriteOut, status_code=201)
 def create_label(data: LabelCreate, session: SessionDep, user: CurrentUser) -> LabelWriteOut:
-    label, view_revision = svc.create_label(session, data, user)
+    with polygons_checked_first(session, [data.polygon]):
+        label, view_revision = svc.create_label(session, data, user)
     return _written(session, label.id, view_revision)
 
 
@@ -61,7 +63,8 @@ def get_label(label_id: int, session: SessionDep, _: Reader) -> LabelOut:
 @router.patch("/{label_id}", response_model=LabelWriteOut)
 def update_label(label_id: int, data: LabelUpdate, session: SessionDep, user: CurrentUser) -> LabelWriteOut:
     """Update fields of a label seen at ``revision``; a stale revision is answered 409 with the current label."""
-    label, view_revision = svc.update_label(session, label_id, data, user)
+    with polygons_checked_first(session, [data.polygon]):
+        label, view_revision = svc.update_label(session, label_id, data, user)
     return _written(session, label.id, view_revision)
 
 

@@ -17,6 +17,7 @@ from server.services import labels as label_svc
 from server.services import views as svc
 from server.services.errors import InvalidInput
 from server.services.review import review_view
+from server.services.validation import polygons_checked_first
 
 router = APIRouter(prefix="/views", tags=["views"])
 
@@ -155,11 +156,14 @@ def get_label_set(view_id: int, session: SessionDep, _: Reader) -> Response:
 def save_label_changes(view_id: int, data: LabelChanges, session: SessionDep, user: CurrentUser) -> Response:
     """Save what changed since ``labels_revision`` (created, updated, deleted labels; each update and deletion
     with the label's revision its author saw); the answer holds only those labels and the new revision."""
-    out = label_svc.save_label_changes(session, view_id, data, user)
+    polygons = [c.polygon for c in data.create] + [u.polygon for u in data.update]
+    with polygons_checked_first(session, polygons):
+        out = label_svc.save_label_changes(session, view_id, data, user)
     return Response(out.model_dump_json(), media_type="application/json")
 
 
 @router.put("/{view_id}/labels", response_model=LabelSetOut)
 def replace_label_set(view_id: int, data: LabelSetReplace, session: SessionDep, user: CurrentUser) -> LabelSetOut:
     """Replace the view's whole label set, made against ``labels_revision`` (409 with the current set if stale)."""
-    return label_svc.replace_label_set(session, view_id, data, user)
+    with polygons_checked_first(session, [item.polygon for item in data.labels]):
+        return label_svc.replace_label_set(session, view_id, data, user)

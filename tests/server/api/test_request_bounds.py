@@ -25,7 +25,7 @@ from PIL import Image
 from server.settings import Settings
 from tests.conftest import Catalog, LiveServer, Tokens, intrinsics_json
 
-pytestmark = [pytest.mark.live, pytest.mark.timing]
+pytestmark = pytest.mark.live
 
 WIDTH, HEIGHT = 1280, 960
 HUGE = 100_000
@@ -142,12 +142,7 @@ def test_a_polygon_of_100000_vertices_is_refused_in_50_ms(
     assert statistics.median(timings.refused) <= 0.050, timings.report
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="not met yet: a 20,000-vertex save takes ~250 ms and holds the SQLite write lock (taken at the token "
-    "check) and the GIL while it validates and computes geometry, so other clients' small saves reach p99 ~240 ms; "
-    "validating before the write transaction is what is left (issue 14)",
-)
+@pytest.mark.timing
 def test_a_label_of_the_maximum_saves_in_200_ms_and_small_saves_keep_p99_100_ms(
     live_server: LiveServer, settings: Settings, tokens: Tokens, catalog: Catalog
 ) -> None:
