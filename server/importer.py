@@ -12,7 +12,7 @@ an import interrupted while writing continues where it stopped.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +20,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from labeling.vocabulary import Environment
+from server.batches import runs
 from server.blobs import BlobStore
 from server.db.enums import DatasetKind
 from server.db.models import Scene, View
@@ -132,7 +133,7 @@ def import_views(
         checked.append(_check_one(folder, index, path, intrinsics[folder]))
     dataset_id = dataset.id if dataset is not None else None
     written = 0
-    for batch in _batches(checked):
+    for batch in runs(checked, lambda item: item.folder, WRITE_BATCH):
         dataset_id = _write_batch(session, blobs, batch, dataset_id, dataset_name, kind, environment, scene_ids)
         written += len(batch)
         if progress:
@@ -168,17 +169,6 @@ def _check_one(folder: Path, index: int, path: Path, given: dict[str, float] | N
             raise ImportFailed(depth_path, exc.message) from None
     intrinsics = Intrinsics(**given) if given else default_intrinsics(decoded.width, decoded.height)
     return _Checked(folder, index, path, depth_path if depth_path.is_file() else None, intrinsics)
-
-
-def _batches(checked: list[_Checked]) -> Iterator[list[_Checked]]:
-    batch: list[_Checked] = []
-    for item in checked:
-        if batch and (len(batch) == WRITE_BATCH or batch[0].folder != item.folder):
-            yield batch
-            batch = []
-        batch.append(item)
-    if batch:
-        yield batch
 
 
 def _write_batch(

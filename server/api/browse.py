@@ -103,14 +103,7 @@ def dataset_page(
         "page": page,
         "pages": max(1, -(-count // PAGE)),
         "scene_names": scene_names,
-        "filters": {
-            "scene": scene,
-            "subset": subset,
-            "environment": environment,
-            "state": state,
-            "kind": kind,
-            "product": product,
-        },
+        "filters": given,
         "choices": choices,
     }
     return templates.TemplateResponse(request, "dataset.html", context)

@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session
 from labeling.formats.mapping import LabelMapping
 from labeling.formats.problems import Problems
 from labeling.vocabulary import Environment, LabelKind, LabelSource, LabelStatus
+from server.batches import runs
 from server.blobs import BlobStore
 from server.db.enums import DatasetKind
 from server.db.models import Product, Scene, User, View
@@ -132,7 +133,7 @@ def import_dataset(
         if not dry_run:
             target = _Target(dataset_id, dataset_name, kind, environment, scenes, product_ids, user, status)
             done = 0
-            for batch in _batches(todo):
+            for batch in runs(todo, lambda view: view.scene, WRITE_BATCH):
                 _write_batch(session, blobs, batch, target)
                 done += len(batch)
                 if progress:
@@ -152,18 +153,6 @@ class _Target:
     product_ids: dict[str, int]
     user: User
     status: LabelStatus
-
-
-def _batches(todo: list[PlannedView]) -> Iterator[list[PlannedView]]:
-    """Runs of at most ``WRITE_BATCH`` views of one scene, in order."""
-    batch: list[PlannedView] = []
-    for view in todo:
-        if batch and (len(batch) == WRITE_BATCH or batch[0].scene != view.scene):
-            yield batch
-            batch = []
-        batch.append(view)
-    if batch:
-        yield batch
 
 
 def _write_batch(session: Session, blobs: BlobStore, batch: list[PlannedView], target: _Target) -> None:
