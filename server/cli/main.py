@@ -9,6 +9,7 @@ import typer
 
 from server.cli import common
 from server.cli.benchmark import app as benchmark_app
+from server.cli.capture import app as capture_app
 from server.cli.datasets import eval_app, export, import_app
 from server.cli.db import app as db_app
 from server.cli.prelabel import app as prelabel_app
@@ -28,6 +29,7 @@ app.add_typer(import_app, name="import")
 app.add_typer(eval_app, name="eval")
 app.add_typer(prelabel_app, name="prelabel")
 app.add_typer(benchmark_app, name="benchmark")
+app.add_typer(capture_app, name="capture")
 
 
 @app.callback()

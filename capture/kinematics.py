@@ -1,0 +1,136 @@
+"""UR5 (CB3) kinematics: numpy forward kinematics from the DH table, analytic inverse through ``ur-analytic-ik``.
+
+Units: lengths in **millimetres** (as everywhere in the project), angles in radians; poses are 4×4 homogeneous
+matrices named ``T_a_b`` (frame b expressed in frame a). ``base`` is the DH base frame of Universal Robots' table,
+which is the frame the controller reports TCP poses in (ROS calls it ``base``; ROS's ``base_link`` is turned 180°
+about z); ``flange`` is the DH frame 6, the tool flange (z out of the flange face), i.e. the TCP with a zero TCP
+offset. ``ur-analytic-ik`` uses the same standard-DH chain and the same nominal UR5 values in metres, so the only
+conversion at its boundary is mm ↔ m.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+import ur_analytic_ik  # type: ignore[import-untyped]
+from numpy.typing import NDArray
+
+Joints = NDArray[np.float64]  # (6,) radians: base, shoulder, elbow, wrist 1, wrist 2, wrist 3
+
+# Universal Robots' nominal DH parameters of the UR5 (CB3), standard (distal) convention, mm and rad.
+UR5_D_MM = (89.159, 0.0, 0.0, 109.15, 94.65, 82.3)
+UR5_A_MM = (0.0, -425.0, -392.25, 0.0, 0.0, 0.0)
+UR5_ALPHA_RAD = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+
+# Joint limits (rad). The CB3 allows ±360° on every joint; the elbow is kept within ±180° as in Universal Robots'
+# ROS description, because beyond that the forearm runs into the upper arm.
+JOINT_LIMITS_RAD: NDArray[np.float64] = np.array(
+    [[-2 * math.pi, 2 * math.pi]] * 2 + [[-math.pi, math.pi]] + [[-2 * math.pi, 2 * math.pi]] * 3
+)
+
+
+def _dh(theta: float, d: float, a: float, alpha: float) -> NDArray[np.float64]:
+    ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
+    return np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0.0, sa, ca, d], [0, 0, 0, 1]])
+
+
+def joint_frames(q: Joints) -> list[NDArray[np.float64]]:
+    """``T_base_i`` for i = 1..6 (mm): the DH frame after each joint; the last is ``T_base_flange``."""
+    if np.shape(q) != (6,):
+        raise ValueError(f"joints: expected 6 angles (rad), got shape {np.shape(q)}")
+    T = np.eye(4)
+    frames = []
+    for theta, d, a, alpha in zip(q, UR5_D_MM, UR5_A_MM, UR5_ALPHA_RAD, strict=True):
+        T = T @ _dh(float(theta), d, a, alpha)
+        frames.append(T)
+    return frames
+
+
+def forward_kinematics(q: Joints) -> NDArray[np.float64]:
+    """``T_base_flange`` (mm) at joint angles ``q`` (rad)."""
+    return joint_frames(q)[-1]
+
+
+def within_limits(q: Joints) -> bool:
+    """Whether every joint angle (rad) lies within :data:`JOINT_LIMITS_RAD`."""
+    return bool(np.all(q >= JOINT_LIMITS_RAD[:, 0]) and np.all(q <= JOINT_LIMITS_RAD[:, 1]))
+
+
+def _to_metres(T_mm: NDArray[np.float64]) -> NDArray[np.float64]:
+    T = np.array(T_mm, dtype=np.float64, order="C")
+    T[:3, 3] /= 1000.0
+    return T
+
+
+def ik_solutions(T_base_flange: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Every joint vector (rad, each angle in [-π, π]) that puts the flange at ``T_base_flange`` (mm): up to 8 rows
+    of 6, none when the pose is out of reach. Joint limits are not applied (see :func:`nearest_solution`)."""
+    if np.shape(T_base_flange) != (4, 4):
+        raise ValueError(f"T_base_flange: expected a 4×4 matrix, got shape {np.shape(T_base_flange)}")
+    solutions = ur_analytic_ik.ur5.inverse_kinematics(_to_metres(T_base_flange))
+    return np.array([np.asarray(s, np.float64).reshape(6) for s in solutions]).reshape(-1, 6)
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """The chosen joint vector (rad) or None, and why not when None."""
+
+    joints: Joints | None
+    reason: str | None = None
+
+
+def nearest_turns(solution: Joints, current: Joints) -> Joints | None:
+    """``solution`` with each angle moved by whole turns (±2π) to the value within the joint limits nearest to
+    ``current`` (rad); None when some angle fits the limits at no turn. Whole turns move no link."""
+    out = np.empty(6)
+    for i in range(6):
+        low, high = JOINT_LIMITS_RAD[i]
+        k = round((float(current[i]) - float(solution[i])) / (2 * math.pi))
+        fitting = [c for c in (float(solution[i]) + 2 * math.pi * (k + d) for d in (-1, 0, 1)) if low <= c <= high]
+        if not fitting:
+            return None
+        out[i] = min(fitting, key=lambda c: abs(c - float(current[i])))
+    return out
+
+
+def joint_distance(a: Joints, b: Joints) -> float:
+    """The largest single joint change (rad) between ``a`` and ``b``: what sets the duration of a joint move."""
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
+
+
+def nearest_of(solutions: Iterable[Joints], current: Joints) -> Joints | None:
+    """Of ``solutions``, each at its nearest turns, the one within limits whose largest joint change from
+    ``current`` is smallest (ties: the smallest summed change); None when none fits the limits."""
+    best: Joints | None = None
+    best_key = (math.inf, math.inf)
+    for s in solutions:
+        q = nearest_turns(s, current)
+        if q is None:
+            continue
+        key = (joint_distance(q, current), float(np.sum(np.abs(q - current))))
+        if key < best_key:
+            best, best_key = q, key
+    return best
+
+
+def nearest_solution(T_base_flange: NDArray[np.float64], current: Joints) -> IKResult:
+    """The inverse-kinematics solution within the joint limits nearest to ``current`` (rad), see :func:`nearest_of`."""
+    solutions = ik_solutions(T_base_flange)
+    if len(solutions) == 0:
+        return IKResult(None, "out of reach: no inverse kinematics solution for the flange pose")
+    best = nearest_of(solutions, current)
+    if best is None:
+        return IKResult(None, f"joint limits: all {len(solutions)} inverse kinematics solutions break them")
+    return IKResult(best)
+
+
+def pose_error(T_a: NDArray[np.float64], T_b: NDArray[np.float64]) -> tuple[float, float]:
+    """(translation error in mm, rotation error in rad) between two poses."""
+    dt = float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]))
+    R = T_a[:3, :3].T @ T_b[:3, :3]
+    # atan2 of sine and cosine: acos of the trace alone loses half the digits near zero
+    sine = 0.5 * float(np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]))
+    return dt, math.atan2(sine, (float(np.trace(R)) - 1.0) / 2.0)
