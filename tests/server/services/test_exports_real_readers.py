@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import collections
 import json
+import os
+import subprocess
+import sys
 import uuid
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
@@ -178,26 +181,32 @@ def test_ultralytics_verifies_the_yolo_export_from_anywhere(
     elsewhere: Path,
     ultralytics_config: Path,
 ) -> None:
-    from ultralytics.data.utils import check_det_dataset, img2label_paths, verify_image_label
-    from ultralytics.utils import USER_CONFIG_DIR
-
-    assert ultralytics_config == USER_CONFIG_DIR
     manifest = export(database, blobs, single_dataset, "yolo", tmp_path / "yolo", split=SPLIT)
-    data = check_det_dataset(str(tmp_path / "yolo" / "data.yaml"))
-    names = data["names"]
-    assert set(data) >= {"train", "val", "test"}
+    reader = Path(__file__).with_name("yolo_reader.py")
+    done = subprocess.run(
+        [sys.executable, str(reader), str(tmp_path / "yolo" / "data.yaml")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=elsewhere,
+        env={**os.environ, "YOLO_CONFIG_DIR": str(ultralytics_config.parent), "YOLO_OFFLINE": "1"},
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    data = json.loads(done.stdout.strip().splitlines()[-1])
+    assert Path(data["config_dir"]) == ultralytics_config
+    names = {int(k): v for k, v in data["names"].items()}
+    assert set(data["keys"]) >= {"train", "val", "test"}
     with database.read_session() as session:
         catalog = {c.id: c.name for c in categories_for(catalog_entries(session))}
     assert list(names.values()) == [catalog[i] for i in manifest["exported_categories"]]
     counts: collections.Counter[str] = collections.Counter()
     used: set[int] = set()
     for split in ("train", "val", "test"):
-        images = sorted(p for p in Path(data[split]).rglob("*") if p.suffix == ".png")
-        assert len(images) == manifest["splits"][split]
-        for image, label in zip(images, img2label_paths([str(p) for p in images]), strict=True):
-            *_, nm, nf, ne, nc, msg = verify_image_label((str(image), label, "", False, len(names), 0, 0, False))
-            counts.update({"missing": nm, "found": nf, "empty": ne, "corrupt": nc})
-            assert not msg, msg
-            used |= {int(line.split()[0]) for line in Path(label).read_text().splitlines()}
+        rows = data["splits"][split]
+        assert len(rows) == manifest["splits"][split]
+        for row in rows:
+            counts.update({k: row[k] for k in ("missing", "found", "empty", "corrupt")})
+            assert not row["msg"], row["msg"]
+            used |= {int(line.split()[0]) for line in Path(row["label"]).read_text().splitlines()}
     assert counts["missing"] == counts["corrupt"] == 0 and counts["found"] == manifest["views"]
     assert used == set(range(len(names)))  # every class has labels: no placeholder class
