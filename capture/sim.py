@@ -18,10 +18,14 @@ from numpy.typing import NDArray
 from capture.cell import Cell
 from capture.hardware import RGBD, Arm, ArmError, FrameDropped, Intrinsics, ProtectiveStop
 from capture.kinematics import forward_kinematics, nearest_solution, within_limits
+from labeling.records import LabelRecord, ObjectRecord
+from labeling.vocabulary import BrandFacing, LabelKind
 from synth.depth_noise import SR300Noise, sr300_depth
 
 if TYPE_CHECKING:
-    from synth.render import Placed, SceneRenderer
+    from synth.camera import Camera as SynthCamera
+    from synth.generate import CatalogProduct
+    from synth.render import Frame, Placed, SceneRenderer
 
 
 def _rotation(axis_angle: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -132,6 +136,7 @@ class SimCamera:
         self._rng = rng or np.random.default_rng(0)
         self._noise, self._drop = depth_noise, drop_rate
         self._renderer: SceneRenderer | None = None
+        self._last: tuple[SynthCamera, Frame] | None = None
         i = cell.intrinsics
         self._intrinsics = Intrinsics(i["fx"], i["fy"], i["cx"], i["cy"], int(i["width"]), int(i["height"]))
 
@@ -157,14 +162,69 @@ class SimCamera:
             s = self.scene
             self._renderer = SceneRenderer(list(s.placed), s.tote_mm, s.light_rgb, s.light_intensity)
         i = self._intrinsics
-        frame = self._renderer.render(Camera(i.fx, i.fy, i.cx, i.cy, i.width, i.height, self.T_world_cam()))
+        cam = Camera(i.fx, i.fy, i.cx, i.cy, i.width, i.height, self.T_world_cam())
+        frame = self._renderer.render(cam)
+        self._last = (cam, frame)
         depth = frame.depth_mm
         if self._noise is not None:
             depth = sr300_depth(depth, frame.colour, self._rng, self._noise)
         return RGBD(frame.colour, depth)
+
+    def auto_labels(self) -> tuple[LabelRecord, ...]:
+        """synth's automatic labels (polygons in px) of the last frame :meth:`capture` delivered, from the exact
+        render (before depth noise): what a simulated view is pre-labelled with."""
+        from synth.annotate import annotate
+
+        if self._last is None or self._renderer is None:
+            raise RuntimeError("auto_labels: no frame captured yet")
+        cam, frame = self._last
+        instances = [p.instance for p in self.scene.placed]
+        labels = annotate(self._renderer, cam, frame.code, instances, depth_mm=frame.depth_mm)
+        return tuple(
+            LabelRecord(LabelKind(lb.kind), lb.instance, lb.parts, lb.visible_fraction, lb.reading_deg) for lb in labels
+        )
 
     def close(self) -> None:
         """Free the renderer's GL copies of the scene."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self._last = None
+
+
+def synth_scene(
+    catalog: list[CatalogProduct], seed: int, objects: int, tote_mm: tuple[float, float, float]
+) -> tuple[SimScene, tuple[ObjectRecord, ...]]:
+    """A tote scene sampled and settled as synth samples its scenes (distinct products, brand up), seeded by
+    ``seed`` alone so that a resumed session rebuilds the same scene; with the object records to store."""
+    from PIL import Image
+
+    from synth.render import Placed
+    from synth.scene import ProductShape, sample_scene
+
+    rng = np.random.default_rng([seed])
+    shapes = [ProductShape(p.slug, p.shape, p.size_mm, p.brand_region) for p in catalog]
+    spec = sample_scene(shapes, rng, objects, tote_mm)
+    by_slug = {p.slug: p for p in catalog}
+    placed = []
+    for o in spec.objects:
+        product = by_slug[o.slug]
+        faces = {}
+        for face, file in product.texture_files.items():
+            with Image.open(file) as image:
+                faces[face] = image.convert("RGB")
+        placed.append(
+            Placed(
+                o.instance,
+                product.shape,
+                product.size_mm,
+                faces,
+                product.brand_region,
+                product.barcode_region,
+                o.T_world_obj,
+            )
+        )
+    records = tuple(
+        ObjectRecord(o.slug, o.instance, o.T_world_obj.tolist(), BrandFacing(o.brand_facing)) for o in spec.objects
+    )
+    return SimScene(tuple(placed), tote_mm, spec.light_rgb, spec.light_intensity), records

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 from typing import Annotated
 
@@ -59,3 +60,75 @@ def plan(
             raise common.fail(f"--out: folder {str(out.parent)!r} does not exist")
         draw_plan(view_plan, out)
         typer.echo(f"plan drawn: {out}")
+
+
+@app.command("run")
+def run(
+    scene: Annotated[str, typer.Option(help="Scene name; a re-run completes its missing views.")],
+    dataset: Annotated[str, typer.Option(help="Dataset name; created when missing (kind virtual train).")],
+    sim: Annotated[bool, typer.Option("--sim", help="Use the simulated cell (the only backend so far).")] = False,
+    seed: Annotated[int, typer.Option(help="Seed of the simulated scene (a resumed scene keeps its own).")] = 0,
+    objects: Annotated[int, typer.Option(help="Products settled in the simulated tote.")] = 3,
+    drop_rate: Annotated[float, typer.Option(help="Share of frames the simulated camera drops, in [0, 1).")] = 0.0,
+    retries: Annotated[int, typer.Option(help="Extra tries of a view after a dropped frame or a failed move.")] = 2,
+    protective_stop: Annotated[
+        list[int] | None,
+        typer.Option(help="Simulate a protective stop on this arm move (0-based; repeatable), to try the pause."),
+    ] = None,
+) -> None:
+    """Capture one scene of 31 views into the catalog, resuming where a previous run stopped."""
+    from tqdm import tqdm
+
+    from server.services.capture import SimCaptureRequest, capture_sim_scene
+
+    if not sim:
+        raise common.fail("--sim: only the simulated cell exists so far (the ur-rtde and RealSense backends to come)")
+    common.checked_name(dataset, "--dataset")
+    common.checked_name(scene, "--scene")
+    request = SimCaptureRequest(
+        dataset, scene, seed, objects, drop_rate, retries, protective_stop_on_moves=frozenset(protective_stop or ())
+    )
+    s = common.settings()
+    common.upgrade(s)
+    db = common.database(s)
+    bar = tqdm(unit="view", desc=f"capture {scene}")
+    start, first = time.perf_counter(), -1
+
+    def progress(stored: int, total: int) -> None:
+        nonlocal first
+        bar.total = total
+        first = stored if first < 0 else first
+        bar.update(stored - bar.n)
+        elapsed = time.perf_counter() - start
+        bar.set_postfix_str(f"{(stored - first) / elapsed:.2f} views/s" if elapsed > 0 else "")
+
+    def confirm(reason: str) -> bool:
+        bar.clear()
+        return typer.confirm(f"{reason}. Is the cell safe: unlock the arm and go on?", default=False)
+
+    try:
+        with db.write_session() as session:
+            report = common.run(
+                capture_sim_scene,
+                session,
+                common.blobs(s),
+                request,
+                common.admin_user(session),
+                confirm=confirm,
+                progress=progress,
+            )
+    finally:
+        bar.close()
+        db.dispose()
+    typer.echo(
+        f"scene {scene} of dataset {dataset}: {report.views_taken} view(s) taken, {len(report.missing)} missing, "
+        f"{report.views_skipped} already stored; {report.mean_seconds_per_view:.2f} s per view, "
+        f"{report.seconds:.1f} s in all"
+    )
+    for index, reason in report.missing:
+        typer.echo(f"  view {index:2d} missing: {reason}")
+    if report.labels_dropped:
+        typer.echo(f"{report.labels_dropped} label(s) refused by the label checks (see the log)")
+    if report.stopped:
+        typer.echo(f"stopped: {report.stopped}; run the same command again to take the remaining views")
+        raise typer.Exit(2)

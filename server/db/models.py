@@ -144,6 +144,7 @@ class View(Base):
     colour_format: Mapped[str | None] = mapped_column(String(8), default=None)
     depth_blob: Mapped[str | None] = mapped_column(String(64), default=None)
     augmentation: Mapped[str | None] = mapped_column(String(32), default=None)
+    missing_reason: Mapped[str | None] = mapped_column(String(500), default=None)  # why a capture has no images
     parent_view_id: Mapped[int | None] = mapped_column(
         ForeignKey("views.id", ondelete="CASCADE"), default=None, index=True
     )

@@ -32,6 +32,9 @@ class ViewMeta(InputModel):
     status: ViewStatus = ViewStatus.ok
     augmentation: str | None = Field(default=None, max_length=32)
     parent_view_id: int | None = None
+    missing_reason: str | None = Field(
+        default=None, max_length=500, description="Why a view with status 'missing' has no images (capture)."
+    )
 
 
 class ViewUpdate(InputModel):
@@ -61,6 +64,7 @@ class ViewOut(BaseModel):
     has_depth: bool
     augmentation: str | None
     parent_view_id: int | None
+    missing_reason: str | None = None
     labels_revision: int
     review_status: ReviewStatus
     review_comment: str

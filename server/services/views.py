@@ -54,6 +54,8 @@ def create_view(
     if scene is None:
         raise InvalidInput("scene_id", f"scene {meta.scene_id} does not exist")
     try:
+        if meta.missing_reason is not None and meta.status is not ViewStatus.missing:
+            raise InvalidInput("missing_reason", "only a view with status 'missing' has a reason to be missing")
         if meta.status is ViewStatus.missing:
             if colour is not None or depth is not None:
                 raise InvalidInput("colour", "a view with status 'missing' has no images")
@@ -95,6 +97,7 @@ def create_view(
         depth_blob=blobs.put(depth) if depth is not None else None,
         augmentation=meta.augmentation,
         parent_view_id=meta.parent_view_id,
+        missing_reason=meta.missing_reason,
     )
     session.add(view)
     if commit:
@@ -247,6 +250,7 @@ def views_out(session: Session, views: Sequence[View]) -> list[ViewOut]:
             has_depth=v.depth_blob is not None,
             augmentation=v.augmentation,
             parent_view_id=v.parent_view_id,
+            missing_reason=v.missing_reason,
             labels_revision=v.labels_revision,
             review_status=v.review_status,
             review_comment=v.review_comment,

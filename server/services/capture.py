@@ -1,0 +1,277 @@
+"""Capture sessions written into the catalog: a scene's views from ``capture.session``, each view in its own short
+transaction, so that a crash or Ctrl-C loses at most the view being taken and the next run takes only the views
+not stored yet.
+
+Simulated sessions (the default: no hardware here) capture a synth scene settled in the tote; their views carry
+synth's automatic labels, stored as drafts (source synthetic) for review, like a generated scene's.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from capture.cell import Cell
+from capture.plan import DEFAULT_RADIUS_MM, plan_views
+from capture.session import DEFAULT_RETRIES, CapturedView, Confirm, SessionStopped, run_session
+from capture.sim import SimArm, SimCamera, synth_scene
+from labeling.records import ObjectRecord
+from labeling.vocabulary import Environment, LabelSource, LabelStatus, ViewStatus
+from server.blobs import BlobStore
+from server.db.enums import DatasetKind
+from server.db.models import Product, Scene, User, View
+from server.schemas.datasets import DatasetCreate
+from server.schemas.labels import LabelFields
+from server.schemas.names import check_name
+from server.schemas.scenes import SceneCreate, SceneObjectIn
+from server.schemas.views import Intrinsics, ViewMeta
+from server.services.datasets import create_dataset, dataset_by_name
+from server.services.errors import Conflict, InvalidInput
+from server.services.labels import add_labels
+from server.services.scenes import create_scene
+from server.services.synthetic import load_catalog
+from server.services.views import create_view
+
+log = logging.getLogger(__name__)
+MISSING_REASON_MAX = 500  # the column's length
+
+
+@dataclass(frozen=True)
+class SimCaptureRequest:
+    """A simulated session: scene ``scene`` of dataset ``dataset`` (created when missing, kind virtual train),
+    ``objects`` products settled by synth from ``seed``; the arm's actual pose off the commanded one by
+    ``pose_noise_mm`` / ``pose_noise_deg`` (σ per axis); ``drop_rate`` of the frames dropped; ``retries`` extra tries
+    per view; ``protective_stop_on_moves``: arm move numbers (0-based) that end in a protective stop;
+    ``radius_mm``: the views' stand-off."""
+
+    dataset: str
+    scene: str
+    seed: int = 0
+    objects: int = 3
+    drop_rate: float = 0.0
+    retries: int = DEFAULT_RETRIES
+    pose_noise_mm: float = 0.5
+    pose_noise_deg: float = 0.1
+    protective_stop_on_moves: frozenset[int] = frozenset()
+    radius_mm: float = DEFAULT_RADIUS_MM
+
+
+@dataclass(frozen=True)
+class CaptureReport:
+    """What a session did: views taken (with images) and recorded missing (index, reason) in this run, views that
+    were already stored (skipped), the seconds each view of this run took, the run's wall time (s), and the
+    operator's reason when the session was stopped at a protective stop (None: it ran to the end)."""
+
+    dataset_id: int
+    scene_id: int
+    views_taken: int
+    missing: tuple[tuple[int, str], ...]
+    views_skipped: int
+    seconds_per_view: tuple[float, ...]
+    seconds: float
+    stopped: str | None = None
+    labels_dropped: int = 0
+
+    @property
+    def mean_seconds_per_view(self) -> float:
+        return float(np.mean(self.seconds_per_view)) if self.seconds_per_view else 0.0
+
+
+def _check(request: SimCaptureRequest) -> None:
+    for field, value in (("dataset", request.dataset), ("scene", request.scene)):
+        try:
+            check_name(value)
+        except ValueError as exc:
+            raise InvalidInput(field, str(exc)) from None
+    if request.objects < 1:
+        raise InvalidInput("objects", f"must be at least 1, got {request.objects}")
+    if not 0.0 <= request.drop_rate < 1.0:
+        raise InvalidInput("drop_rate", f"is a probability in [0, 1), got {request.drop_rate:g}")
+    if request.retries < 0:
+        raise InvalidInput("retries", f"must be at least 0, got {request.retries}")
+    if request.pose_noise_mm < 0 or request.pose_noise_deg < 0:
+        raise InvalidInput("pose_noise_mm", "pose noise must not be negative")
+    if not request.radius_mm > 0:
+        raise InvalidInput("radius_mm", f"must be positive, got {request.radius_mm:g}")
+
+
+def _scene_row(
+    session: Session, dataset_id: int, request: SimCaptureRequest, objects: tuple[ObjectRecord, ...], seed: int
+) -> Scene:
+    """The stored scene, created with its objects in a transaction of its own when the run is its first."""
+    product_ids = dict(session.execute(select(Product.slug, Product.id)).all())
+    scene = session.scalar(select(Scene).where(Scene.dataset_id == dataset_id, Scene.name == request.scene))
+    if scene is not None:
+        stored = sorted((o.instance, o.product_id) for o in scene.objects)
+        if stored != sorted((o.instance, product_ids[o.product]) for o in objects):
+            raise Conflict(
+                f"scene {request.scene!r} holds other objects than seed {seed} settles now (the catalog changed?)",
+                field="scene",
+            )
+        return scene
+    return create_scene(
+        session,
+        SceneCreate(
+            dataset_id=dataset_id,
+            name=request.scene,
+            environment=Environment.virtual,
+            seed=seed,
+            objects=[
+                SceneObjectIn(
+                    product_id=product_ids[o.product],
+                    instance=o.instance,
+                    T_world_obj=o.T_world_obj,
+                    brand_facing=o.brand_facing,
+                )
+                for o in objects
+            ],
+        ),
+    )
+
+
+def write_view(
+    session: Session, blobs: BlobStore, scene_id: int, record: CapturedView, product_of: dict[int, int], user: User
+) -> int:
+    """Store one captured view (a ``missing`` row when it has no images) and its draft labels, and commit.
+
+    Returns the number of labels the label checks refused (each logged)."""
+    i = record.intrinsics
+    size = (int(i["width"]), int(i["height"]))
+    meta = ViewMeta(
+        scene_id=scene_id,
+        index=record.index,
+        status=ViewStatus.missing if record.missing else ViewStatus.ok,
+        intrinsics=Intrinsics(fx=i["fx"], fy=i["fy"], cx=i["cx"], cy=i["cy"], width=size[0], height=size[1]),
+        T_world_cam=record.T_world_cam,
+        missing_reason=(record.reason or "")[:MISSING_REASON_MAX] if record.missing else None,
+    )
+    problems: list[InvalidInput] = []
+    try:
+        if record.missing:
+            row = create_view(session, blobs, meta, None, None, commit=False)
+        else:
+            row = create_view(
+                session, blobs, meta, record.colour_png, record.depth_png, commit=False, encoded_size=size
+            )
+            fields = [
+                LabelFields(
+                    kind=label.kind,
+                    product_id=product_of[label.instance],
+                    instance=label.instance,
+                    polygon=label.parts,
+                    source=LabelSource.synthetic,
+                    status=LabelStatus.draft,
+                    visible_fraction=None if label.visible_fraction is None else round(label.visible_fraction, 4),
+                    reading_deg=None if label.reading_deg is None else round(label.reading_deg, 3),
+                )
+                for label in record.labels
+            ]
+            _, problems = add_labels(session, row, fields, user)
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    for problem in problems:
+        log.warning("view %d: a label left out: %s", record.index, problem.message)
+    return len(problems)
+
+
+def capture_sim_scene(
+    session: Session,
+    blobs: BlobStore,
+    request: SimCaptureRequest,
+    user: User,
+    *,
+    confirm: Confirm | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> CaptureReport:
+    """Capture (or complete) one simulated scene of 31 views into the catalog.
+
+    Views already stored for the scene are skipped, not captured again. ``confirm(reason)`` is asked at a protective
+    stop (None: the session stops there). ``progress(stored, total)`` is called once before the first view and after
+    each view is stored.
+    """
+    _check(request)
+    start = time.perf_counter()
+    cell = Cell()
+    catalog = load_catalog(session, blobs)
+    if request.objects > len(catalog):
+        raise InvalidInput("objects", f"{request.objects} distinct products asked, the catalog has {len(catalog)}")
+    dataset = dataset_by_name(session, request.dataset) or create_dataset(
+        session, DatasetCreate(name=request.dataset, kind=DatasetKind.virtual_train)
+    )
+    existing = session.scalar(select(Scene).where(Scene.dataset_id == dataset.id, Scene.name == request.scene))
+    seed = request.seed
+    if existing is not None:
+        if existing.seed is None or existing.environment is not Environment.virtual:
+            raise InvalidInput("scene", f"scene {request.scene!r} exists and is no simulated capture")
+        if existing.seed != request.seed:
+            log.warning("scene %s was started with seed %d: resuming with it", request.scene, existing.seed)
+        seed = existing.seed
+    sim_scene, objects = synth_scene(catalog, seed, request.objects, cell.tote_size_mm)
+    scene = _scene_row(session, dataset.id, request, objects, seed)
+    dataset_id, scene_id = dataset.id, scene.id
+    product_of = {o.instance: p for o in objects if (p := _product_id(session, o.product)) is not None}
+    done = set(session.scalars(select(View.index).where(View.scene_id == scene_id)))
+    # end the reading transaction before the arm moves: on SQLite it would hold the write lock all session long
+    session.commit()
+    plan = plan_views(cell, request.radius_mm)
+    rng = np.random.default_rng([seed, len(done)])
+    arm = SimArm(cell.home_joints, rng, request.pose_noise_mm, request.pose_noise_deg, request.protective_stop_on_moves)
+    camera = SimCamera(sim_scene, arm, cell, rng, drop_rate=request.drop_rate)
+    missing: list[tuple[int, str]] = []
+    seconds: list[float] = []
+    taken = dropped = 0
+    stopped = None
+    if progress:
+        progress(len(done), len(plan.views))
+    try:
+        views = run_session(
+            plan, arm, camera, retries=request.retries, skip=done, confirm=confirm, labeller=camera.auto_labels
+        )
+        for record in views:
+            dropped += write_view(session, blobs, scene_id, record, product_of, user)
+            if record.missing:
+                missing.append((record.index, record.reason or ""))
+            else:
+                taken += 1
+            seconds.append(record.seconds)
+            if progress:
+                progress(len(done) + taken + len(missing), len(plan.views))
+    except SessionStopped as exc:
+        stopped = str(exc)
+        log.warning("%s", stopped)
+    finally:
+        from synth.gl import release_contexts
+
+        camera.close()
+        release_contexts()  # this process may go on (a server, a test run): give back the GL memory
+    return CaptureReport(
+        dataset_id,
+        scene_id,
+        taken,
+        tuple(missing),
+        len(done),
+        tuple(seconds),
+        time.perf_counter() - start,
+        stopped,
+        dropped,
+    )
+
+
+def _product_id(session: Session, slug: str) -> int | None:
+    return session.scalar(select(Product.id).where(Product.slug == slug))
+
+
+def missing_reasons(session: Session, scene_id: int) -> dict[int, str]:
+    """The stored missing views of a scene: index → the reason the session recorded."""
+    rows = session.execute(
+        select(View.index, View.missing_reason).where(View.scene_id == scene_id, View.status == ViewStatus.missing)
+    ).all()
+    return {index: reason or "" for index, reason in rows}

@@ -1,0 +1,67 @@
+"""``textpnp capture run --sim``: a process killed mid-scene and run again completes the scene, nothing twice."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from sqlalchemy import func, select
+
+from server.db.engine import Database
+from server.db.models import Label, Scene, View
+from tests.conftest import TEXTPNP, Run
+
+ARGS = ["capture", "run", "--sim", "--scene", "tote-1", "--dataset", "captured", "--objects", "3"]
+
+
+def _views(database: Database) -> int:
+    with database.read_session() as session:
+        return session.scalar(select(func.count()).select_from(View)) or 0
+
+
+def test_killed_mid_scene_then_rerun_gives_exactly_31_views(textpnp: Run, database: Database, tmp_path: Path) -> None:
+    textpnp("synth", "products", "demo")
+    env = {**os.environ, "TEXTPNP_DATA_DIR": str(tmp_path / "data"), "TEXTPNP_DATABASE_URL": database.url}
+    proc = subprocess.Popen(
+        [str(TEXTPNP), *ARGS, "--drop-rate", "0.1"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while _views(database) < 3:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.01)
+    finally:
+        proc.send_signal(signal.SIGKILL)  # a crash: no clean-up of any kind
+        proc.communicate(timeout=60)
+    stored = _views(database)
+    assert 3 <= stored < 31, "the kill came too late to test resuming"
+    done = textpnp(*ARGS, "--drop-rate", "0.1")
+    assert f"{stored} already stored" in done.stdout, done.stdout
+    with database.read_session() as session:
+        indices = session.scalars(select(View.index)).all()
+        assert sorted(indices) == list(range(31))  # exactly 31 rows, none twice
+        assert session.scalar(select(func.count()).select_from(Scene)) == 1
+        assert session.scalar(select(func.count()).select_from(Label)), "no labels stored"
+    again = textpnp(*ARGS)
+    assert "0 view(s) taken, 0 missing, 31 already stored" in again.stdout
+    assert _views(database) == 31
+
+
+def test_a_protective_stop_asks_and_a_no_stops_the_run(textpnp: Run, database: Database, tmp_path: Path) -> None:
+    textpnp("synth", "products", "demo")
+    env = {**os.environ, "TEXTPNP_DATA_DIR": str(tmp_path / "data"), "TEXTPNP_DATABASE_URL": database.url}
+    done = subprocess.run(
+        [str(TEXTPNP), *ARGS, "--protective-stop", "2"], env=env, input="n\n", capture_output=True, text=True
+    )
+    assert done.returncode == 2, done.stderr
+    assert "unlock the arm and go on?" in done.stdout
+    assert "2 view(s) taken" in done.stdout and "run the same command again" in done.stdout
+    assert _views(database) == 2
+
+
+def test_capture_run_needs_sim(textpnp: Run) -> None:
+    done = textpnp("capture", "run", "--scene", "a", "--dataset", "b", check=False)
+    assert done.returncode == 1 and "--sim" in done.stderr
