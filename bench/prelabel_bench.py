@@ -11,10 +11,12 @@ the generator makes it: a random hue (saturation up to 0.35) and intensity (2–
 Each dataset is split by scene (``labeling.splits``, within each object count): a third of the scenes are **test
 scenes**, none of whose views trains anything; the rest are the pool. The synthetic object labels of N random pool
 views (50, then 20 for single; 50 for clutter) are kept and those of every other view deleted; an object FCN is
-trained on them through the training service with ``--steps`` (default 2000; the service's default is 500, and
-the boundaries between touching objects take that long to learn; the training's own held-out split is by scene
-too) and every unlabelled view is pre-labelled through the run service (predict, polygon, store the drafts). The
-drafts of the test views are scored against their synthetic ground truth:
+trained on them through the training service with its default training (``TrainRequest``'s default steps,
+2000 for an object net: what ``textpnp prelabel train`` and ``POST /prelabel/train`` do unless told otherwise;
+``--steps`` overrides it; the training's own held-out split is by scene too) and every unlabelled view is
+pre-labelled through the run service (predict, polygon, store the drafts; the scene's object count is known to
+the pre-labeller, as the catalog holds it). The drafts of the test views are scored against their synthetic
+ground truth:
 
 - single: mean pixel IoU of the view's object mask;
 - clutter: **instance IoU**: per view, the drafts and the ground-truth instances are matched one to one (Hungarian,
@@ -28,9 +30,10 @@ closed (a 7 px morphological closing, inner holes filled). Its parameters were s
 post-processing constants were set on scenes of another seed, never on these test scenes.
 
 Targets on a 2-core machine: single mean IoU ≥ 0.95 with 50 labelled views and above the baseline; clutter
-instance IoU ≥ 0.85 with 50 labelled views. The default run takes about 10–15 minutes.
+instance IoU ≥ 0.85 with 50 labelled views. The default run takes about 10–15 minutes on a quiet machine (the
+clutter part alone took 44 minutes at a load of 5 on the 2 cores).
 
-    python bench/prelabel_bench.py [--views 10] [--steps 2000] [--single-scenes 30] [--clutter-scenes 10]
+    python bench/prelabel_bench.py [--views 10] [--steps N] [--single-scenes 30] [--clutter-scenes 10]
         [--single-labels 50,20] [--clutter-labels 50] [--seed 3]
 """
 
@@ -256,7 +259,7 @@ def experiment(
     name: str,
     rendered: Rendered,
     labelled: list[int],
-    steps: int,
+    steps: int | None,
     seed: int,
 ) -> None:
     single = set(rendered.groups) == {1}
@@ -305,7 +308,8 @@ def experiment(
             f"{'-' if held is None else f'{held:.4f}'}, trained on {trained['train_views']} views)"
         )
         print(f"{name} FCN minus depth baseline, {n} labels: {fcn.mean - base.mean:+.4f} IoU")
-        print(f"{name} train time, {n} labels, {steps} steps: {trained['train_seconds']:.1f} s")
+        done = TrainRequest(dataset_id=rendered.dataset_id, steps=steps).optimiser_steps
+        print(f"{name} train time, {n} labels, {done} steps: {trained['train_seconds']:.1f} s")
         print(f"{name} prelabel views/s, {n} labels: {run['views_per_s']:.1f} views/s ({run['views']} views)")
 
 
@@ -318,7 +322,7 @@ def main() -> None:
     parser.add_argument("--single-scenes", type=int, default=30)
     parser.add_argument("--clutter-scenes", type=int, default=10, help="scenes of each of 3, 5 and 7 objects")
     parser.add_argument("--views", type=int, default=10)
-    parser.add_argument("--steps", type=int, default=2000, help="training steps (the service's default: 500)")
+    parser.add_argument("--steps", type=int, default=None, help="training steps (default: the service's default)")
     parser.add_argument("--single-labels", default="50,20", help="labelled views per round, e.g. 50,20")
     parser.add_argument("--clutter-labels", default="50")
     parser.add_argument("--seed", type=int, default=3)

@@ -9,7 +9,10 @@ a band runs between them. Where the band is surely absent (logit under ``SEED_LO
 ``SEED_ERODE_PX`` so that a gap in a predicted band does not join two objects, the connected areas seed the
 instances; the seeds then grow back over the object area by rising band level (a watershed in ``LEVELS`` steps:
 the surest interior first, the band last, where the seeds meet), and object areas no seed reaches are instances
-of their own.
+of their own. Where the scene's object count is known (the catalog holds it) and the view shows fewer seeds, the
+largest seeds are split further by stricter seed rules (a lower band logit, a wider erosion: ``STRICTER``, in
+turn), each only where it really falls apart into seed-sized parts, until the count is reached: touching
+look-alikes whose band the net predicts only weakly part, and a seed that does not fall apart stays whole.
 """
 
 from __future__ import annotations
@@ -32,6 +35,10 @@ SEED_LOGIT = -3.0  # boundary-band probability under 5%: sure interior (set on d
 SEED_ERODE_PX = 4
 LEVELS = (-2.0, -1.0, 0.0, 1.0, 2.0, float("inf"))  # boundary-band logits the seeds grow up to, in turn
 GROW_STEPS = 40  # seeds grow at most this many pixels over the object area per level
+# stricter seed rules tried in turn (band logit lowered by, erosion widened by, grid px) where a view shows fewer
+# seeds than its scene's objects
+# (set on scenes of another seed than the bench's test scenes)
+STRICTER: tuple[tuple[float, int], ...] = tuple((-float(k), k) for k in range(1, 8))
 WORK_SCALE = 0.5  # instances are split on a grid of half the view's resolution
 
 
@@ -77,21 +84,65 @@ def _grown(seeds: NDArray[np.int32], area: NDArray[np.bool_], steps: int = GROW_
     return labels.astype(np.int32)
 
 
-def _split(fg: NDArray[np.bool_], band: NDArray[np.float32], erode_px: int) -> NDArray[np.int32]:
-    """Seeds where the band is surely absent, eroded, grown back over ``fg`` by rising band level."""
+def _seeds(fg: NDArray[np.bool_], band: NDArray[np.float32], logit: float, erode_px: int) -> NDArray[np.int32]:
+    """Connected areas (0 = none) of ``fg`` where the band logit is under ``logit``, eroded by ``erode_px``,
+    less those under ``MIN_SEED_FRACTION`` of the grid."""
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1, 2 * erode_px + 1))
-    sure = cv2.erode((fg & (band < SEED_LOGIT)).astype(np.uint8), kernel)
+    sure = cv2.erode((fg & (band < logit)).astype(np.uint8), kernel)
     _, seeds, stats, _ = cv2.connectedComponentsWithStats(sure, connectivity=8)
     small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < MIN_SEED_FRACTION * fg.size)
     labels = np.asarray(seeds, np.int32)
     labels[np.isin(labels, small[small > 0])] = 0
+    return labels
+
+
+def _refined(
+    seeds: NDArray[np.int32], fg: NDArray[np.bool_], band: NDArray[np.float32], erode_px: int, objects: int
+) -> NDArray[np.int32]:
+    """``seeds`` with the largest seeds that split under stricter seed rules (``STRICTER``) replaced by their
+    parts, largest first, while there are fewer seeds than the scene's ``objects``. A seed that does not fall
+    apart into parts of seed size stays whole, so a small object's seed is never lost to a stricter rule."""
+    labels = seeds.copy()
+    for logit_step, erode_step in STRICTER:
+        count = len(np.unique(labels[labels > 0]))
+        if count >= objects:
+            break
+        strict = _seeds(fg, band, SEED_LOGIT + logit_step, erode_px + erode_step)
+        ids, sizes = np.unique(labels[labels > 0], return_counts=True)
+        next_id = int(labels.max()) + 1
+        for i in ids[np.argsort(-sizes, kind="stable")]:
+            inside = labels == i
+            parts = np.unique(strict[inside & (strict > 0)])
+            if parts.size < 2:
+                continue
+            labels[inside] = 0
+            for part in parts:
+                labels[inside & (strict == part)] = next_id
+                next_id += 1
+            count += parts.size - 1
+            if count >= objects:
+                break
+    return labels
+
+
+def _split(
+    fg: NDArray[np.bool_], band: NDArray[np.float32], erode_px: int, objects: int | None = None
+) -> NDArray[np.int32]:
+    """Seeds where the band is surely absent, eroded (split further towards ``objects`` seeds when the scene's
+    object count is known: :func:`_refined`), grown back over ``fg`` by rising band level."""
+    labels = _seeds(fg, band, SEED_LOGIT, erode_px)
+    if objects is not None and objects > 1:
+        labels = _refined(labels, fg, band, erode_px, objects)
     for level in LEVELS:
         labels = _grown(labels, fg & (band < level))
     return labels
 
 
 def _areas(
-    full: NDArray[np.float32], logit: NDArray[np.float32], band_logit: NDArray[np.float32] | None
+    full: NDArray[np.float32],
+    logit: NDArray[np.float32],
+    band_logit: NDArray[np.float32] | None,
+    objects: int | None = None,
 ) -> NDArray[np.int32]:
     """A label image of the instance areas at full resolution (0 background): the object areas of ``full``, or,
     with ``band_logit``, those split by the boundary band, on a grid of ``WORK_SCALE`` of the view's (a quarter
@@ -104,7 +155,7 @@ def _areas(
     work = (max(1, round(width * WORK_SCALE)), max(1, round(height * WORK_SCALE)))
     small_fg = cv2.resize(logit, work, interpolation=cv2.INTER_LINEAR) > 0
     small_band = np.asarray(cv2.resize(band_logit, work, interpolation=cv2.INTER_LINEAR), np.float32)
-    small = _split(small_fg, small_band, max(1, round(SEED_ERODE_PX * WORK_SCALE)))
+    small = _split(small_fg, small_band, max(1, round(SEED_ERODE_PX * WORK_SCALE)), objects)
     back = cv2.resize(small.astype(np.float32), (width, height), interpolation=cv2.INTER_NEAREST)
     labels = np.where(fg, back, 0).astype(np.int32)
     labels = _grown(labels, fg, steps=round(2 / WORK_SCALE))
@@ -124,7 +175,7 @@ def instances(
     and more than one object, the areas are split into instances (see the module's doc)."""
     # bilinear with half-pixel centres, as the coverage target
     full = np.asarray(cv2.resize(logit, size, interpolation=cv2.INTER_LINEAR), np.float32)
-    labels = _areas(full, logit, band_logit if objects != 1 else None)
+    labels = _areas(full, logit, band_logit if objects != 1 else None, objects)
     ids, areas = np.unique(labels[labels > 0], return_counts=True)
     if ids.size == 0:
         return []

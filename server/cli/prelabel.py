@@ -65,7 +65,13 @@ def train(
     dataset: Annotated[str, typer.Option(help="Dataset whose accepted (or synthetic) labels train the net.")],
     kind: Annotated[ModelKind, typer.Option(help="object (object / background) or brandname (per product).")],
     epochs: Annotated[int | None, typer.Option(help="Epochs; default: about --steps optimiser steps.")] = None,
-    steps: Annotated[int, typer.Option(help="Optimiser steps (batches of 8 views) when --epochs is not given.")] = 500,
+    steps: Annotated[
+        int | None,
+        typer.Option(
+            help="Optimiser steps (batches of 8 views) when --epochs is not given; default 2000 (object), "
+            "500 (brandname)."
+        ),
+    ] = None,
     max_views: Annotated[int | None, typer.Option(help="Train on at most this many labelled views.")] = None,
     holdout: Annotated[float, typer.Option(help="Fraction of labelled views held out to score the model.")] = 0.1,
     depth: Annotated[bool, typer.Option(help="Use depth as an extra input channel (object nets).")] = True,
@@ -95,7 +101,7 @@ def train(
         "dataset_id": request.dataset_id,
         "kind": kind.value,
         "epochs": epochs,
-        "steps": steps,
+        "steps": request.optimiser_steps,
     }
     result = _as_job(
         db, "prelabel-train", params, lambda job, user, report: train_model(db, blobs, request, user, report, job)

@@ -17,7 +17,12 @@ class TrainIn(InputModel):
     epochs: int | None = Field(
         default=None, ge=1, le=10_000, description="Epochs; default: about `steps` optimiser steps."
     )
-    steps: int = Field(default=500, ge=1, le=100_000, description="Optimiser steps (batches) when epochs is unset.")
+    steps: int | None = Field(
+        default=None,
+        ge=1,
+        le=100_000,
+        description="Optimiser steps (batches) when epochs is unset; default 2000 for object nets, 500 for brand-name.",
+    )
     holdout: float = Field(default=0.1, ge=0, lt=1, description="Fraction of labelled views held out to score.")
     max_views: int | None = Field(
         default=None, ge=1, le=INT32_MAX, description="Train on at most this many labelled views."

@@ -40,19 +40,24 @@ OBJECT_BASE = 12  # as accurate as 16 base channels here (IoU 0.970 both, 50 lab
 OBJECT_MAPS = 2  # object vs background, and the instances' boundary bands (separate touching objects)
 BRAND_SCALE = 0.5  # brand names are ~15 px high at full resolution: keep 7
 BRAND_BASE = 8  # 21 maps at 320 × 240 through /32: 16 base channels cost 1.1 s a step on 2 cores
+# optimiser steps when a request names neither steps nor epochs: an object net needs about 2000 to learn the
+# boundaries between touching objects (bench/prelabel_bench.py measures this default); brand-name nets cost more a
+# step and keep 500
+DEFAULT_STEPS = {ModelKind.object: 2000, ModelKind.brandname: 500}
 MIN_HOLDOUT_VIEWS = 5  # below this many labelled views (or with one scene) every view trains
 
 
 @dataclass(frozen=True)
 class TrainRequest:
-    """What to train. ``epochs`` overrides ``steps`` (optimiser steps of ``batch_size`` views); ``holdout`` is the
+    """What to train. ``epochs`` overrides ``steps`` (optimiser steps of ``batch_size`` views; None: the kind's
+    ``DEFAULT_STEPS``); ``holdout`` is the
     fraction of the labelled views' *scenes* whose views are kept out of training to score the model (at least one
     scene when above 0; a scene never trains and scores both); ``max_views`` caps the training views."""
 
     dataset_id: int
     kind: ModelKind = ModelKind.object
     epochs: int | None = None
-    steps: int = 500
+    steps: int | None = None
     batch_size: int = 8
     holdout: float = 0.1
     max_views: int | None = None
@@ -63,7 +68,7 @@ class TrainRequest:
     def check(self) -> None:
         if self.epochs is not None and self.epochs < 1:
             raise InvalidInput("epochs", "must be at least 1")
-        if self.steps < 1:
+        if self.steps is not None and self.steps < 1:
             raise InvalidInput("steps", "must be at least 1")
         if not 1 <= self.batch_size <= 64:
             raise InvalidInput("batch_size", "must lie in [1, 64]")
@@ -71,6 +76,11 @@ class TrainRequest:
             raise InvalidInput("holdout", "is a fraction in [0, 1)")
         if self.max_views is not None and self.max_views < 1:
             raise InvalidInput("max_views", "must be at least 1")
+
+    @property
+    def optimiser_steps(self) -> int:
+        """``steps``, or the kind's default when unset."""
+        return self.steps if self.steps is not None else DEFAULT_STEPS[self.kind]
 
 
 def _truth(ref: ViewRef, kind: LabelKind) -> NDArray[np.bool_]:
@@ -175,7 +185,9 @@ def train_model(
         samples.append(Sample(inputs, target))
         if i % 20 == 0 and not report(0.05 * i / len(train_refs), f"loaded {i}/{len(train_refs)} views"):
             raise Cancelled()
-    options = TrainOptions(epochs=request.epochs, steps=request.steps, batch_size=request.batch_size, seed=request.seed)
+    options = TrainOptions(
+        epochs=request.epochs, steps=request.optimiser_steps, batch_size=request.batch_size, seed=request.seed
+    )
     try:
         result = train(config, samples, options, lambda f, m: report(0.05 + 0.9 * f, m))
     except TrainingCancelled:

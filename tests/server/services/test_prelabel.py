@@ -16,6 +16,7 @@ from server.db.engine import Database
 from server.db.enums import DatasetKind, ModelKind, Role
 from server.db.models import Label, PrelabelModel, Scene, SceneObject, User, View
 from server.schemas.datasets import DatasetCreate
+from server.schemas.prelabel import TrainIn
 from server.services import prelabel_run
 from server.services.datasets import create_dataset
 from server.services.errors import Cancelled, InvalidInput, NotFound
@@ -23,7 +24,7 @@ from server.services.labels import delete_label
 from server.services.prelabel_data import labelled_views, load_images
 from server.services.prelabel_models import import_model, load_net
 from server.services.prelabel_run import prelabel_dataset
-from server.services.prelabel_train import TrainRequest, split_views, train_model
+from server.services.prelabel_train import DEFAULT_STEPS, TrainRequest, split_views, train_model
 
 
 def _admin(database: Database) -> int:
@@ -95,6 +96,19 @@ def test_training_registers_a_model_with_its_labels_and_heldout_iou(
             scores.append(iou(pred, truth))
     assert len(scores) == len(held)
     assert model.metrics["heldout_iou"] == pytest.approx(float(np.mean(scores)), abs=1e-6)
+
+
+def test_a_request_naming_no_steps_trains_what_the_bench_measures() -> None:
+    # the API's and the CLI's defaults pass through as None: the service picks the kind's default, which is what
+    # bench/prelabel_bench.py trains and the README's figures report
+    by_api = TrainRequest(**TrainIn(dataset_id=1).model_dump())
+    assert by_api.steps is None and by_api.optimiser_steps == DEFAULT_STEPS[ModelKind.object] == 2000
+    brand = TrainRequest(**TrainIn(dataset_id=1, kind=ModelKind.brandname).model_dump())
+    assert brand.optimiser_steps == DEFAULT_STEPS[ModelKind.brandname] == 500
+    assert TrainRequest(1, steps=7).optimiser_steps == 7
+    with pytest.raises(InvalidInput) as bad:
+        TrainRequest(1, steps=0).check()
+    assert bad.value.field == "steps"
 
 
 def test_training_without_labels_is_refused(database: Database, blobs: BlobStore, single_dataset: int) -> None:
