@@ -130,7 +130,7 @@ def import_views(
     for done, (folder, index, path) in enumerate(todo):
         if progress:
             progress(done, 2 * len(todo), f"checking {path.name}")
-        checked.append(_check_one(folder, index, path, intrinsics[folder]))
+        checked.append(_check_one(root, folder, index, path, intrinsics[folder]))
     dataset_id = dataset.id if dataset is not None else None
     written = 0
     for batch in runs(checked, lambda item: item.folder, WRITE_BATCH):
@@ -156,8 +156,11 @@ class _Checked:
     intrinsics: Intrinsics
 
 
-def _check_one(folder: Path, index: int, path: Path, given: dict[str, float] | None) -> _Checked:
+def _check_one(root: Path, folder: Path, index: int, path: Path, given: dict[str, float] | None) -> _Checked:
     depth_path = path.with_name(path.stem + DEPTH_SUFFIX)
+    for file in (path, depth_path):
+        if file.exists() and not file.resolve().is_relative_to(root.resolve()):
+            raise ImportFailed(file, f"is a link to {file.resolve()}, outside the imported folder {root}")
     try:
         decoded = decode_colour(path.read_bytes())
     except ImageError as exc:

@@ -28,6 +28,9 @@ class Settings(BaseSettings):
         default=10_000, ge=3, description="Most vertices of one label, all its parts together (422 beyond)."
     )
     max_label_parts: int = Field(default=100, ge=1, description="Most parts (polygons) of one label (422 beyond).")
+    max_request_vertices: int = Field(
+        default=200_000, ge=3, description="Most vertices of one save of a view's labels, all labels together (422)."
+    )
     max_image_pixels: int = Field(
         default=40_000_000, ge=1, description="Most pixels (width × height) of an uploaded or imported image."
     )
@@ -38,6 +41,10 @@ class Settings(BaseSettings):
         default=100.0, gt=1, description="Largest inflated / compressed size of a zip member of 1 MiB or more."
     )
     max_archive_members: int = Field(default=200_000, ge=1, description="Most files in an imported zip.")
+    forwarded_allow_ips: str | None = Field(
+        default=None,
+        description="Comma-separated addresses of reverse proxies whose X-Forwarded-For is believed (none by default).",
+    )
     secure_cookies: bool = Field(default=False, description="Mark the session cookie Secure (behind HTTPS).")
     login_failures_per_user: int = Field(default=10, ge=1, description="Failed logins for one name per window.")
     login_failures_per_address: int = Field(default=50, ge=1, description="Failed logins from one address per window.")

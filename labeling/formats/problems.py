@@ -41,3 +41,6 @@ def read_json(path: Path, problems: Problems) -> Any | None:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         problems.add(str(path), f"not readable JSON ({exc})")
         return None
+    except RecursionError:
+        problems.add(str(path), "not readable JSON (nested too deeply)")
+        return None

@@ -71,7 +71,13 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
     app.mount("/static", StaticFiles(directory=Path(web.__file__).parent / "static"), name="static")
     errors.install(app)
     max_vertices, max_parts = settings.max_polygon_vertices, settings.max_label_parts
-    app.add_middleware(PointBudget, max_vertices=max_vertices, max_parts=max_parts, prefix=API_PREFIX)
+    app.add_middleware(
+        PointBudget,
+        max_vertices=max_vertices,
+        max_parts=max_parts,
+        prefix=API_PREFIX,
+        max_request_vertices=settings.max_request_vertices,
+    )
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outside PointBudget: caps what it holds
     app.add_middleware(OriginCheck, session_cookie=SESSION_COOKIE)
     app.add_middleware(SecurityHeaders)

@@ -43,10 +43,17 @@ class OriginCheck:
         claimed = headers.get(b"origin") or headers.get(b"referer")
         origin = _origin_of(claimed.decode("latin-1")) if claimed and claimed != b"null" else None
         login = scope["path"] in LOGIN_PATHS  # a login's cookie authorises nothing: only a foreign page is refused
-        if origin in own or (login and origin is None):
+        # ... and "Origin: null" is a foreign page too (a sandboxed frame, a data: page, a cross-origin redirect)
+        if origin in own or (login and claimed is None):
             await self.app(scope, receive, send)
             return
-        reason = f"comes from {origin}" if origin else "names no Origin"
+        reason = (
+            f"comes from {origin}"
+            if origin
+            else "comes from an opaque origin (Origin: null)"
+            if claimed == b"null"
+            else "names no Origin"
+        )
         body = json.dumps(
             {
                 "detail": f"origin: a request made with this site's login cookie {reason}, not from this server's "

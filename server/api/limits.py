@@ -93,23 +93,47 @@ class PointBudget:
     :class:`BodySizeLimit` outside this middleware, so holding it whole here is bounded.
     """
 
-    def __init__(self, app: ASGIApp, max_vertices: int, max_parts: int, prefix: str) -> None:
+    def __init__(self, app: ASGIApp, max_vertices: int, max_parts: int, prefix: str, max_request_vertices: int) -> None:
         self.app = app
         self.max_vertices = max_vertices
         self.max_brackets = 1 + max_parts + max_vertices
+        self.max_request_vertices = max_request_vertices
         self.path = f"{prefix}/labels"
+        self.views = f"{prefix}/views/"
 
-    def _applies(self, scope: Scope) -> bool:
+    def _budget(self, scope: Scope) -> tuple[int, str, str] | None:
+        """(most ``[`` the body may hold, the refused field, the message) for a label write, None for anything else.
+
+        A save of a view's labels (``PUT`` / ``PATCH /views/{id}/labels``) holds one ``[`` per point plus one or two
+        per label and a few for its lists: it is held to ``max_request_vertices`` of them in all, so that one request
+        cannot keep the server busy for seconds however its points are spread over labels."""
         path: str = scope.get("path", "")
-        if scope["method"] == "POST":
-            return path == self.path
+        method = scope["method"]
+        one = f"has more than {self.max_vertices} vertices; a label may have at most {self.max_vertices}"
+        if method == "POST" and path == self.path:
+            return self.max_brackets, "polygon", one
         rest = path.removeprefix(self.path + "/")
-        return scope["method"] == "PATCH" and rest != path and rest.isdigit()
+        if method == "PATCH" and rest != path and rest.isdigit():
+            return self.max_brackets, "polygon", one
+        view = path.removeprefix(self.views).removesuffix("/labels")
+        if method in ("PUT", "PATCH") and path.startswith(self.views) and path.endswith("/labels") and view.isdigit():
+            many = self.max_request_vertices
+            return (
+                many,
+                "labels",
+                (
+                    f"holds more than {many:,} vertices in all; one save of a view's labels may hold at most {many:,} "
+                    "(TEXTPNP_MAX_REQUEST_VERTICES): save in parts"
+                ),
+            )
+        return None
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or not self._applies(scope):
+        budget = self._budget(scope) if scope["type"] == "http" else None
+        if budget is None:
             await self.app(scope, receive, send)
             return
+        max_brackets, field, message_text = budget
         chunks: list[bytes] = []
         while True:
             message = await receive()
@@ -120,10 +144,9 @@ class PointBudget:
             if not message.get("more_body", False):
                 break
         body = b"".join(chunks)
-        if body.count(b"[") > self.max_brackets:
-            message_text = f"has more than {self.max_vertices} vertices; a label may have at most {self.max_vertices}"
+        if body.count(b"[") > max_brackets:
             payload = json.dumps(
-                {"detail": f"polygon: {message_text}", "errors": [{"field": "polygon", "message": message_text}]}
+                {"detail": f"{field}: {message_text}", "errors": [{"field": field, "message": message_text}]}
             ).encode()
             headers = [(b"content-type", b"application/json"), (b"content-length", str(len(payload)).encode())]
             await send({"type": "http.response.start", "status": 422, "headers": headers})

@@ -102,4 +102,14 @@ def serve(s: Settings, host: str, port: int) -> None:
     from server.api.app import create_app
 
     log.info("serving on http://%s:%d/", host, port)
-    uvicorn.run(create_app(s), host=host, port=port, log_level="info")
+    # X-Forwarded-For is believed only from the proxies named: by default from none (uvicorn would believe any
+    # process on 127.0.0.1, which lets it pick the address the login throttle counts)
+    proxies = s.forwarded_allow_ips
+    uvicorn.run(
+        create_app(s),
+        host=host,
+        port=port,
+        log_level="info",
+        proxy_headers=proxies is not None,
+        forwarded_allow_ips=proxies,
+    )

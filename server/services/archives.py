@@ -72,6 +72,14 @@ def check_archive(archive: zipfile.ZipFile, where: str, limits: ArchiveLimits, p
                 f"inflates {ratio:,.0f}× ({info.compress_size:,} → {info.file_size:,} bytes), more than the limit of "
                 f"{limits.max_ratio:g}× (TEXTPNP_MAX_ARCHIVE_RATIO)",
             )
+    packed = sum(info.compress_size for info in members)
+    if total >= RATIO_CHECKED_FROM and total > limits.max_ratio * max(packed, 1):
+        # many small members, each under the per-member check, can make a bomb too
+        problems.add(
+            where,
+            f"inflates {total / max(packed, 1):,.0f}× in all ({packed:,} → {total:,} bytes), more than the limit of "
+            f"{limits.max_ratio:g}× (TEXTPNP_MAX_ARCHIVE_RATIO)",
+        )
     if total > limits.max_bytes:
         problems.add(
             where,
@@ -98,12 +106,12 @@ def extract_archive(path: Path, target: Path, limits: ArchiveLimits, problems: P
             if not out.is_relative_to(root):  # a folder named like a link cannot exist yet, but be sure
                 problems.add(f"{path}: {info.filename}", "path escapes the target folder")
                 return False
-            if info.is_dir():
-                out.mkdir(parents=True, exist_ok=True)
-                continue
-            out.parent.mkdir(parents=True, exist_ok=True)
             written = 0
             try:
+                if info.is_dir():
+                    out.mkdir(parents=True, exist_ok=True)
+                    continue
+                out.parent.mkdir(parents=True, exist_ok=True)
                 with archive.open(info) as source, out.open("wb") as sink:
                     while chunk := source.read(CHUNK):
                         written += len(chunk)

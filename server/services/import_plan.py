@@ -82,7 +82,7 @@ def _json_keys(path: Path) -> set[str] | None:
     """The top-level keys of a JSON object file, or None when it is not one (then the reader reports why)."""
     try:
         doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):  # JSONDecodeError is a ValueError
         return None
     return set(doc) if isinstance(doc, dict) else None
 
@@ -248,21 +248,27 @@ def coco_files(path: Path, summary: ImportSummary) -> list[Path]:
     return _of_kind(sorted(path.rglob("*.json")), {"images", "annotations"}, path, summary)
 
 
-def _image_file(json_path: Path, file_name: str, images_dir: Path | None) -> tuple[Path, Path] | None:
+def coco_root(path: Path) -> Path:
+    """The folder a COCO import may read images from: the folder (or unpacked zip) imported; for a lone annotation
+    file in an ``annotations/`` folder, the folder above it (COCO's own layout and our exports'), else its own."""
+    if path.is_dir():
+        return path
+    return path.parent.parent if path.parent.name == "annotations" else path.parent
+
+
+def _image_file(json_path: Path, file_name: str, images_dir: Path | None, root: Path) -> tuple[Path, Path] | None:
     """(image file, the folder it must stay in) for a COCO ``file_name``: under ``images_dir`` when given, else
-    the first of the folders COCO files name images from — the JSON's own folder, ``images/`` beside it,
-    ``images/`` beside its ``annotations/`` folder (the layout of COCO's own releases and of our exports), or the
-    folder above (exports of textpnp before 2026-12 named images from there)."""
-    bases = (
-        [images_dir]
-        if images_dir is not None
-        else [
-            json_path.parent,
-            json_path.parent / "images",
-            json_path.parent.parent / "images",
-            json_path.parent.parent,
-        ]
-    )
+    the first of the folders COCO files name images from — the JSON's own folder, ``images/`` beside it, and for a
+    file in an ``annotations/`` folder ``images/`` beside that (COCO's releases, our exports) or the folder above
+    (textpnp's exports before 2026-12) — of those inside ``root`` (``coco_root``): never a folder above the
+    imported one."""
+    if images_dir is not None:
+        bases = [images_dir]
+    else:
+        bases = [json_path.parent, json_path.parent / "images"]
+        if json_path.parent.name == "annotations":
+            bases += [json_path.parent.parent / "images", json_path.parent.parent]
+        bases = [b for b in bases if b.resolve().is_relative_to(root.resolve())]
     for base in bases:
         if (base / file_name).is_file():
             return base / file_name, base
@@ -285,13 +291,16 @@ def plan_coco(
     indices: Counter[str] = Counter()
     planned: list[PlannedView] = []
     for json_path in files:
-        planned += _plan_coco_file(json_path, images_dir, mapping, products, problems, summary, indices)
+        planned += _plan_coco_file(
+            json_path, images_dir, coco_root(path), mapping, products, problems, summary, indices
+        )
     return planned
 
 
 def _plan_coco_file(
     json_path: Path,
     images_dir: Path | None,
+    root: Path,
     mapping: LabelMapping,
     products: set[str],
     problems: Problems,
@@ -304,7 +313,7 @@ def _plan_coco_file(
     planned: dict[int, PlannedView] = {}
     for image in doc.images:
         where = f"{json_path}: images[id={image.id}].file_name"
-        found = _image_file(json_path, image.file_name, images_dir)
+        found = _image_file(json_path, image.file_name, images_dir, root)
         if found is None:
             looked = images_dir or json_path.parent
             problems.add(

@@ -100,8 +100,10 @@ def delete_product(session: Session, product_id: int) -> None:
 def list_products(session: Session, offset: int, limit: int, q: str | None = None) -> tuple[list[Product], int]:
     stmt = select(Product).order_by(Product.id)
     if q:
-        pattern = f"%{q.lower()}%"
-        stmt = stmt.where(Product.slug.like(pattern) | Product.brand_text.ilike(pattern))
+        # the text as typed: % and _ are characters to find, not wildcards
+        text = q.lower().replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+        pattern = f"%{text}%"
+        stmt = stmt.where(Product.slug.like(pattern, escape="\\") | Product.brand_text.ilike(pattern, escape="\\"))
     return paginate(session, stmt, offset, limit)
 
 

@@ -205,9 +205,14 @@ def login(
             what = "this user" if key.startswith("user:") else "this address"
             raise TooManyRequests(f"too many failed logins for {what}: try again in {retry} s", retry)
     user = session.scalar(select(User).where(User.name == name))
-    ok = verify_password(password, user.password_hash if user is not None else _DUMMY_HASH)
+    # The password check is slow on purpose (scrypt, ~50 ms): end the transaction first, so that a flood of logins
+    # does not hold SQLite's write lock (taken by a write session's first statement) while it hashes.
+    stored_hash = user.password_hash if user is not None else _DUMMY_HASH
+    session.commit()
+    ok = verify_password(password, stored_hash)
     if user is None or not user.active or not ok:
         session.add_all(LoginFailure(key=key, at=now) for key in keys)
+        session.execute(delete(LoginFailure).where(LoginFailure.at < since))  # aged out: nothing counts them
         session.commit()
         raise Unauthenticated("wrong user name or password")
     session.execute(delete(LoginFailure).where(LoginFailure.key == f"user:{name}"[:200]))

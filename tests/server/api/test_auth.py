@@ -141,6 +141,12 @@ def test_a_cookie_write_from_another_origin_is_refused(client: TestClient, catal
         "/login", data={"name": "anna", "password": "anna-password"}, headers={"Origin": "http://evil.example"}
     )
     assert forged_login.status_code == 403
+    credentials = {"name": "anna", "password": "anna-password"}
+    opaque = [  # "Origin: null": a sandboxed frame, a data: page, a cross-origin redirect
+        client.post("/login", data=credentials, headers={"Origin": "null"}),
+        client.post("/api/v1/auth/login", json=credentials, headers={"Origin": "null"}),
+    ]
+    assert [(a.status_code, "Origin: null" in a.text) for a in opaque] == [(403, True), (403, True)]
 
 
 def test_failed_logins_are_throttled_per_user_and_unknown_names_cost_a_password_check(

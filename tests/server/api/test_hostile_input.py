@@ -296,3 +296,36 @@ def test_error_messages_hold_no_python_reprs(admin: Api, catalog: Catalog) -> No
         assert 400 <= answer.status_code < 500, answer.text
         text = answer.text
         assert not REPR.search(text), text
+
+
+def test_one_save_of_a_views_labels_is_held_to_a_vertex_budget(admin: Api, catalog: Catalog) -> None:
+    """Found by an attacker's review: 370 labels of 10,000 vertices in one PUT kept the server busy for 20 s."""
+    from server.settings import get_settings
+
+    budget = get_settings().max_request_vertices
+    square = [[[10, 10], [20, 10], [20, 20], [10, 20]]]
+    per_label = 1 + 1 + 4  # brackets: the polygon, its part, its points
+    labels = [{"kind": "object", "polygon": square} for _ in range(budget // per_label + 1)]
+    current = admin.get(f"/api/v1/views/{catalog.view_id}/labels").json()["labels_revision"]
+    for method, body in (
+        ("PUT", {"labels_revision": current, "labels": labels}),
+        ("PATCH", {"labels_revision": current, "create": labels}),
+    ):
+        answer = admin.client.request(
+            method, f"/api/v1/views/{catalog.view_id}/labels", json=body, headers=admin.headers
+        )
+        assert answer.status_code == 422, (method, answer.text[:200])
+        assert answer.json()["errors"][0]["field"] == "labels" and "TEXTPNP_MAX_REQUEST_VERTICES" in answer.text
+    fits = admin.put(
+        f"/api/v1/views/{catalog.view_id}/labels", json={"labels_revision": current, "labels": labels[:100]}
+    )
+    assert fits.status_code == 200, fits.text[:200]
+
+
+def test_a_product_search_finds_percent_and_underscore_as_typed(admin: Api) -> None:
+    for slug, brand in (("plain", "PLAIN"), ("fifty", "50% OFF")):
+        body = {"slug": slug, "shape": "box", "brand_text": brand, "size_mm": {"width": 1, "depth": 1, "height": 1}}
+        assert admin.post("/api/v1/products", json=body).status_code == 201
+    found = {p["slug"] for p in admin.get("/api/v1/products", params={"q": "%"}).json()["data"]}
+    assert found == {"fifty"}
+    assert admin.get("/api/v1/products", params={"q": "_"}).json()["data"] == []

@@ -2,7 +2,10 @@
 checked"): a polygon of 100,000 vertices is refused in ≤ 50 ms and a label of the allowed maximum vertex count
 (``TEXTPNP_MAX_POLYGON_VERTICES``) saves in ≤ 200 ms, while another client's small saves keep p99 ≤ 100 ms.
 
-The issue asks for these timings explicitly, so this test asserts them (``-m timing`` selects it). Each figure is
+The issue asks for these timings explicitly, so these tests assert them. The refusal (≈ 5–15 ms against 50 ms)
+runs with the suite; the save-under-load figures depend on nothing else running on the machine, so that one is
+left out of the default run (``addopts`` in pyproject.toml) and is run on its own: ``pytest -m timing -s
+tests/server/api/test_request_bounds.py``. Each figure is
 the client's wall time of the whole request (upload, parsing, validation, the write, the answer). The refusals
 and the big saves are judged by their median over several tries, so that one scheduler hiccup of a shared CI
 machine does not decide; the small saves by their 99th percentile, as the issue states.

@@ -90,8 +90,9 @@ def test_a_zip_bomb_is_refused_before_anything_is_extracted(tmp_path: Path) -> N
     target.mkdir()
     problems = Problems()
     assert not extract_archive(bomb, target, ArchiveLimits(10**12, 100.0, 1000), problems)
-    ((where, message),) = [(p.where, p.message) for p in problems.items]
+    (where, message), whole = [(p.where, p.message) for p in problems.items]  # the member, then the archive
     assert where.endswith("bomb.zip: a/v.json") and "inflates" in message and "TEXTPNP_MAX_ARCHIVE_RATIO" in message
+    assert whole[0].endswith("bomb.zip") and "in all" in whole[1]
     assert list(target.iterdir()) == []
 
 
@@ -347,3 +348,79 @@ def test_views_import_checks_everything_first_and_writes_in_batches(
     assert (report.views_created, report.views_skipped, report.scenes) == (2 * (WRITE_BATCH + 1), 0, 2)
     assert locked and not any(locked)
     assert count(database, View) == 2 * (WRITE_BATCH + 1)
+
+
+# --- found by an attacker's review -------------------------------------------------------------------------------
+
+
+def test_a_coco_zip_cannot_name_images_above_its_own_folder(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path
+) -> None:
+    """A zip's annotation file at its root named ``<tmp>/…`` images through the folder above the unpacked zip."""
+    import tempfile
+
+    victim = Path(tempfile.gettempdir()) / f"victim-{tmp_path.name}"
+    victim.mkdir()
+    try:
+        (victim / "secret.png").write_bytes(png(7))
+        doc = {
+            "images": [{"id": 1, "file_name": f"{victim.name}/secret.png", "width": W, "height": H}],
+            "annotations": [],
+            "categories": [{"id": 1, "name": "object/aurora"}],
+        }
+        path = tmp_path / "escape.zip"
+        with zipfile.ZipFile(path, "w") as archive:
+            archive.writestr("ann.json", json.dumps(doc))
+        with pytest.raises(ImportProblems, match=r"secret\.png not found"):
+            run(database, blobs, admin_user, "coco", path)
+        assert count(database, View) == 0
+    finally:
+        (victim / "secret.png").unlink()
+        victim.rmdir()
+
+
+def test_many_small_members_that_inflate_too_much_in_all_are_refused(tmp_path: Path) -> None:
+    path = tmp_path / "small-bomb.zip"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+        for n in range(20):
+            archive.writestr(f"s/{n}.json", b"\0" * (1024 * 1024 - 1))  # each just under the per-member check
+    target = tmp_path / "out"
+    target.mkdir()
+    problems = Problems()
+    assert not extract_archive(path, target, ArchiveLimits(10**12, 100.0, 1000), problems)
+    assert [p.where for p in problems.items] == [str(path)] and "in all" in problems.items[0].message
+    assert list(target.iterdir()) == []
+
+
+def test_an_archive_whose_members_clash_is_refused_with_a_message(tmp_path: Path) -> None:
+    path = tmp_path / "clash.zip"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("s1", b"a file")
+        archive.writestr("s1/a.json", b"{}")  # a folder where a file already is
+        archive.writestr("/".join(["d" * 200] * 30) + "/x.json", b"{}")  # longer than any file system allows
+    target = tmp_path / "out"
+    target.mkdir()
+    problems = Problems()
+    assert not extract_archive(path, target, ArchiveLimits(10**9, 100.0, 100), problems)
+    assert problems.items[0].where.endswith("s1/a.json") and "cannot be extracted" in problems.items[0].message
+
+
+def test_a_deeply_nested_json_file_is_a_problem_not_a_crash(
+    database: Database, blobs: BlobStore, admin_user: User, products: list[str], tmp_path: Path
+) -> None:
+    root = labelme_scenes(tmp_path / "in", 1, 1)
+    (root / "scene0" / "deep.json").write_text("[" * 200_000 + "]" * 200_000)
+    with pytest.raises(ImportProblems, match="nested too deeply"):
+        run(database, blobs, admin_user, "labelme", root)
+    assert count(database, View) == 0
+
+
+@pytest.mark.sqlite_only
+def test_views_import_refuses_a_link_out_of_the_folder(database: Database, blobs: BlobStore, tmp_path: Path) -> None:
+    secret = tmp_path / "secret.png"
+    secret.write_bytes(png(7))
+    (tmp_path / "images" / "s1").mkdir(parents=True)
+    (tmp_path / "images" / "s1" / "a.png").symlink_to(secret)
+    with database.write_session() as session, pytest.raises(ImportFailed, match="outside the imported folder"):
+        import_views(session, blobs, tmp_path / "images", "captured")
+    assert count(database, View) == 0
