@@ -22,12 +22,11 @@ from capture.plan import DEFAULT_RADIUS_MM, plan_views
 from capture.session import DEFAULT_RETRIES, CapturedView, Confirm, SessionStopped, run_session
 from capture.sim import SimArm, SimCamera, synth_scene
 from labeling.records import ObjectRecord
-from labeling.vocabulary import Environment, LabelSource, LabelStatus, ViewStatus
+from labeling.vocabulary import Environment, LabelStatus, ViewStatus
 from server.blobs import BlobStore
 from server.db.enums import DatasetKind
 from server.db.models import Product, Scene, User, View
 from server.schemas.datasets import DatasetCreate
-from server.schemas.labels import LabelFields
 from server.schemas.names import check_name
 from server.schemas.scenes import SceneCreate, SceneObjectIn
 from server.schemas.views import Intrinsics, ViewMeta
@@ -35,7 +34,7 @@ from server.services.datasets import create_dataset, dataset_by_name
 from server.services.errors import Conflict, InvalidInput
 from server.services.labels import add_labels
 from server.services.scenes import create_scene
-from server.services.synthetic import load_catalog
+from server.services.synthetic import load_catalog, synthetic_label_fields
 from server.services.views import create_view
 
 log = logging.getLogger(__name__)
@@ -159,19 +158,7 @@ def write_view(
             row = create_view(
                 session, blobs, meta, record.colour_png, record.depth_png, commit=False, encoded_size=size
             )
-            fields = [
-                LabelFields(
-                    kind=label.kind,
-                    product_id=product_of[label.instance],
-                    instance=label.instance,
-                    polygon=label.parts,
-                    source=LabelSource.synthetic,
-                    status=LabelStatus.draft,
-                    visible_fraction=None if label.visible_fraction is None else round(label.visible_fraction, 4),
-                    reading_deg=None if label.reading_deg is None else round(label.reading_deg, 3),
-                )
-                for label in record.labels
-            ]
+            fields = synthetic_label_fields(record.labels, product_of, LabelStatus.draft)
             _, problems = add_labels(session, row, fields, user)
         session.commit()
     except BaseException:

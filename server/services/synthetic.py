@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from labeling.records import LabelRecord
 from labeling.vocabulary import Environment, LabelSource, LabelStatus, Subset, ViewStatus
 from server.blobs import BlobStore
 from server.db.enums import DatasetKind
@@ -65,6 +66,26 @@ def load_catalog(session: Session, blobs: BlobStore) -> list[CatalogProduct]:
     if not catalog:
         raise InvalidInput("products", "the catalog has no textured products: run `textpnp synth products demo` first")
     return catalog
+
+
+def synthetic_label_fields(
+    labels: Iterable[LabelRecord], product_of: dict[int, int], status: LabelStatus
+) -> list[LabelFields]:
+    """Rendered labels as the label service takes them: source synthetic, the instance's product, the visible
+    fraction to 4 decimals and the reading direction to 0.001°."""
+    return [
+        LabelFields(
+            kind=label.kind,
+            product_id=product_of[label.instance],
+            instance=label.instance,
+            polygon=label.parts,
+            source=LabelSource.synthetic,
+            status=status,
+            visible_fraction=None if label.visible_fraction is None else round(label.visible_fraction, 4),
+            reading_deg=None if label.reading_deg is None else round(label.reading_deg, 3),
+        )
+        for label in labels
+    ]
 
 
 def write_scene(
@@ -131,19 +152,7 @@ def write_scene(
                 children.append(
                     create_view(session, blobs, child, png, view.depth_png, commit=False, encoded_size=size)
                 )
-            fields = [
-                LabelFields(
-                    kind=label.kind,
-                    product_id=product_of[label.instance],
-                    instance=label.instance,
-                    polygon=label.parts,
-                    source=LabelSource.synthetic,
-                    status=status,
-                    visible_fraction=None if label.visible_fraction is None else round(label.visible_fraction, 4),
-                    reading_deg=None if label.reading_deg is None else round(label.reading_deg, 3),
-                )
-                for label in view.labels
-            ]
+            fields = synthetic_label_fields(view.labels, product_of, status)
             _, problems = add_shared_labels(session, children, fields, user)
             for problem in problems:
                 log.warning("%s view %d: a label left out: %s", record.name, view.index, problem.message)
