@@ -28,13 +28,13 @@ from server.db.enums import DatasetKind
 from server.db.models import Product, Scene, User, View
 from server.schemas.datasets import DatasetCreate
 from server.schemas.names import check_name
-from server.schemas.scenes import SceneCreate, SceneObjectIn
+from server.schemas.scenes import SceneCreate
 from server.schemas.views import Intrinsics, ViewMeta
 from server.services.datasets import create_dataset, dataset_by_name
 from server.services.errors import Conflict, InvalidInput
 from server.services.labels import add_labels
 from server.services.scenes import create_scene
-from server.services.synthetic import load_catalog, synthetic_label_fields
+from server.services.synthetic import load_catalog, scene_objects, synthetic_label_fields
 from server.services.views import create_view
 
 log = logging.getLogger(__name__)
@@ -121,15 +121,7 @@ def _scene_row(
             name=request.scene,
             environment=Environment.virtual,
             seed=seed,
-            objects=[
-                SceneObjectIn(
-                    product_id=product_ids[o.product],
-                    instance=o.instance,
-                    T_world_obj=o.T_world_obj,
-                    brand_facing=o.brand_facing,
-                )
-                for o in objects
-            ],
+            objects=scene_objects(objects, product_ids),
         ),
     )
 

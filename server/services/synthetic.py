@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from labeling.records import LabelRecord
+from labeling.records import LabelRecord, ObjectRecord
 from labeling.vocabulary import Environment, LabelSource, LabelStatus, Subset, ViewStatus
 from server.blobs import BlobStore
 from server.db.enums import DatasetKind
@@ -68,6 +68,19 @@ def load_catalog(session: Session, blobs: BlobStore) -> list[CatalogProduct]:
     return catalog
 
 
+def scene_objects(objects: Iterable[ObjectRecord], product_ids: dict[str, int]) -> list[SceneObjectIn]:
+    """A rendered scene's objects (pose in the tote frame, mm; brand facing) as the scene service takes them."""
+    return [
+        SceneObjectIn(
+            product_id=product_ids[o.product],
+            instance=o.instance,
+            T_world_obj=o.T_world_obj,
+            brand_facing=o.brand_facing,
+        )
+        for o in objects
+    ]
+
+
 def synthetic_label_fields(
     labels: Iterable[LabelRecord], product_of: dict[int, int], status: LabelStatus
 ) -> list[LabelFields]:
@@ -114,15 +127,7 @@ def write_scene(
                 environment=Environment.virtual,
                 subset=subset,
                 seed=record.seed,
-                objects=[
-                    SceneObjectIn(
-                        product_id=product_ids[o.product],
-                        instance=o.instance,
-                        T_world_obj=o.T_world_obj,
-                        brand_facing=o.brand_facing,
-                    )
-                    for o in record.objects
-                ],
+                objects=scene_objects(record.objects, product_ids),
             ),
             commit=False,
         )
