@@ -9,7 +9,7 @@
 2. Table II evaluation (``evaluate_segmentation``: labels from the database, a COCO results file, matching,
    rotated rectangles) of a 2,000-view benchmark over the six subsets (target ≤ 2 s).
 
-    python bench/export_bench.py [--scenes 920] [--eval-views 2000]
+    python bench/export_bench.py [--scenes 920] [--eval-views 2000] [--only table2|export]
 """
 
 from __future__ import annotations
@@ -214,12 +214,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenes", type=int, default=PAPER["scenes"])
     parser.add_argument("--eval-views", type=int, default=2000)
+    parser.add_argument("--only", choices=("table2", "export"), help="run one of the two benches")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     print(f"cores: {os.cpu_count()}")
     with tempfile.TemporaryDirectory() as tmp:
-        bench_table2(Path(tmp), args.eval_views)
-        bench_export(Path(tmp), args.scenes)
+        if args.only != "export":
+            bench_table2(Path(tmp), args.eval_views)
+        if args.only != "table2":
+            bench_export(Path(tmp), args.scenes)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Units: millimetres and radians; poses are 4×4 ``T_base_flange`` matrices in the arm's base frame (see
 :mod:`capture.kinematics`); depth images are ``uint16`` aligned to the colour image, ``depth_scale_mm`` millimetres
 per unit (1.0: whole millimetres), 0 where the camera measured nothing. Backends (simulated in :mod:`capture.sim`;
-ur-rtde and RealSense to come) raise the errors below, never their drivers' own.
+ur-rtde in :mod:`capture.ur_rtde`, RealSense in :mod:`capture.realsense`) raise the errors below, never
+their drivers' own.
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ class ArmError(Exception):
 
 class ProtectiveStop(ArmError):
     """The arm stopped itself (a collision or a limit); it moves again only after ``unlock_protective_stop``."""
+
+
+class BackendUnavailable(Exception):
+    """A real backend cannot be used: its driver package is not installed, or its device cannot be reached."""
 
 
 class FrameDropped(Exception):

@@ -134,3 +134,53 @@ def pose_error(T_a: NDArray[np.float64], T_b: NDArray[np.float64]) -> tuple[floa
     # atan2 of sine and cosine: acos of the trace alone loses half the digits near zero
     sine = 0.5 * float(np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]))
     return dt, math.atan2(sine, (float(np.trace(R)) - 1.0) / 2.0)
+
+
+def rotation_from_axis_angle(axis_angle: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The 3×3 rotation of a rotation vector (axis × angle in rad; Rodrigues), as UR controllers report poses."""
+    v = np.asarray(axis_angle, np.float64).reshape(3)
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-15:
+        return np.eye(3)
+    k = v / angle
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.asarray(np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K, np.float64)
+
+
+def axis_angle_from_rotation(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rotation vector (axis × angle, angle in [0, π] rad) of a 3×3 rotation; inverse of
+    :func:`rotation_from_axis_angle`."""
+    R = np.asarray(R, np.float64)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    sine, cosine = 0.5 * float(np.linalg.norm(w)), (float(np.trace(R)) - 1.0) / 2.0
+    angle = math.atan2(sine, cosine)
+    if angle < 1e-12:
+        return 0.5 * w  # first order: the axis times a vanishing angle
+    if math.pi - angle > 1e-3:
+        return np.asarray(w / (2.0 * sine) * angle, np.float64)
+    # near π the skew part vanishes: the symmetric part is (1 - cos θ) k kᵀ, its largest column gives the axis,
+    # the skew part (2 sin θ k) its sign
+    B = (R + R.T) / 2.0 - cosine * np.eye(3)
+    axis = B[:, int(np.argmax(np.diag(B)))]
+    axis = axis / np.linalg.norm(axis)
+    if float(axis @ w) < 0:
+        axis = -axis
+    return np.asarray(axis * angle, np.float64)
+
+
+def pose_from_vector(pose: Iterable[float]) -> NDArray[np.float64]:
+    """``[x, y, z, rx, ry, rz]`` as the UR controller reports a TCP pose (metres, rotation vector in rad) → a 4×4
+    pose in millimetres."""
+    v = np.asarray(list(pose), np.float64)
+    if v.shape != (6,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"pose: expected 6 finite numbers [x, y, z, rx, ry, rz], got {v.tolist()}")
+    T = np.eye(4)
+    T[:3, :3] = rotation_from_axis_angle(v[3:])
+    T[:3, 3] = v[:3] * 1000.0
+    return T
+
+
+def vector_from_pose(T: NDArray[np.float64]) -> list[float]:
+    """A 4×4 pose in millimetres → ``[x, y, z, rx, ry, rz]`` in metres and a rotation vector (rad), as the UR
+    controller takes one (moveL)."""
+    return [*(np.asarray(T[:3, 3], np.float64) / 1000.0).tolist(), *axis_angle_from_rotation(T[:3, :3]).tolist()]

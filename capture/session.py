@@ -1,10 +1,12 @@
 """A capture session: the arm taken through a plan's views, a frame grabbed at each, yielded as plain records.
 
-The session stores nothing (``server.services.capture`` writes its records into the catalog, one view per
-transaction); it never imports the server. Faults are handled per view: a dropped frame or a failed move is retried
-``retries`` times, then the view is recorded missing with its reason; a view the plan cannot reach is recorded
-missing with the plan's reason; a protective stop pauses the session and asks ``confirm(reason)`` whether to unlock
-the arm and go on (True) or to stop the session (False), which leaves the views not yet taken for the next run.
+The session stores nothing itself: :func:`record_session` hands each record to a :class:`ViewSink` as soon as it
+is taken (``server.services.capture`` writes it into the catalog, one view per transaction; :mod:`capture.upload`
+sends it to a remote server); it never imports the server. Faults are handled per view: a dropped frame or a
+failed move is retried ``retries`` times, then the view is recorded missing with its reason; a view the plan
+cannot reach is recorded missing with the plan's reason; a protective stop pauses the session and asks
+``confirm(reason)`` whether to unlock the arm and go on (True) or to stop the session (False), which leaves the
+views not yet taken for the next run.
 
 Units: millimetres and radians; ``T_world_cam`` is in the tote frame (synth's world, see :mod:`capture.cell`).
 """
@@ -15,6 +17,7 @@ import logging
 import time
 from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -165,3 +168,71 @@ def _pause(arm: Arm, index: int, reason: str, confirm: Confirm | None) -> None:
     if confirm is None or not confirm(f"protective stop at view {index}: {reason}"):
         raise SessionStopped(index, reason)
     arm.unlock_protective_stop()
+
+
+class ViewSink(Protocol):
+    """Where a session's views go, one at a time, each stored for good before the next is taken."""
+
+    def write(self, view: CapturedView) -> int:
+        """Store one view (a missing one as a row with its reason); returns how many of its labels were refused."""
+        ...
+
+
+@dataclass(frozen=True)
+class SessionReport:
+    """What a session did: views taken (with images) and recorded missing (index, reason) in this run, views that
+    were already stored (skipped), the seconds each view of this run took, the run's wall time (s), the reason it
+    was stopped at a protective stop (None: it ran to the end) and the labels the sink refused."""
+
+    views_taken: int
+    missing: tuple[tuple[int, str], ...]
+    views_skipped: int
+    seconds_per_view: tuple[float, ...]
+    seconds: float
+    stopped: str | None = None
+    labels_dropped: int = 0
+
+    @property
+    def mean_seconds_per_view(self) -> float:
+        return float(np.mean(self.seconds_per_view)) if self.seconds_per_view else 0.0
+
+
+def record_session(
+    plan: ViewPlan,
+    arm: Arm,
+    camera: Camera,
+    sink: ViewSink,
+    *,
+    skip: Collection[int] = (),
+    retries: int = DEFAULT_RETRIES,
+    confirm: Confirm | None = None,
+    labeller: Labeller | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> SessionReport:
+    """Run :func:`run_session` and hand each view to ``sink`` as it comes. ``progress(stored, total)`` is called
+    once before the first view and after each view is stored. A stop at a protective stop ends the run with
+    ``stopped`` set (not an exception); any other error propagates, the views stored so far staying stored."""
+    start = time.perf_counter()
+    done = set(skip)
+    missing: list[tuple[int, str]] = []
+    seconds: list[float] = []
+    taken = dropped = 0
+    stopped = None
+    if progress:
+        progress(len(done), len(plan.views))
+    try:
+        for record in run_session(plan, arm, camera, retries=retries, skip=done, confirm=confirm, labeller=labeller):
+            dropped += sink.write(record)
+            if record.missing:
+                missing.append((record.index, record.reason or ""))
+            else:
+                taken += 1
+            seconds.append(record.seconds)
+            if progress:
+                progress(len(done) + taken + len(missing), len(plan.views))
+    except SessionStopped as exc:
+        stopped = str(exc)
+        log.warning("%s", stopped)
+    return SessionReport(
+        taken, tuple(missing), len(done), tuple(seconds), time.perf_counter() - start, stopped, dropped
+    )

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from capture.cell import Cell
 from capture.hardware import RGBD, Arm, ArmError, FrameDropped, Intrinsics, ProtectiveStop
-from capture.kinematics import forward_kinematics, nearest_solution, within_limits
+from capture.kinematics import forward_kinematics, nearest_solution, rotation_from_axis_angle, within_limits
 from labeling.records import LabelRecord, ObjectRecord
 from labeling.vocabulary import BrandFacing, LabelKind
 from synth.depth_noise import SR300Noise, sr300_depth
@@ -26,15 +26,6 @@ if TYPE_CHECKING:
     from synth.camera import Camera as SynthCamera
     from synth.generate import CatalogProduct
     from synth.render import Frame, Placed, SceneRenderer
-
-
-def _rotation(axis_angle: NDArray[np.float64]) -> NDArray[np.float64]:
-    angle = float(np.linalg.norm(axis_angle))
-    if angle < 1e-15:
-        return np.eye(3)
-    k = axis_angle / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.asarray(np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K, np.float64)
 
 
 class SimArm:
@@ -84,7 +75,7 @@ class SimArm:
         self._joints = q.copy()
         offset = np.eye(4)
         if self._noise_mm or self._noise_rad:
-            offset[:3, :3] = _rotation(self._rng.normal(0.0, self._noise_rad, 3))
+            offset[:3, :3] = rotation_from_axis_angle(self._rng.normal(0.0, self._noise_rad, 3))
             offset[:3, 3] = self._rng.normal(0.0, self._noise_mm, 3)
         self._offset = offset
 

@@ -24,6 +24,10 @@ DECIMALS = 3
 """Vertices are written to 0.001 px: finer than any labelling tool places them, and the file stays small."""
 
 
+VIEW_ID_KEY = "textpnp:view_id"
+"""The view an image of a COCO export shows (its id in the catalog)."""
+
+
 def rounded(parts: Parts) -> Parts:
     """``parts`` with every coordinate rounded to :data:`DECIMALS`, as a COCO file holds them."""
     return [[(round(x, DECIMALS), round(y, DECIMALS)) for x, y in part] for part in parts]
@@ -32,21 +36,31 @@ def rounded(parts: Parts) -> Parts:
 def coco_document(views: Iterable[ExportView], categories: list[Category]) -> dict[str, Any]:
     """A COCO instances document of ``views``, listing ``categories`` (each label's category must be there).
 
-    Image ids are the view ids (≥ 1, unique across the splits of an export, and the ids a results file for
-    ``textpnp eval`` uses); annotation ids run from 1 within the document.
+    Image and annotation ids run from 1 within the document, as COCO's tools expect; each image also names the
+    view it shows (:data:`VIEW_ID_KEY`), so that a results file made against this document (its image ids) can be
+    scored by ``textpnp eval … --categories THIS_FILE``.
     """
     by_name = {(c.kind, c.product): c.id for c in categories}
     images: list[dict[str, Any]] = []
     annotations: list[dict[str, Any]] = []
     for view in views:
-        images.append({"id": view.id, "file_name": view.image_name, "width": view.width, "height": view.height})
+        image_id = len(images) + 1
+        images.append(
+            {
+                "id": image_id,
+                "file_name": view.image_name,
+                "width": view.width,
+                "height": view.height,
+                VIEW_ID_KEY: view.id,
+            }
+        )
         for label in view.labels:
             parts = rounded(label.parts)  # round first: area and bbox describe the polygon as written
             rle = polygon_rle(parts, view.width, view.height)
             annotations.append(
                 {
                     "id": len(annotations) + 1,
-                    "image_id": view.id,
+                    "image_id": image_id,
                     "category_id": by_name[(label.kind, label.product)],
                     "segmentation": [[c for p in part for c in p] for part in parts],
                     "area": rle_area(rle),

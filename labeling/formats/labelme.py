@@ -17,7 +17,15 @@ from pathlib import Path
 from typing import Any
 
 from labeling.formats.attributes import ReadAttributes, label_attributes, read_attributes
-from labeling.formats.labelme_pixels import EXACT_KEY, INSET_PX, OFFSET_KEY, exact_points, fit_points, from_labelme
+from labeling.formats.labelme_pixels import (
+    EXACT_KEY,
+    INSET_PX,
+    OFFSET_KEY,
+    exact_points,
+    fit_points,
+    from_labelme,
+    rectangle_from_labelme,
+)
 from labeling.formats.model import ExportView
 from labeling.formats.problems import Problems, read_json
 from labeling.geometry import Part
@@ -136,10 +144,10 @@ def read_labelme(path: Path, problems: Problems) -> LabelmeFile | None:
                 problems.add(f"{field}.points", "a rectangle has 2 points")
                 ok = False
                 continue
-            (x0, y0), (x1, y1) = points
-            points = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
-        exact = exact_points(shape, points) if kind == "polygon" else None
-        points = exact or from_labelme(points, float(inset))  # labelme's pixel convention → ours
+            points = rectangle_from_labelme(points[0], points[1])
+        else:
+            # labelme's pixel convention → ours
+            points = exact_points(shape, points) or from_labelme(points, float(inset))
         group = shape.get("group_id")
         if group is not None and (isinstance(group, bool) or not isinstance(group, int)):
             problems.add(f"{field}.group_id", "must be an integer or null")

@@ -22,6 +22,7 @@ put them (within :data:`EDITED_PX`) gives the exact vertices; one moved in label
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -87,6 +88,18 @@ def from_labelme(points: Sequence[tuple[float, float]], inset: float = INSET_PX)
         return shifted
     grown = _offset(shifted, -inset)
     return grown if grown is not None else shifted
+
+
+def rectangle_from_labelme(corner: tuple[float, float], other: tuple[float, float]) -> Part:
+    """Our part covering exactly the pixels labelme's ``shape_to_mask`` fills for a rectangle of two corners.
+
+    Pillow's ``rectangle`` truncates both corners and fills every pixel from the lower to the upper one inclusive
+    (a rectangle (10, 10)–(19, 19) covers 10 × 10 px), so ours runs along the edges of those pixels: from the lower
+    truncated corner to the upper one plus a pixel. Sub-pixel corners are lost, as they are in labelme's own masks.
+    """
+    x0, x1 = sorted((math.floor(corner[0]), math.floor(other[0])))
+    y0, y1 = sorted((math.floor(corner[1]), math.floor(other[1])))
+    return [(x0, y0), (x1 + 1, y0), (x1 + 1, y1 + 1), (x0, y1 + 1)]
 
 
 def pillow_mask(points: Sequence[Sequence[float]], width: int, height: int) -> NDArray[np.bool_]:

@@ -27,7 +27,8 @@ import numpy as np
 import pycocotools.mask as mask_utils
 
 from labeling.geometry import RotatedRect, delta_theta, min_area_rect
-from labeling.masks import RLE, rle_mask
+from labeling.masks import RLE
+from labeling.rle_runs import hull_points
 
 SUBSET_ORDER = ("single-1", "duplicated-2", "multiple-2", "clutter-3", "clutter-5", "clutter-7")
 
@@ -64,19 +65,11 @@ class SubsetRow:
 
 def rle_rect(rle: RLE) -> RotatedRect | None:
     """Rotated rectangle (pixels, origin top-left; long-side angle in degrees counter-clockwise on screen, in
-    [-90, 90)) of an RLE mask's pixel squares, from each column's top and bottom pixel corners (only those can lie
-    on the hull), computed on the mask's bounding-box crop; None for an empty mask. Table II fits ground truth and
-    predictions with this one function."""
-    x, y, w, h = (int(v) for v in mask_utils.toBbox(rle))
-    if w == 0 or h == 0:
-        return None
-    crop = rle_mask(rle)[y : y + h, x : x + w]
-    cols = np.flatnonzero(crop.any(axis=0))
-    top = crop[:, cols].argmax(axis=0)
-    bottom = h - crop[::-1, cols].argmax(axis=0)
-    xs = np.concatenate([cols, cols + 1, cols, cols + 1]) + x
-    ys = np.concatenate([top, top, bottom, bottom]) + y
-    return min_area_rect(np.stack([xs, ys], axis=1).astype(np.float64))
+    [-90, 90)) of an RLE mask's pixel squares, fitted to the hull of its runs' end pixels
+    (:func:`labeling.rle_runs.hull_points`) without decoding the mask; None for an empty mask. Table II fits ground
+    truth and predictions with this one function."""
+    points = hull_points(rle)
+    return min_area_rect(points) if len(points) else None
 
 
 def _f_score(truth: set[str], predicted: set[str]) -> float:

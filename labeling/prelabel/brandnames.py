@@ -28,8 +28,10 @@ from numpy.typing import NDArray
 from labeling.criteria import wrap_reading
 from labeling.geometry import RotatedRect, wrap_angle
 from labeling.masks import mask_rotated_rect
+from labeling.prelabel.brand_crops import patch_transform, upright_patch
+from labeling.prelabel.brand_training import patch_tensor
 from labeling.prelabel.inputs import gray_input
-from labeling.prelabel.nets import UNet, for_inference
+from labeling.prelabel.nets import BrandModel, Net, UNet, for_inference
 from labeling.prelabel.training import bf16_available
 
 MIN_AREA_PX = 30  # smaller areas are speckle, not a ≥ 1.5 cm brand name
@@ -99,8 +101,63 @@ def _candidates(prob: NDArray[np.float32], classes: tuple[str, ...], k: int) -> 
     return found
 
 
-def segment_brandnames(net: UNet, colour: NDArray[np.uint8]) -> list[BrandMask]:
+def _upright_probabilities(model: BrandModel, colour: NDArray[np.uint8]) -> list[NDArray[np.float32]]:
+    """The factored model's "upright brand name" probability ``(H, W)`` for each of the 4 rotations, rotated back
+    into the view's frame (rotation ``k`` as in :func:`rotation_predictions`)."""
+    rotated = [np.ascontiguousarray(np.rot90(colour, k)) for k in range(4)]
+    out: list[NDArray[np.float32]] = [np.empty(0, np.float32)] * 4
+    for ks in ((0, 2), (1, 3)):
+        size = (rotated[ks[0]].shape[1], rotated[ks[0]].shape[0])
+        x = torch.from_numpy(np.stack([gray_input(rotated[k], model.config.scale) for k in ks]))
+        with torch.inference_mode():
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16_available()):
+                logits = for_inference(model.segmenter)(x).float()
+            full = torch.sigmoid(F.interpolate(logits, size=(size[1], size[0]), mode="bilinear", align_corners=False))
+        for k, p in zip(ks, full[:, 0].numpy(), strict=True):
+            out[k] = np.ascontiguousarray(np.rot90(p, -k))
+    return out
+
+
+def _segment_factored(model: BrandModel, colour: NDArray[np.uint8]) -> list[BrandMask]:
+    """Upright brand names in each rotation, the larger kept where rotations overlap, each named by the classifier
+    from its upright patch (read in the direction the rotation it fired in gives)."""
+    found: list[tuple[NDArray[np.bool_], float, int]] = []
+    for k, prob in enumerate(_upright_probabilities(model, colour)):
+        count, components, stats, _ = cv2.connectedComponentsWithStats((prob >= 0.5).astype(np.uint8), connectivity=8)
+        for c in range(1, count):
+            if stats[c, cv2.CC_STAT_AREA] >= MIN_AREA_PX:
+                mask = components == c
+                found.append((mask, float(prob[mask].mean()), k))
+    found.sort(key=lambda f: (-int(f[0].sum()), -f[1], f[2]))
+    kept: list[tuple[NDArray[np.bool_], float, int, RotatedRect, float]] = []
+    for mask, score, k in found:
+        if any(np.logical_and(mask, other[0]).any() for other in kept):
+            continue
+        rect = mask_rotated_rect(mask)
+        if rect is not None:
+            kept.append((mask, score, k, rect, reading_from_rotation(rect.angle_deg, k)))
+    if not kept:
+        return []
+    patches = np.stack(
+        [
+            upright_patch(colour, patch_transform((rect.cx, rect.cy), rect.width, rect.height, reading, None))
+            for _, _, _, rect, reading in kept
+        ]
+    )
+    with torch.inference_mode():
+        probs = torch.softmax(for_inference(model.classifier)(patch_tensor(patches)).float(), dim=1).numpy()
+    classes = model.config.classes
+    out = []
+    for (mask, score, k, rect, reading), p in zip(kept, probs, strict=True):
+        cls = int(p.argmax())
+        out.append(BrandMask(cls + 1, classes[cls], mask, score * float(p[cls]), rect, k, reading))
+    return out
+
+
+def segment_brandnames(net: Net, colour: NDArray[np.uint8]) -> list[BrandMask]:
     """Brand-name masks of an RGB view by 4-rotation inference, larger mask kept where rotations overlap."""
+    if isinstance(net, BrandModel):
+        return _segment_factored(net, colour)
     classes = net.config.classes
     candidates = [c for k, prob in enumerate(rotation_predictions(net, colour)) for c in _candidates(prob, classes, k)]
     candidates.sort(key=lambda c: (-int(c[1].sum()), c[0], -c[2], c[3]))

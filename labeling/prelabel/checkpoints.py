@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 
-from labeling.prelabel.nets import NetConfig, UNet, build
+from labeling.prelabel.nets import Net, NetConfig, build
 
 FORMAT = "textpnp-prelabel"
 VERSION = 1
@@ -22,7 +22,7 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be used; the message names the problem."""
 
 
-def to_bytes(net: UNet) -> bytes:
+def to_bytes(net: Net) -> bytes:
     out = io.BytesIO()
     torch.save(
         {"format": FORMAT, "version": VERSION, "config": net.config.to_dict(), "state_dict": net.state_dict()}, out
@@ -40,7 +40,7 @@ def _config(data: dict[str, Any]) -> NetConfig:
         raise CheckpointError(f"checkpoint: config is not a pre-labeller architecture ({exc})") from None
 
 
-def from_bytes(blob: bytes, expect_kind: str | None = None) -> UNet:
+def from_bytes(blob: bytes, expect_kind: str | None = None) -> Net:
     """The net stored in ``blob``, in eval mode; ``expect_kind`` refuses a net of the other kind."""
     try:
         data = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)

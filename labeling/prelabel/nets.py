@@ -22,8 +22,9 @@ class NetConfig:
     """Architecture and input contract of a pre-labeller network.
 
     ``kind`` is ``object`` or ``brandname``; ``scale`` is the factor from view pixels to network pixels
-    (0.25: a 640 × 480 view is seen at 160 × 120); ``classes`` names the output maps after the first
-    (background) one for the brand-name net: product slugs in output order.
+    (0.25: a 640 × 480 view is seen at 160 × 120); ``classes`` names the brand-name net's products: the output
+    maps after the first (background) one, or with ``classifier_base`` > 0 the classes of the factored model's
+    patch classifier (:class:`BrandModel`, whose segmenter has one output map).
     """
 
     kind: str
@@ -34,6 +35,7 @@ class NetConfig:
     scale: float = 0.25
     uses_depth: bool = False
     classes: tuple[str, ...] = ()
+    classifier_base: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -86,18 +88,67 @@ class UNet(nn.Module):
         return out[..., :height, :width]
 
 
-def build(config: NetConfig) -> UNet:
+class PatchClassifier(nn.Module):
+    """Product logits ``(N, K)`` of upright brand-name patches ``(N, 3, h, w)`` (RGB scaled to [-1, 1]): three
+    stages of two convolutions and a pooling, ``base``, 2 ``base`` and 4 ``base`` channels, global average."""
+
+    def __init__(self, classes: int, base: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        cin = 3
+        for width in (base, 2 * base, 4 * base):
+            layers += [*_block(cin, width), nn.MaxPool2d(2)]
+            cin = width
+        self.features = nn.Sequential(*layers)
+        self.head = nn.Linear(cin, classes)
+
+    def forward(self, x: Tensor) -> Tensor:
+        out: Tensor = self.head(self.features(x).mean(dim=(2, 3)))
+        return out
+
+
+class BrandModel(nn.Module):
+    """The factored brand-name model (:mod:`labeling.prelabel.brand_crops`): ``segmenter``, a :class:`UNet` of one
+    logit per pixel (a brand name reading within ±45° of the horizontal, or not) on grayscale at
+    ``config.scale``, and ``classifier``, a :class:`PatchClassifier` naming ``config.classes``.
+
+    Instead of one map per product learnt from scratch, the segmenter's question is the same for every product
+    and the classifier sees small upright patches: both are cheap to learn on a CPU.
+    """
+
+    def __init__(self, config: NetConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.segmenter = UNet(config)
+        self.classifier = PatchClassifier(len(config.classes), config.classifier_base)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """The segmenter's logits ``(N, 1, h, w)``."""
+        out: Tensor = self.segmenter(x)
+        return out
+
+
+Net = UNet | BrandModel
+
+
+def build(config: NetConfig) -> Net:
+    """The net ``config`` describes: a :class:`BrandModel` for a brand-name config with ``classifier_base``, else a
+    :class:`UNet`."""
     if config.kind not in ("object", "brandname"):
         raise ValueError(f"kind: must be object or brandname, got {config.kind!r}")
     if config.in_channels < 1 or config.out_channels < 1 or config.base < 1 or not 1 <= config.levels <= 6:
         raise ValueError("channels, base and levels (1–6) must be positive")
+    if config.classifier_base:
+        if config.kind != "brandname" or config.out_channels != 1 or not config.classes:
+            raise ValueError("classifier_base: only a brand-name net of one output map and named classes has one")
+        return BrandModel(config)
     return UNet(config)
 
 
-_inference: weakref.WeakKeyDictionary[UNet, nn.Module] = weakref.WeakKeyDictionary()
+_inference: weakref.WeakKeyDictionary[nn.Module, nn.Module] = weakref.WeakKeyDictionary()
 
 
-def for_inference(net: UNet) -> nn.Module:
+def for_inference(net: nn.Module) -> nn.Module:
     """The net in eval mode with each BatchNorm folded into its convolution (about 2× faster on the CPU).
 
     Cached per net; a net that cannot be traced is returned unfused.

@@ -51,6 +51,7 @@ class TrainOptions:
     learning_rate: float = 3e-3
     seed: int = 0
     bf16: bool = True
+    device: str = "cpu"  # a torch device, e.g. cuda; the trained net comes back on the CPU
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,10 @@ def train(
     torch.manual_seed(options.seed)
     rng = np.random.default_rng(options.seed)
     net = build(config)
-    net.train()
+    if not isinstance(net, UNet):
+        raise ValueError("config: a factored brand-name model trains with labeling.prelabel.brand_training")
+    device = torch.device(options.device)
+    net.to(device).train()
     per_epoch = math.ceil(len(samples) / options.batch_size)
     epochs = options.epochs or max(1, math.ceil(options.steps / per_epoch))
     total = epochs * per_epoch
@@ -134,7 +138,7 @@ def train(
     schedule = torch.optim.lr_scheduler.OneCycleLR(
         optimiser, max_lr=options.learning_rate, total_steps=total, pct_start=0.15
     )
-    use_bf16 = options.bf16 and bf16_available()
+    use_bf16 = options.bf16 and (bf16_available() if device.type == "cpu" else True)
     losses: list[float] = []
     step = 0
     for epoch in range(epochs):
@@ -143,7 +147,8 @@ def train(
             x = torch.from_numpy(np.stack([samples[i].inputs for i in batch]))
             y = torch.from_numpy(np.stack([samples[i].target for i in batch]))
             x, y = _augment(x, y, config.kind, rng)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
+            x, y = x.to(device), y.to(device)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=use_bf16):
                 logits = net(x)
             loss = _loss(logits.float(), y, config.kind)
             optimiser.zero_grad(set_to_none=True)
@@ -157,5 +162,5 @@ def train(
         log.debug(message)
         if progress is not None and not progress((epoch + 1) / epochs, message):
             raise TrainingCancelled(message)
-    net.eval()
+    net.to("cpu").eval()
     return TrainResult(net, losses, time.perf_counter() - start, step)

@@ -1,11 +1,13 @@
-"""``textpnp capture plan``: the 31-view plan of a tote, its reachability per view, and a picture of it."""
+"""``textpnp capture plan|run|calibrate``: the 31-view plan of a tote (reachability per view, a picture of it), a
+capture session into the catalog or a remote server, and the wrist camera's hand-eye calibration."""
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
@@ -13,6 +15,9 @@ import typer
 from capture.cell import DEFAULT_TOTE_POSITION_MM, Cell
 from capture.plan import DEFAULT_RADIUS_MM, plan_views
 from server.cli import common
+
+if TYPE_CHECKING:
+    from capture.calibration import HandEyeCalibration
 
 app = typer.Typer(help="Capture: a UR5 with a wrist RGB-D camera takes 31 views of a tote.", no_args_is_help=True)
 
@@ -62,11 +67,71 @@ def plan(
         typer.echo(f"plan drawn: {out}")
 
 
+def _bar(desc: str) -> tuple[Any, Callable[[int, int], None]]:
+    """A tqdm bar (views/s, ETA) and the ``progress(done, total)`` callback that moves it."""
+    from tqdm import tqdm
+
+    bar = tqdm(unit="view", desc=desc)
+    start, first = time.perf_counter(), -1
+
+    def progress(done: int, total: int) -> None:
+        nonlocal first
+        bar.total = total
+        first = done if first < 0 else first
+        bar.update(done - bar.n)
+        elapsed = time.perf_counter() - start
+        bar.set_postfix_str(f"{(done - first) / elapsed:.2f} views/s" if elapsed > 0 else "")
+
+    return bar, progress
+
+
+def _cell(hand_eye: Path | None, real: bool) -> Cell:
+    from capture.calibration import HandEyeFileError, load_hand_eye
+
+    if hand_eye is None:
+        if real:
+            typer.echo("warning: no --hand-eye: the nominal camera mount is assumed (see capture calibrate)", err=True)
+        return Cell()
+    try:
+        return Cell(T_flange_cam=load_hand_eye(hand_eye))
+    except HandEyeFileError as exc:
+        raise common.fail(f"--hand-eye: {exc}") from None
+
+
+def _backends(arm: str, camera: str) -> tuple[Any, Any]:
+    from capture.backends import open_arm, open_camera
+    from capture.hardware import BackendUnavailable
+
+    try:
+        return open_arm(arm), open_camera(camera)
+    except ValueError as exc:
+        raise common.fail(f"--arm / --camera: {exc}") from None
+    except BackendUnavailable as exc:
+        raise common.fail(str(exc)) from None
+
+
+ArmOption = Annotated[str | None, typer.Option(help="The real arm: ur-rtde://HOST (the UR controller).")]
+CameraOption = Annotated[
+    str | None, typer.Option(help="The real camera: realsense, realsense:SERIAL or realsense:FILE.bag (a recording).")
+]
+
+
 @app.command("run")
 def run(
     scene: Annotated[str, typer.Option(help="Scene name; a re-run completes its missing views.")],
-    dataset: Annotated[str, typer.Option(help="Dataset name; created when missing (kind virtual train).")],
-    sim: Annotated[bool, typer.Option("--sim", help="Use the simulated cell (the only backend so far).")] = False,
+    dataset: Annotated[str, typer.Option(help="Dataset name; created when missing (virtual or real train).")],
+    sim: Annotated[bool, typer.Option("--sim", help="Use the simulated cell.")] = False,
+    arm: ArmOption = None,
+    camera: CameraOption = None,
+    server: Annotated[
+        str | None, typer.Option(help="Send the views to this textpnp server (its URL) instead of the catalog here.")
+    ] = None,
+    token: Annotated[
+        str | None, typer.Option(envvar="TEXTPNP_TOKEN", help="API token for --server (or $TEXTPNP_TOKEN).")
+    ] = None,
+    hand_eye: Annotated[
+        Path | None, typer.Option(help="The camera mount from `capture calibrate` (JSON); default: the nominal one.")
+    ] = None,
     seed: Annotated[int, typer.Option(help="Seed of the simulated scene (a resumed scene keeps its own).")] = 0,
     objects: Annotated[int, typer.Option(help="Products settled in the simulated tote.")] = 3,
     drop_rate: Annotated[float, typer.Option(help="Share of frames the simulated camera drops, in [0, 1).")] = 0.0,
@@ -76,53 +141,104 @@ def run(
         typer.Option(help="Simulate a protective stop on this arm move (0-based; repeatable), to try the pause."),
     ] = None,
 ) -> None:
-    """Capture one scene of 31 views into the catalog, resuming where a previous run stopped."""
-    from tqdm import tqdm
+    """Capture one scene of 31 views into the catalog (or a remote server), resuming where a previous run stopped."""
+    from capture.hardware import BackendUnavailable
+    from capture.upload import RestUploader, UploadError
+    from server.services import capture as svc
 
-    from server.services.capture import SimCaptureRequest, capture_sim_scene
-
-    if not sim:
-        raise common.fail("--sim: only the simulated cell exists so far (the ur-rtde and RealSense backends to come)")
+    real = arm is not None or camera is not None
+    if sim == real:
+        raise common.fail("choose one backend: --sim, or --arm ur-rtde://HOST --camera realsense")
+    if real and (arm is None or camera is None):
+        raise common.fail("--arm and --camera go together (the real cell needs both)")
+    if (server is None) != (token is None):
+        raise common.fail("--server and --token go together")
     common.checked_name(dataset, "--dataset")
     common.checked_name(scene, "--scene")
-    request = SimCaptureRequest(
-        dataset, scene, seed, objects, drop_rate, retries, protective_stop_on_moves=frozenset(protective_stop or ())
-    )
+    cell = _cell(hand_eye, real)
     s = common.settings()
-    common.upgrade(s)
-    db = common.database(s)
-    bar = tqdm(unit="view", desc=f"capture {scene}")
-    start, first = time.perf_counter(), -1
-
-    def progress(stored: int, total: int) -> None:
-        nonlocal first
-        bar.total = total
-        first = stored if first < 0 else first
-        bar.update(stored - bar.n)
-        elapsed = time.perf_counter() - start
-        bar.set_postfix_str(f"{(stored - first) / elapsed:.2f} views/s" if elapsed > 0 else "")
+    bar, progress = _bar(f"capture {scene}")
 
     def confirm(reason: str) -> bool:
         bar.clear()
         return typer.confirm(f"{reason}. Is the cell safe: unlock the arm and go on?", default=False)
 
+    uploader = RestUploader(server, token or "") if server is not None else None
+    opened: tuple[Any, Any] | None = None
     try:
-        with db.write_session() as session:
-            report = common.run(
-                capture_sim_scene,
-                session,
-                common.blobs(s),
-                request,
-                common.admin_user(session),
-                confirm=confirm,
-                progress=progress,
+        if uploader is not None:
+            typer.echo(f"sending to {uploader.url} as {uploader.check()}")
+        if real:
+            assert arm is not None and camera is not None
+            opened = _backends(arm, camera)
+            request = svc.RealCaptureRequest(dataset, scene, retries)
+            if uploader is not None:
+                report = common.run(
+                    svc.capture_real_scene_remote, request, uploader, *opened, cell, confirm=confirm, progress=progress
+                )
+            else:
+                common.upgrade(s)
+                db = common.database(s)
+                try:
+                    with db.write_session() as session:
+                        report = common.run(
+                            svc.capture_real_scene,
+                            session,
+                            common.blobs(s),
+                            request,
+                            common.admin_user(session),
+                            *opened,
+                            cell,
+                            confirm=confirm,
+                            progress=progress,
+                        )
+                finally:
+                    db.dispose()
+        else:
+            stops = frozenset(protective_stop or ())
+            sim_request = svc.SimCaptureRequest(
+                dataset, scene, seed, objects, drop_rate, retries, protective_stop_on_moves=stops
             )
+            common.upgrade(s)
+            db = common.database(s)
+            try:
+                with db.write_session() as session:
+                    if uploader is not None:
+                        report = common.run(
+                            svc.capture_sim_scene_remote,
+                            session,
+                            common.blobs(s),
+                            sim_request,
+                            uploader,
+                            confirm=confirm,
+                            progress=progress,
+                            cell=cell,
+                        )
+                    else:
+                        report = common.run(
+                            svc.capture_sim_scene,
+                            session,
+                            common.blobs(s),
+                            sim_request,
+                            common.admin_user(session),
+                            confirm=confirm,
+                            progress=progress,
+                            cell=cell,
+                        )
+            finally:
+                db.dispose()
+    except (UploadError, BackendUnavailable) as exc:
+        raise common.fail(str(exc)) from None
     finally:
         bar.close()
-        db.dispose()
+        if uploader is not None:
+            uploader.close()
+        for device in opened or ():
+            device.close()
+    where = f" on {server}" if server else ""
     typer.echo(
-        f"scene {scene} of dataset {dataset}: {report.views_taken} view(s) taken, {len(report.missing)} missing, "
-        f"{report.views_skipped} already stored; {report.mean_seconds_per_view:.2f} s per view, "
+        f"scene {scene} of dataset {dataset}{where}: {report.views_taken} view(s) taken, {len(report.missing)} "
+        f"missing, {report.views_skipped} already stored; {report.mean_seconds_per_view:.2f} s per view, "
         f"{report.seconds:.1f} s in all"
     )
     for index, reason in report.missing:
@@ -132,3 +248,90 @@ def run(
     if report.stopped:
         typer.echo(f"stopped: {report.stopped}; run the same command again to take the remaining views")
         raise typer.Exit(2)
+
+
+def _table(calibration: HandEyeCalibration, truth: Any | None) -> None:
+    from capture.kinematics import pose_error
+
+    head = f"{'method':<11} {'spread mm':>10} {'board mm':>10} {'board deg':>10}"
+    typer.echo(head + (f" {'error mm':>10} {'error deg':>10}" if truth is not None else ""))
+    for r in calibration.methods:
+        if r.T_flange_cam is None:
+            typer.echo(f"{r.method:<11} failed: {r.error}")
+            continue
+        line = f"{r.method:<11} {r.spread_mm:10.3f} {r.translation_mm:10.3f} {r.rotation_deg:10.4f}"
+        if truth is not None:
+            dt, dr = pose_error(r.T_flange_cam, truth)
+            line += f" {dt:10.3f} {math.degrees(dr):10.4f}"
+        typer.echo(line + ("   <- chosen" if r.method == calibration.method else ""))
+
+
+@app.command("calibrate")
+def calibrate(
+    sim: Annotated[
+        bool, typer.Option("--sim", help="Calibrate the simulated cell (its camera mount is known).")
+    ] = False,
+    arm: ArmOption = None,
+    camera: CameraOption = None,
+    poses: Annotated[int, typer.Option(help="Views of the board, spread over the capture plan's tour.")] = 15,
+    out: Annotated[Path, typer.Option(help="Where the result goes (JSON, for `capture run --hand-eye`).")] = Path(
+        "hand_eye.json"
+    ),
+    pose_noise_mm: Annotated[
+        float, typer.Option(help="Simulation: σ per axis of the arm's reported pose about the real one (mm).")
+    ] = 0.5,
+    pose_noise_deg: Annotated[float, typer.Option(help="Simulation: the same for its rotation (degrees).")] = 0.1,
+    seed: Annotated[int, typer.Option(help="Simulation: the seed of the pose noise.")] = 0,
+) -> None:
+    """Hand-eye calibration: move through POSES views of a ChArUco board lying in the tote, solve T_flange_cam
+    with every method of cv2.calibrateHandEye, print each method's residuals, keep the best."""
+    from capture.calibration import CalibrationError, calibration_poses, collect_observations, save_hand_eye
+    from capture.charuco import BoardSpec
+
+    real = arm is not None or camera is not None
+    if sim == real:
+        raise common.fail("choose one backend: --sim, or --arm ur-rtde://HOST --camera realsense")
+    if real and (arm is None or camera is None):
+        raise common.fail("--arm and --camera go together (the real cell needs both)")
+    if not out.parent.is_dir():
+        raise common.fail(f"--out: folder {str(out.parent)!r} does not exist")
+    if pose_noise_mm < 0 or pose_noise_deg < 0:
+        raise common.fail("--pose-noise-mm / --pose-noise-deg: must not be negative")
+    bar, progress = _bar("calibrate")
+    truth = None
+    try:
+        if sim:
+            from capture.calibration_sim import simulate_calibration
+
+            result = simulate_calibration(
+                poses, pose_noise_mm=pose_noise_mm, pose_noise_deg=pose_noise_deg, seed=seed, progress=progress
+            )
+            calibration, truth = result.calibration, result.truth
+        else:
+            assert arm is not None and camera is not None
+            the_arm, the_camera = _backends(arm, camera)
+            try:
+                spec = BoardSpec()
+                observations = collect_observations(
+                    the_arm, the_camera, calibration_poses(Cell(), poses), spec, progress=progress
+                )
+            finally:
+                the_arm.close()
+                the_camera.close()
+            from capture.calibration import solve_hand_eye
+
+            calibration = solve_hand_eye(observations, spec)
+    except (CalibrationError, ValueError) as exc:
+        raise common.fail(str(exc)) from None
+    finally:
+        bar.close()
+    for index, reason in calibration.skipped:
+        typer.echo(f"view {index:2d} skipped: {reason}")
+    typer.echo(f"{len(calibration.views_used)} of {poses} views used")
+    _table(calibration, truth)
+    save_hand_eye(calibration, out)
+    t = calibration.T_flange_cam[:3, 3]
+    typer.echo(
+        f"chosen: {calibration.method}, camera at {t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f} mm in the flange frame; "
+        f"written to {out}"
+    )

@@ -143,8 +143,9 @@ def import_coco(
 CategoriesOption = Annotated[
     Path | None,
     typer.Option(
-        help="The export whose category ids the results use (its export.json, folder or zip, or a COCO file of it); "
-        "default: the current catalog's."
+        help="The export the results were made against: a COCO file of it (its image ids and category ids), or its "
+        "export.json, folder or zip (its category ids; image ids are then view ids); default: the current catalog's "
+        "categories and view ids."
     ),
 ]
 

@@ -63,13 +63,15 @@ def _as_job(db: Database, kind: str, params: dict[str, Any], work: Callable[[int
 @app.command()
 def train(
     dataset: Annotated[str, typer.Option(help="Dataset whose accepted (or synthetic) labels train the net.")],
-    kind: Annotated[ModelKind, typer.Option(help="object (object / background) or brandname (per product).")],
+    kind: Annotated[
+        ModelKind, typer.Option(help="object (object / background) or brandname (upright brand names, their product).")
+    ],
     epochs: Annotated[int | None, typer.Option(help="Epochs; default: about --steps optimiser steps.")] = None,
     steps: Annotated[
         int | None,
         typer.Option(
             help="Optimiser steps (batches of 8 views) when --epochs is not given; default 2000 (object), "
-            "500 (brandname)."
+            "1500 (brandname)."
         ),
     ] = None,
     max_views: Annotated[int | None, typer.Option(help="Train on at most this many labelled views.")] = None,
@@ -77,6 +79,7 @@ def train(
     depth: Annotated[bool, typer.Option(help="Use depth as an extra input channel (object nets).")] = True,
     seed: Annotated[int, typer.Option(help="Seed of the split, the initial weights and the augmentation.")] = 0,
     name: Annotated[str | None, typer.Option(help="Model name.")] = None,
+    device: Annotated[str, typer.Option(help="Torch device to train on: cpu, or cuda where a GPU is.")] = "cpu",
 ) -> None:
     """Train a pre-labeller from scratch and register it; prints the model id and its held-out IoU."""
     from server.services.prelabel_train import TrainRequest, train_model
@@ -94,6 +97,7 @@ def train(
         seed=seed,
         depth=depth,
         name=name,
+        device=device,
     )
     common.run(request.check)
     params = {

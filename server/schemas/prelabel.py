@@ -21,7 +21,7 @@ class TrainIn(InputModel):
         default=None,
         ge=1,
         le=100_000,
-        description="Optimiser steps (batches) when epochs is unset; default 2000 for object nets, 500 for brand-name.",
+        description="Optimiser steps (batches) when epochs is unset; default 2000 (object nets), 1500 (brand-name).",
     )
     holdout: float = Field(default=0.1, ge=0, lt=1, description="Fraction of labelled views held out to score.")
     max_views: int | None = Field(

@@ -8,6 +8,7 @@ synth's automatic labels, stored as drafts (source synthetic) for review, like a
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -18,9 +19,11 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from capture.cell import Cell
+from capture.hardware import Arm, Camera
 from capture.plan import DEFAULT_RADIUS_MM, plan_views
-from capture.session import DEFAULT_RETRIES, CapturedView, Confirm, SessionStopped, run_session
-from capture.sim import SimArm, SimCamera, synth_scene
+from capture.session import DEFAULT_RETRIES, CapturedView, Confirm, SessionReport, ViewSink, record_session
+from capture.sim import SimArm, SimCamera, SimScene, synth_scene
+from capture.upload import RestUploader
 from labeling.records import ObjectRecord
 from labeling.vocabulary import Environment, LabelStatus, ViewStatus
 from server.blobs import BlobStore
@@ -61,43 +64,58 @@ class SimCaptureRequest:
     radius_mm: float = DEFAULT_RADIUS_MM
 
 
-@dataclass(frozen=True)
-class CaptureReport:
-    """What a session did: views taken (with images) and recorded missing (index, reason) in this run, views that
-    were already stored (skipped), the seconds each view of this run took, the run's wall time (s), and the
-    operator's reason when the session was stopped at a protective stop (None: it ran to the end)."""
+@dataclass(frozen=True, kw_only=True)
+class CaptureReport(SessionReport):
+    """:class:`~capture.session.SessionReport` with the dataset and scene the views went to (ids on the server
+    that stored them: the embedded catalog or the remote one); ``seconds`` counts the setup too."""
 
     dataset_id: int
     scene_id: int
-    views_taken: int
-    missing: tuple[tuple[int, str], ...]
-    views_skipped: int
-    seconds_per_view: tuple[float, ...]
-    seconds: float
-    stopped: str | None = None
-    labels_dropped: int = 0
-
-    @property
-    def mean_seconds_per_view(self) -> float:
-        return float(np.mean(self.seconds_per_view)) if self.seconds_per_view else 0.0
 
 
-def _check(request: SimCaptureRequest) -> None:
+@dataclass(frozen=True)
+class RealCaptureRequest:
+    """A session on the real cell: scene ``scene`` of dataset ``dataset`` (created when missing, kind real train;
+    an existing scene must be a real one), ``retries`` extra tries per view, the views' stand-off ``radius_mm``."""
+
+    dataset: str
+    scene: str
+    retries: int = DEFAULT_RETRIES
+    radius_mm: float = DEFAULT_RADIUS_MM
+
+
+class CatalogSink:
+    """A :class:`~capture.session.ViewSink` into the embedded catalog: each view in its own transaction."""
+
+    def __init__(
+        self, session: Session, blobs: BlobStore, scene_id: int, product_of: dict[int, int], user: User
+    ) -> None:
+        self.session, self.blobs, self.scene_id, self.product_of, self.user = session, blobs, scene_id, product_of, user
+
+    def write(self, view: CapturedView) -> int:
+        return write_view(self.session, self.blobs, self.scene_id, view, self.product_of, self.user)
+
+
+def _check_names(request: SimCaptureRequest | RealCaptureRequest) -> None:
     for field, value in (("dataset", request.dataset), ("scene", request.scene)):
         try:
             check_name(value)
         except ValueError as exc:
             raise InvalidInput(field, str(exc)) from None
+    if request.retries < 0:
+        raise InvalidInput("retries", f"must be at least 0, got {request.retries}")
+    if not request.radius_mm > 0:
+        raise InvalidInput("radius_mm", f"must be positive, got {request.radius_mm:g}")
+
+
+def _check(request: SimCaptureRequest) -> None:
+    _check_names(request)
     if request.objects < 1:
         raise InvalidInput("objects", f"must be at least 1, got {request.objects}")
     if not 0.0 <= request.drop_rate < 1.0:
         raise InvalidInput("drop_rate", f"is a probability in [0, 1), got {request.drop_rate:g}")
-    if request.retries < 0:
-        raise InvalidInput("retries", f"must be at least 0, got {request.retries}")
     if request.pose_noise_mm < 0 or request.pose_noise_deg < 0:
         raise InvalidInput("pose_noise_mm", "pose noise must not be negative")
-    if not request.radius_mm > 0:
-        raise InvalidInput("radius_mm", f"must be positive, got {request.radius_mm:g}")
 
 
 def _scene_row(
@@ -161,6 +179,50 @@ def write_view(
     return len(problems)
 
 
+def _sim_cell(
+    request: SimCaptureRequest, cell: Cell, seed: int, done: int, sim_scene: SimScene
+) -> tuple[SimArm, SimCamera]:
+    rng = np.random.default_rng([seed, done])
+    arm = SimArm(cell.home_joints, rng, request.pose_noise_mm, request.pose_noise_deg, request.protective_stop_on_moves)
+    return arm, SimCamera(sim_scene, arm, cell, rng, drop_rate=request.drop_rate)
+
+
+def _run_sim(
+    request: SimCaptureRequest,
+    cell: Cell,
+    seed: int,
+    done: set[int],
+    sim_scene: SimScene,
+    sink: ViewSink,
+    confirm: Confirm | None,
+    progress: Callable[[int, int], None] | None,
+) -> SessionReport:
+    arm, camera = _sim_cell(request, cell, seed, len(done), sim_scene)
+    try:
+        return record_session(
+            plan_views(cell, request.radius_mm),
+            arm,
+            camera,
+            sink,
+            skip=done,
+            retries=request.retries,
+            confirm=confirm,
+            labeller=camera.auto_labels,
+            progress=progress,
+        )
+    finally:
+        from synth.gl import release_contexts
+
+        camera.close()
+        release_contexts()  # this process may go on (a server, a test run): give back the GL memory
+
+
+def _report(report: SessionReport, dataset_id: int, scene_id: int, start: float) -> CaptureReport:
+    fields = {f.name: getattr(report, f.name) for f in dataclasses.fields(SessionReport)}
+    fields["seconds"] = time.perf_counter() - start
+    return CaptureReport(**fields, dataset_id=dataset_id, scene_id=scene_id)
+
+
 def capture_sim_scene(
     session: Session,
     blobs: BlobStore,
@@ -169,16 +231,18 @@ def capture_sim_scene(
     *,
     confirm: Confirm | None = None,
     progress: Callable[[int, int], None] | None = None,
+    cell: Cell | None = None,
 ) -> CaptureReport:
     """Capture (or complete) one simulated scene of 31 views into the catalog.
 
     Views already stored for the scene are skipped, not captured again. ``confirm(reason)`` is asked at a protective
     stop (None: the session stops there). ``progress(stored, total)`` is called once before the first view and after
-    each view is stored.
+    each view is stored. ``cell``: the simulated cell (default :class:`~capture.cell.Cell`; a hand-eye calibration
+    sets its ``T_flange_cam``).
     """
     _check(request)
     start = time.perf_counter()
-    cell = Cell()
+    cell = cell or Cell()
     catalog = load_catalog(session, blobs)
     if request.objects > len(catalog):
         raise InvalidInput("objects", f"{request.objects} distinct products asked, the catalog has {len(catalog)}")
@@ -200,48 +264,127 @@ def capture_sim_scene(
     done = set(session.scalars(select(View.index).where(View.scene_id == scene_id)))
     # end the reading transaction before the arm moves: on SQLite it would hold the write lock all session long
     session.commit()
-    plan = plan_views(cell, request.radius_mm)
-    rng = np.random.default_rng([seed, len(done)])
-    arm = SimArm(cell.home_joints, rng, request.pose_noise_mm, request.pose_noise_deg, request.protective_stop_on_moves)
-    camera = SimCamera(sim_scene, arm, cell, rng, drop_rate=request.drop_rate)
-    missing: list[tuple[int, str]] = []
-    seconds: list[float] = []
-    taken = dropped = 0
-    stopped = None
-    if progress:
-        progress(len(done), len(plan.views))
-    try:
-        views = run_session(
-            plan, arm, camera, retries=request.retries, skip=done, confirm=confirm, labeller=camera.auto_labels
-        )
-        for record in views:
-            dropped += write_view(session, blobs, scene_id, record, product_of, user)
-            if record.missing:
-                missing.append((record.index, record.reason or ""))
-            else:
-                taken += 1
-            seconds.append(record.seconds)
-            if progress:
-                progress(len(done) + taken + len(missing), len(plan.views))
-    except SessionStopped as exc:
-        stopped = str(exc)
-        log.warning("%s", stopped)
-    finally:
-        from synth.gl import release_contexts
+    sink = CatalogSink(session, blobs, scene_id, product_of, user)
+    report = _run_sim(request, cell, seed, done, sim_scene, sink, confirm, progress)
+    return _report(report, dataset_id, scene_id, start)
 
-        camera.close()
-        release_contexts()  # this process may go on (a server, a test run): give back the GL memory
-    return CaptureReport(
-        dataset_id,
-        scene_id,
-        taken,
-        tuple(missing),
-        len(done),
-        tuple(seconds),
-        time.perf_counter() - start,
-        stopped,
-        dropped,
+
+def capture_real_scene(
+    session: Session,
+    blobs: BlobStore,
+    request: RealCaptureRequest,
+    user: User,
+    arm: Arm,
+    camera: Camera,
+    cell: Cell,
+    *,
+    confirm: Confirm | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> CaptureReport:
+    """Capture (or complete) one scene on the real cell (``arm``, ``camera``: see :mod:`capture.backends`) into
+    the catalog: a real scene with no objects yet (annotators name them), its views without labels."""
+    _check_names(request)
+    start = time.perf_counter()
+    dataset = dataset_by_name(session, request.dataset) or create_dataset(
+        session, DatasetCreate(name=request.dataset, kind=DatasetKind.real_train)
     )
+    scene = session.scalar(select(Scene).where(Scene.dataset_id == dataset.id, Scene.name == request.scene))
+    if scene is None:
+        scene = create_scene(
+            session,
+            SceneCreate(dataset_id=dataset.id, name=request.scene, environment=Environment.real, objects=[]),
+        )
+    elif scene.environment is not Environment.real:
+        raise InvalidInput("scene", f"scene {request.scene!r} exists and is no real capture")
+    dataset_id, scene_id = dataset.id, scene.id
+    done = set(session.scalars(select(View.index).where(View.scene_id == scene_id)))
+    session.commit()
+    sink = CatalogSink(session, blobs, scene_id, {}, user)
+    report = record_session(
+        plan_views(cell, request.radius_mm),
+        arm,
+        camera,
+        sink,
+        skip=done,
+        retries=request.retries,
+        confirm=confirm,
+        progress=progress,
+    )
+    return _report(report, dataset_id, scene_id, start)
+
+
+def capture_sim_scene_remote(
+    session: Session,
+    blobs: BlobStore,
+    request: SimCaptureRequest,
+    uploader: RestUploader,
+    *,
+    confirm: Confirm | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    cell: Cell | None = None,
+) -> CaptureReport:
+    """:func:`capture_sim_scene` with the views sent to a remote server through its REST API (``uploader``).
+
+    The simulated products come from this (the embedded) catalog; the remote server must hold products of the
+    same slugs. A scene the remote server already has is resumed with its own seed."""
+    _check(request)
+    start = time.perf_counter()
+    cell = cell or Cell()
+    catalog = load_catalog(session, blobs)
+    session.commit()
+    if request.objects > len(catalog):
+        raise InvalidInput("objects", f"{request.objects} distinct products asked, the catalog has {len(catalog)}")
+    dataset_id = uploader.dataset(request.dataset, DatasetKind.virtual_train.value)
+    existing = uploader.scene(dataset_id, request.scene)
+    seed = request.seed
+    if existing is not None:
+        if existing.seed is None or existing.environment != Environment.virtual.value:
+            raise InvalidInput("scene", f"remote scene {request.scene!r} exists and is no simulated capture")
+        seed = existing.seed
+    sim_scene, objects = synth_scene(catalog, seed, request.objects, cell.tote_size_mm)
+    remote = existing or uploader.create_scene(dataset_id, request.scene, Environment.virtual.value, seed, objects)
+    if sorted(remote.objects.items()) != sorted((o.instance, o.product) for o in objects):
+        raise Conflict(
+            f"remote scene {request.scene!r} holds other objects than seed {seed} settles now", field="scene"
+        )
+    product_of = uploader.product_ids(remote)
+    done = uploader.stored_indices(remote.scene_id)
+    sink = uploader.sink(remote.scene_id, product_of)
+    report = _run_sim(request, cell, seed, done, sim_scene, sink, confirm, progress)
+    return _report(report, dataset_id, remote.scene_id, start)
+
+
+def capture_real_scene_remote(
+    request: RealCaptureRequest,
+    uploader: RestUploader,
+    arm: Arm,
+    camera: Camera,
+    cell: Cell,
+    *,
+    confirm: Confirm | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> CaptureReport:
+    """:func:`capture_real_scene` with the views sent to a remote server through its REST API."""
+    _check_names(request)
+    start = time.perf_counter()
+    dataset_id = uploader.dataset(request.dataset, DatasetKind.real_train.value)
+    remote = uploader.scene(dataset_id, request.scene)
+    if remote is None:
+        remote = uploader.create_scene(dataset_id, request.scene, Environment.real.value, None, ())
+    elif remote.environment != Environment.real.value:
+        raise InvalidInput("scene", f"remote scene {request.scene!r} exists and is no real capture")
+    done = uploader.stored_indices(remote.scene_id)
+    report = record_session(
+        plan_views(cell, request.radius_mm),
+        arm,
+        camera,
+        uploader.sink(remote.scene_id, {}),
+        skip=done,
+        retries=request.retries,
+        confirm=confirm,
+        progress=progress,
+    )
+    return _report(report, dataset_id, remote.scene_id, start)
 
 
 def _product_id(session: Session, slug: str) -> int | None:

@@ -1,7 +1,8 @@
 """Evaluate predictions against a dataset's accepted labels: Table II, NimbRo F1 and COCO AP.
 
 Predictions are either
-- a COCO results file, ``[{image_id: view id, category_id, segmentation, score}]``, the segmentation as polygons
+- a COCO results file, ``[{image_id, category_id, segmentation, score}]``, image ids the view ids (or, for results
+  made against a COCO export, that file's image ids: pass the file as ``categories``), the segmentation as polygons
   or as RLE with counts a string (compressed) or a list (uncompressed), in the view's pixels (origin top-left),
   with the export's category ids (``GET /api/v1/exports/categories``; fixed per kind and product id, see
   ``labeling.formats.model.CATEGORY_KIND_STRIDE``). Results made against an older export are read with that
@@ -30,7 +31,7 @@ from PIL import Image
 from sqlalchemy.orm import Session
 
 from labeling.criteria import is_visible_brandname
-from labeling.formats.coco import coco_document
+from labeling.formats.coco import VIEW_ID_KEY, coco_document
 from labeling.formats.model import KINDS, Category, ExportView, categories_for, prediction_map_path
 from labeling.masks import RLE, mask_rle, polygon_rle
 from labeling.metrics.brandname import Instance, SubsetRow, ViewCase, table2
@@ -67,6 +68,9 @@ class ExportCategories:
 
     categories: list[Category]
     map_products: list[str]
+    image_views: dict[int, int] | None = None
+    """A COCO export's image id → view id, when the results were made against that file; else image ids are view
+    ids."""
 
 
 @dataclass(frozen=True)
@@ -128,7 +132,24 @@ def read_categories(path: Path) -> ExportCategories:
         map_products = list(products)
     else:  # a COCO file: its product categories in the order they are listed
         map_products = list(dict.fromkeys(c.product for c in out if c.product))
-    return ExportCategories(out, map_products)
+    return ExportCategories(out, map_products, _image_views(doc, path))
+
+
+def _image_views(doc: dict[str, Any], path: Path) -> dict[int, int] | None:
+    """A COCO export's image ids → the views they show (:data:`VIEW_ID_KEY`); None for a manifest."""
+    images = doc.get("images")
+    if not isinstance(images, list):
+        return None
+    out: dict[int, int] = {}
+    for i, image in enumerate(images):
+        image_id = image.get("id") if isinstance(image, dict) else None
+        view_id = image.get(VIEW_ID_KEY) if isinstance(image, dict) else None
+        if not isinstance(image_id, int) or not isinstance(view_id, int):
+            raise InvalidInput(
+                f"categories.images[{i}]", f"{path}: needs an integer 'id' and '{VIEW_ID_KEY}' (a textpnp COCO export)"
+            )
+        out[image_id] = view_id
+    return out
 
 
 def _visible_truth(view: ExportView) -> ExportView:
@@ -195,7 +216,12 @@ def load_predictions(path: Path, views: list[ExportView], known: ExportCategorie
     for i, r in enumerate(results):
         if not isinstance(r, dict):
             raise InvalidInput(f"pred[{i}]", "must be an object {image_id, category_id, segmentation, score}")
-        found = by_id.get(r.get("image_id", -1))
+        image_id = r.get("image_id", -1)
+        if known.image_views is not None:
+            if image_id not in known.image_views:
+                raise InvalidInput(f"pred[{i}].image_id", f"{image_id!r} is not an image of the COCO file given")
+            image_id = known.image_views[image_id]
+        found = by_id.get(image_id)
         if found is None:
             raise InvalidInput(f"pred[{i}].image_id", f"{r.get('image_id')!r} is not a view of the dataset")
         category = categories.get(r.get("category_id", -1))
@@ -312,6 +338,7 @@ def evaluate_coco(
         raise InvalidInput("dataset", "has no views to evaluate")
     current = current_categories(session)
     truth = coco_document(views, current.categories)
+    image_ids = {image[VIEW_ID_KEY]: image["id"] for image in truth["images"]}
     loaded = load_predictions(pred, views, _known(session, categories))
     ids = {(c.kind, c.product): c.id for c in current.categories}
     results: list[dict[str, Any]] = []
@@ -322,7 +349,9 @@ def evaluate_coco(
             if cid is None:  # a product the catalog no longer holds: no ground truth to score it against
                 unknown += 1
                 continue
-            results.append({"image_id": view_id, "category_id": cid, "segmentation": p.rle, "score": p.score})
+            results.append(
+                {"image_id": image_ids[view_id], "category_id": cid, "segmentation": p.rle, "score": p.score}
+            )
     if unknown:
         log.warning("%d prediction(s) name products not in the catalog; COCO AP has no category for them", unknown)
     return {t: coco_ap_by_kind(truth, results, t) for t in ("segm", "bbox")}

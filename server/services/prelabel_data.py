@@ -37,6 +37,8 @@ class TargetLabel:
     product: str | None
     polygon: list[list[list[float]]]
     meets_criterion: bool
+    reading_deg: float | None = None  # brand names: the direction the text reads (see labeling.criteria)
+    visible_fraction: float | None = None
 
 
 @dataclass
@@ -80,12 +82,21 @@ def labelled_views(session: Session, dataset_id: int, kinds: Sequence[LabelKind]
     by_id = {r.id: r for r in refs}
     slugs = dict(session.execute(select(Product.id, Product.slug)).all())
     for row in session.execute(
-        select(Label.view_id, Label.id, Label.kind, Label.product_id, Label.polygon, Label.meets_criterion)
+        select(
+            Label.view_id,
+            Label.id,
+            Label.kind,
+            Label.product_id,
+            Label.polygon,
+            Label.meets_criterion,
+            Label.reading_deg,
+            Label.visible_fraction,
+        )
         .where(Label.view_id.in_(by_id), Label.kind.in_(kinds), USABLE)
         .order_by(Label.id)
     ):
         by_id[row[0]].labels.append(
-            TargetLabel(row[1], row[2], slugs.get(row[3]) if row[3] else None, row[4], bool(row[5]))
+            TargetLabel(row[1], row[2], slugs.get(row[3]) if row[3] else None, row[4], bool(row[5]), row[6], row[7])
         )
     return refs
 

@@ -8,7 +8,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from labeling.prelabel.checkpoints import CheckpointError, from_bytes, to_bytes
-from labeling.prelabel.nets import UNet
+from labeling.prelabel.nets import Net
 from server.blobs import BlobStore
 from server.db.enums import ModelKind
 from server.db.models import Dataset, PrelabelModel, User
@@ -31,7 +31,7 @@ def list_models(
     return paginate(session, stmt, offset, limit)
 
 
-def check_net(blob: bytes, expect_kind: ModelKind | None, field: str = "checkpoint") -> UNet:
+def check_net(blob: bytes, expect_kind: ModelKind | None, field: str = "checkpoint") -> Net:
     """The net of a checkpoint; a corrupt or mismatched one is an :class:`InvalidInput` naming ``field``."""
     try:
         return from_bytes(blob, expect_kind.value if expect_kind else None)
@@ -39,7 +39,7 @@ def check_net(blob: bytes, expect_kind: ModelKind | None, field: str = "checkpoi
         raise InvalidInput(field, str(exc).removeprefix("checkpoint: ")) from None
 
 
-def load_net(session: Session, blobs: BlobStore, model_id: int, expect_kind: ModelKind | None = None) -> UNet:
+def load_net(session: Session, blobs: BlobStore, model_id: int, expect_kind: ModelKind | None = None) -> Net:
     """Load a registered model's net (eval mode) through the same checks as an imported checkpoint."""
     model = get_model(session, model_id)
     if expect_kind is not None and model.kind is not expect_kind:
@@ -52,7 +52,7 @@ def load_net(session: Session, blobs: BlobStore, model_id: int, expect_kind: Mod
 def register_model(
     session: Session,
     blobs: BlobStore,
-    net: UNet,
+    net: Net,
     name: str,
     *,
     dataset_id: int | None,

@@ -21,7 +21,7 @@ from labeling.formats.model import prediction_map_path
 from labeling.masks import mask_polygon
 from labeling.prelabel.brandnames import class_map, segment_brandnames
 from labeling.prelabel.inputs import object_input
-from labeling.prelabel.nets import UNet
+from labeling.prelabel.nets import Net, UNet
 from labeling.prelabel.objects import ViewImages, predict_objects
 from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.blobs import BlobStore
@@ -75,7 +75,7 @@ def _object_drafts(net: UNet, loaded: Sequence[tuple[ViewRef, ViewImages]]) -> l
 
 
 def _brand_drafts(
-    net: UNet, loaded: Sequence[tuple[ViewRef, ViewImages]], product_ids: dict[str, int]
+    net: Net, loaded: Sequence[tuple[ViewRef, ViewImages]], product_ids: dict[str, int]
 ) -> list[list[Draft]]:
     out = []
     for ref, view in loaded:
@@ -157,7 +157,10 @@ def prelabel_dataset(
         return ref, ViewImages(colour, depth, len(ref.objects) or None, prepared)
 
     for chunk in _chunks(prefetch(load, refs), CHUNK):
-        drafts = _object_drafts(net, chunk) if kind is LabelKind.object else _brand_drafts(net, chunk, product_ids)
+        if isinstance(net, UNet) and kind is LabelKind.object:
+            drafts = _object_drafts(net, chunk)
+        else:
+            drafts = _brand_drafts(net, chunk, product_ids)
         stored, refused = _write(db, chunk, drafts, user_id)
         labels += stored
         dropped += refused

@@ -16,9 +16,10 @@ from numpy.typing import NDArray
 from sqlalchemy import select
 
 from labeling.masks import iou, polygon_mask
+from labeling.prelabel.brand_training import BrandTrainOptions, steps_for_epochs, train_brand_model
 from labeling.prelabel.brandnames import segment_brandnames
-from labeling.prelabel.inputs import DEPTH_CHANNELS, class_target, gray_input, object_input, object_target
-from labeling.prelabel.nets import NetConfig, UNet
+from labeling.prelabel.inputs import DEPTH_CHANNELS, object_input, object_target
+from labeling.prelabel.nets import Net, NetConfig, UNet
 from labeling.prelabel.objects import ViewImages, predict_objects
 from labeling.prelabel.training import Sample, TrainingCancelled, TrainOptions, train
 from labeling.splits import split_by_scene
@@ -27,6 +28,7 @@ from server.blobs import BlobStore
 from server.db.engine import Database
 from server.db.enums import ModelKind
 from server.db.models import Product, User
+from server.services.brand_views import StreamedBrandViews
 from server.services.datasets import get_dataset
 from server.services.errors import Cancelled, InvalidInput
 from server.services.prelabel_data import ViewRef, labelled_views, load_images
@@ -39,12 +41,28 @@ OBJECT_SCALE = 0.25  # 640 × 480 seen at 160 × 120
 OBJECT_BASE = 12  # as accurate as 16 base channels here (IoU 0.970 both, 50 labels), 1.5× faster
 OBJECT_MAPS = 2  # object vs background, and the instances' boundary bands (separate touching objects)
 BRAND_SCALE = 0.5  # brand names are ~15 px high at full resolution: keep 7
-BRAND_BASE = 8  # 21 maps at 320 × 240 through /32: 16 base channels cost 1.1 s a step on 2 cores
+BRAND_BASE = 8  # the upright-text segmenter's base channels
+BRAND_LEVELS = 4
+BRAND_CLASSIFIER_BASE = 16  # the patch classifier's
 # optimiser steps when a request names neither steps nor epochs: an object net needs about 2000 to learn the
-# boundaries between touching objects (bench/prelabel_bench.py measures this default); brand-name nets cost more a
-# step and keep 500
-DEFAULT_STEPS = {ModelKind.object: 2000, ModelKind.brandname: 500}
+# boundaries between touching objects (bench/prelabel_bench.py measures this default); the factored brand-name
+# model 1500 steps of 8 views (bench/brandname_bench.py measures this default)
+DEFAULT_STEPS = {ModelKind.object: 2000, ModelKind.brandname: 1500}
 MIN_HOLDOUT_VIEWS = 5  # below this many labelled views (or with one scene) every view trains
+
+
+def check_device(device: str) -> None:
+    """Refuse a torch device this machine cannot train on (``cpu``, or ``cuda`` / ``cuda:N`` with a GPU)."""
+    import torch
+
+    try:
+        parsed = torch.device(device)
+    except RuntimeError:
+        raise InvalidInput("device", f"not a torch device: {device!r} (cpu or cuda)") from None
+    if parsed.type not in ("cpu", "cuda"):
+        raise InvalidInput("device", f"must be cpu or cuda, got {device!r}")
+    if parsed.type == "cuda" and not torch.cuda.is_available():
+        raise InvalidInput("device", "CUDA was asked for but this machine has no usable GPU")
 
 
 @dataclass(frozen=True)
@@ -64,8 +82,10 @@ class TrainRequest:
     seed: int = 0
     depth: bool = True
     name: str | None = None
+    device: str = "cpu"
 
     def check(self) -> None:
+        check_device(self.device)
         if self.epochs is not None and self.epochs < 1:
             raise InvalidInput("epochs", "must be at least 1")
         if self.steps is not None and self.steps < 1:
@@ -123,10 +143,11 @@ def split_views(refs: list[ViewRef], request: TrainRequest) -> tuple[list[ViewRe
     return rest, held_out
 
 
-def _heldout_iou(net: UNet, kind: ModelKind, views: list[tuple[ViewRef, Any, Any]]) -> float | None:
+def _heldout_iou(net: Net, kind: ModelKind, views: list[tuple[ViewRef, Any, Any]]) -> float | None:
     scores = []
     for ref, colour, depth in views:
         if kind is ModelKind.object:
+            assert isinstance(net, UNet)
             found = predict_objects(net, [ViewImages(colour, depth, len(ref.objects) or None)])[0]
             truth = _truth(ref, LabelKind.object)
         else:
@@ -138,6 +159,46 @@ def _heldout_iou(net: UNet, kind: ModelKind, views: list[tuple[ViewRef, Any, Any
         if truth.any() or pred.any():
             scores.append(iou(pred, truth))
     return float(np.mean(scores)) if scores else None
+
+
+Trained = tuple[Net, list[float], float, int]  # the net, its losses, training seconds, optimiser steps
+
+
+def _train_objects(
+    config: NetConfig, blobs: BlobStore, refs: list[ViewRef], request: TrainRequest, report: Report
+) -> Trained:
+    samples = []  # only the network-sized inputs and targets are kept, not the decoded views
+    for i, (ref, colour, depth) in enumerate(load_images(blobs, refs, config.uses_depth)):
+        inputs = object_input(colour, depth, config.scale, config.uses_depth)
+        target = object_target(_instance_masks(ref), (ref.height, ref.width), config.scale)
+        samples.append(Sample(inputs, target))
+        if i % 20 == 0 and not report(0.05 * i / len(refs), f"loaded {i}/{len(refs)} views"):
+            raise Cancelled()
+    options = TrainOptions(
+        epochs=request.epochs,
+        steps=request.optimiser_steps,
+        batch_size=request.batch_size,
+        seed=request.seed,
+        device=request.device,
+    )
+    result = train(config, samples, options, lambda f, m: report(0.05 + 0.9 * f, m))
+    return result.net, result.losses, result.seconds, result.steps
+
+
+def _train_brandnames(
+    config: NetConfig, blobs: BlobStore, refs: list[ViewRef], request: TrainRequest, report: Report
+) -> Trained:
+    """The factored model on views streamed from the blob store (bounded memory at any set size); ``batch_size``
+    is the views per step, ``epochs`` (when given) how often each view is seen."""
+    source = StreamedBrandViews(blobs, refs, config.classes, config.scale)
+    steps = request.optimiser_steps
+    if request.epochs is not None:
+        steps = steps_for_epochs(len(refs), request.epochs, request.batch_size)
+    options = BrandTrainOptions(
+        steps=steps, views_per_step=request.batch_size, seed=request.seed, device=request.device
+    )
+    result = train_brand_model(config, source, options, lambda f, m: report(0.95 * f, m))
+    return result.model, result.losses, result.seconds, result.steps
 
 
 def train_model(
@@ -173,36 +234,28 @@ def train_model(
             uses_depth=uses_depth,
         )
     else:
-        config = NetConfig("brandname", 1, len(slugs) + 1, base=BRAND_BASE, levels=5, scale=BRAND_SCALE, classes=slugs)
-    samples = []  # streamed: only the network-sized inputs and targets are kept, not the decoded views
-    for i, (ref, colour, depth) in enumerate(load_images(blobs, train_refs, uses_depth)):
-        if config.kind == "object":
-            inputs = object_input(colour, depth, config.scale, uses_depth)
-            target = object_target(_instance_masks(ref), (ref.height, ref.width), config.scale)
-        else:
-            inputs = gray_input(colour, config.scale)
-            target = class_target(_brand_masks(ref, slugs), len(slugs), (ref.height, ref.width), config.scale)
-        samples.append(Sample(inputs, target))
-        if i % 20 == 0 and not report(0.05 * i / len(train_refs), f"loaded {i}/{len(train_refs)} views"):
-            raise Cancelled()
-    options = TrainOptions(
-        epochs=request.epochs, steps=request.optimiser_steps, batch_size=request.batch_size, seed=request.seed
-    )
+        config = NetConfig(
+            "brandname", 1, 1, base=BRAND_BASE, levels=BRAND_LEVELS, scale=BRAND_SCALE, classes=slugs,
+            classifier_base=BRAND_CLASSIFIER_BASE,
+        )  # fmt: skip
     try:
-        result = train(config, samples, options, lambda f, m: report(0.05 + 0.9 * f, m))
+        if config.kind == "brandname":
+            net, losses, seconds, steps = _train_brandnames(config, blobs, train_refs, request, report)
+        else:
+            net, losses, seconds, steps = _train_objects(config, blobs, train_refs, request, report)
     except TrainingCancelled:
         raise Cancelled() from None
     report(0.96, f"scoring on {len(held_refs)} held-out views")
-    heldout = _heldout_iou(result.net, request.kind, list(load_images(blobs, held_refs, uses_depth)))
+    heldout = _heldout_iou(net, request.kind, list(load_images(blobs, held_refs, uses_depth)))
     metrics = {
         "heldout_iou": heldout,
         "heldout_views": [r.id for r in held_refs],
         "heldout_scenes": sorted({r.scene_id for r in held_refs}),
         "train_views": [r.id for r in train_refs],
-        "train_seconds": round(result.seconds, 2),
+        "train_seconds": round(seconds, 2),
         "total_seconds": round(time.perf_counter() - start, 2),
-        "steps": result.steps,
-        "final_loss": round(result.losses[-1], 5),
+        "steps": steps,
+        "final_loss": round(losses[-1], 5),
         "uses_depth": uses_depth,
     }
     trained_on = sorted({label.id for r in train_refs for label in r.labels if label.kind in kinds})
@@ -212,7 +265,7 @@ def train_model(
         model = register_model(
             session,
             blobs,
-            result.net,
+            net,
             name,
             dataset_id=request.dataset_id,
             trained_on=trained_on,
@@ -221,9 +274,7 @@ def train_model(
             user=user,
         )
         model_id = model.id
-    log.info(
-        "model %d trained on %d views in %.1f s, held-out IoU %s", model_id, len(train_refs), result.seconds, heldout
-    )
+    log.info("model %d trained on %d views in %.1f s, held-out IoU %s", model_id, len(train_refs), seconds, heldout)
     return {
         "model_id": model_id,
         "heldout_iou": heldout,

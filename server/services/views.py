@@ -14,6 +14,7 @@ from server.blobs import BlobStore
 from server.db.enums import ReviewStatus
 from server.db.models import Label, Scene, User, View
 from server.images import ImageError, decode_colour, decode_depth, depth_preview, make_thumbnail
+from server.schemas.labels import LabelFields
 from server.schemas.views import Intrinsics, ViewMeta, ViewOut, ViewUpdate
 from server.services.errors import Conflict, InvalidInput, NotFound
 from server.services.queries import get_or_404, paginate
@@ -104,6 +105,34 @@ def create_view(
         session.commit()
     else:
         session.flush()
+    return view
+
+
+def create_view_with_labels(
+    session: Session,
+    blobs: BlobStore,
+    meta: ViewMeta,
+    colour: bytes | None,
+    depth: bytes | None,
+    labels: Sequence[LabelFields],
+    user: User,
+) -> View:
+    """:func:`create_view` and its labels in one transaction: all of it is stored or nothing (a label that fails
+    its checks refuses the whole upload, naming ``labels[i].…``), so a client that retries an upload whose answer
+    it lost finds the view (409) with its labels, never the view without them."""
+    from server.services.label_rows import check_products
+    from server.services.labels import add_labels
+
+    if labels and meta.status is ViewStatus.missing:
+        raise InvalidInput("labels", "a view with status 'missing' has no labels")
+    check_products(session, [(f"labels[{i}].product_id", item.product_id) for i, item in enumerate(labels)])
+    view = create_view(session, blobs, meta, colour, depth, commit=False)
+    if labels:
+        _, problems = add_labels(session, view, labels, user)
+        if problems:
+            session.rollback()
+            raise problems[0]
+    session.commit()
     return view
 
 

@@ -85,3 +85,33 @@ def test_bad_shapes_are_refused() -> None:
         forward_kinematics(np.zeros(5))
     with pytest.raises(ValueError, match="T_base_flange"):
         ik_solutions(np.eye(3))
+
+
+def test_rotation_vectors_round_trip_including_near_half_a_turn() -> None:
+    from capture.kinematics import axis_angle_from_rotation, rotation_from_axis_angle
+
+    rng = np.random.default_rng(8)
+    axes = rng.normal(size=(50, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([rng.uniform(0, np.pi, 44), [0.0, 1e-9, np.pi - 1e-7, np.pi - 1e-3, 1e-4, 2.0]])
+    for axis, angle in zip(axes, angles, strict=True):
+        v = axis * angle
+        R = rotation_from_axis_angle(v)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        back = axis_angle_from_rotation(R)
+        np.testing.assert_allclose(rotation_from_axis_angle(back), R, atol=1e-9)
+        if angle < np.pi - 1e-3:  # at half a turn the axis's sign is a free choice
+            np.testing.assert_allclose(back, v, atol=1e-9)
+
+
+def test_ur_pose_vectors_are_metres_and_rotation_vectors() -> None:
+    from capture.kinematics import pose_from_vector, vector_from_pose
+
+    T = pose_from_vector([0.4, -0.1, 0.25, 0.0, np.pi, 0.0])  # tool pointing down, as the controller reports it
+    np.testing.assert_allclose(T[:3, 3], [400.0, -100.0, 250.0])
+    np.testing.assert_allclose(T[:3, :3], np.diag([-1.0, 1.0, -1.0]), atol=1e-12)
+    q = np.array([0.3, -1.2, 1.1, -1.4, -1.5, 0.4])
+    F = forward_kinematics(q)
+    np.testing.assert_allclose(pose_from_vector(vector_from_pose(F)), F, atol=1e-9)
+    with pytest.raises(ValueError, match="6 finite numbers"):
+        pose_from_vector([0.0, 0.0, 0.0])

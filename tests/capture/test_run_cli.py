@@ -8,6 +8,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import pytest
 from sqlalchemy import func, select
 
 from server.db.engine import Database
@@ -22,6 +23,7 @@ def _views(database: Database) -> int:
         return session.scalar(select(func.count()).select_from(View)) or 0
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_killed_mid_scene_then_rerun_gives_exactly_31_views(textpnp: Run, database: Database, tmp_path: Path) -> None:
     textpnp("synth", "products", "demo")
     env = {**os.environ, "TEXTPNP_DATA_DIR": str(tmp_path / "data"), "TEXTPNP_DATABASE_URL": database.url}
@@ -50,6 +52,7 @@ def test_killed_mid_scene_then_rerun_gives_exactly_31_views(textpnp: Run, databa
     assert _views(database) == 31
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_a_protective_stop_asks_and_a_no_stops_the_run(textpnp: Run, database: Database, tmp_path: Path) -> None:
     textpnp("synth", "products", "demo")
     env = {**os.environ, "TEXTPNP_DATA_DIR": str(tmp_path / "data"), "TEXTPNP_DATABASE_URL": database.url}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from PIL import Image
 from sqlalchemy import func, select
 
@@ -32,6 +33,7 @@ def test_demo_catalog_installs_once_with_textures(textpnp: Run, database: Databa
     assert "demo-titan" in listing and "20 product(s)" in listing
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_add_product_from_photos_and_bad_input(textpnp: Run, database: Database, tmp_path: Path) -> None:
     wrap = _photo(tmp_path / "wrap.png")
     done = textpnp(

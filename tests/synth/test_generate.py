@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 
+import pytest
 from sqlalchemy import func, select
 
 from server.blobs import BlobStore
@@ -55,6 +56,7 @@ def test_generate_writes_annotated_scenes_and_resumes(textpnp: Run, database: Da
     assert _state(database)[3][:4] == digests  # the first scenes are untouched
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_same_seed_same_dataset(textpnp: Run, database: Database) -> None:
     textpnp("synth", "products", "demo")
     textpnp("synth", "generate", "--dataset", "a", *ARGS, "--no-augment")
@@ -121,6 +123,7 @@ def test_killed_run_leaves_no_partial_scene_and_resumes(textpnp: Run, database: 
     assert _state(database)[:2] == (4, 4 * 6 * 5)
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_dask_cluster_gives_the_same_dataset_as_the_process_pool(textpnp: Run, database: Database) -> None:
     """`--scheduler` sends the same rendering tasks to a Dask cluster (here a local one with 2 worker processes)."""
     from distributed import LocalCluster
@@ -192,6 +195,7 @@ def _fingerprint(database: Database, dataset: str) -> str:
 BEFORE_LAYERING = "12454e1c8647b38a5eeb26b8f1a5523ca23a4f3c964959e9209cb90e3a4c34a1"
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_a_seeded_dataset_is_what_it_was_before_the_layering(textpnp: Run, database: Database) -> None:
     textpnp("synth", "products", "demo")
     args = ("--scenes", "2", "--views", "3", "--objects", "3", "--seed", "11", "--brand-down", "0.5")

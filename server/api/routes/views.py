@@ -11,7 +11,7 @@ from server.api.deps import AdminUser, BlobsDep, CurrentUser, Limit, Offset, Rea
 from server.api.errors import clean_message, field_path
 from server.db.enums import ReviewStatus
 from server.schemas.common import Page
-from server.schemas.labels import LabelChanges, LabelSetChanged, LabelSetOut, LabelSetReplace
+from server.schemas.labels import LabelChanges, LabelFields, LabelSetChanged, LabelSetOut, LabelSetReplace
 from server.schemas.views import ReviewIn, ViewMeta, ViewOut, ViewUpdate
 from server.services import labels as label_svc
 from server.services import views as svc
@@ -63,7 +63,7 @@ def list_views(
 def create_view(
     session: SessionDep,
     blobs: BlobsDep,
-    _: CurrentUser,
+    user: CurrentUser,
     scene_id: Annotated[int, Form()],
     index: Annotated[int, Form()],
     intrinsics: Annotated[str, Form(description='JSON: {"fx", "fy", "cx", "cy", "width"?, "height"?} in px')],
@@ -73,8 +73,18 @@ def create_view(
     parent_view_id: Annotated[int | None, Form()] = None,
     colour: Annotated[UploadFile | None, File(description="PNG or JPEG")] = None,
     depth: Annotated[UploadFile | None, File(description="16-bit PNG, mm")] = None,
+    missing_reason: Annotated[
+        str | None, Form(description="Why a view with status 'missing' has no images (capture).")
+    ] = None,
+    labels: Annotated[
+        str | None,
+        Form(description="JSON list of labels (the fields of POST /labels less view_id), stored with the view"),
+    ] = None,
 ) -> ViewOut:
-    """Upload a view as multipart form data: the colour image, optional depth, intrinsics and camera pose."""
+    """Upload a view as multipart form data: the colour image, optional depth, intrinsics and camera pose, and
+    optionally its labels, all in one transaction. A view whose scene already has one at ``index`` answers 409
+    and stores nothing: a client that lost the answer to an upload and sends it again stores one view, not two
+    (``textpnp capture run --server`` then checks that the stored view is its own)."""
     raw = {
         "scene_id": scene_id,
         "index": index,
@@ -83,16 +93,37 @@ def create_view(
         "status": status,
         "augmentation": augmentation or None,
         "parent_view_id": parent_view_id,
+        "missing_reason": missing_reason or None,
     }
     try:
         meta = ViewMeta.model_validate(raw)
     except ValidationError as exc:
         first = exc.errors()[0]
         raise InvalidInput(field_path(first["loc"]), clean_message(first["msg"])) from None
+    label_fields = _labels_field(_json_field("labels", labels))
     colour_bytes = colour.file.read() if colour is not None else None
     depth_bytes = depth.file.read() if depth is not None else None
-    view = svc.create_view(session, blobs, meta, colour_bytes, depth_bytes)
+    if not label_fields:
+        view = svc.create_view(session, blobs, meta, colour_bytes, depth_bytes)
+    else:
+        with polygons_checked_first(session, [item.polygon for item in label_fields]):
+            view = svc.create_view_with_labels(session, blobs, meta, colour_bytes, depth_bytes, label_fields, user)
     return svc.views_out(session, [view])[0]
+
+
+def _labels_field(raw: Any) -> list[LabelFields]:
+    if raw is None:
+        return []
+    if not isinstance(raw, list):
+        raise InvalidInput("labels", "expected a JSON list of labels")
+    out = []
+    for i, item in enumerate(raw):
+        try:
+            out.append(LabelFields.model_validate(item))
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            raise InvalidInput(f"labels[{i}].{field_path(first['loc'])}", clean_message(first["msg"])) from None
+    return out
 
 
 @router.get("/{view_id}", response_model=ViewOut)

@@ -70,6 +70,26 @@ def test_labelme_export_reads_back_exactly_and_an_edited_shape_gives_its_new_poi
     assert len(edited) == len(doc["shapes"][0]["points"]) and edited[0][0] == pytest.approx(moved[0][0] + 0.5, abs=0.6)
 
 
+def test_a_labelme_rectangle_reads_as_the_pixels_labelmes_shape_to_mask_fills(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from labelme.utils import shape_to_mask
+
+    rng = np.random.default_rng(3)
+    corners = [rng.uniform(0, [W - 1, H - 1], (2, 2)).tolist() for _ in range(60)]
+    corners += [[[10, 10], [19, 19]], [[19.7, 30.2], [3.1, 4.9]]]  # integer corners, and corners given in reverse
+    shapes = [{"label": "object", "points": c, "shape_type": "rectangle", "group_id": None} for c in corners]
+    doc = {"version": "5.5.0", "shapes": shapes, "imagePath": "x.png", "imageData": None}
+    (tmp_path / "x.json").write_text(json.dumps({**doc, "imageWidth": W, "imageHeight": H}))
+    problems = Problems()
+    read = read_labelme(tmp_path / "x.json", problems)
+    assert read is not None and not problems
+    for corner, shape in zip(corners, read.shapes, strict=True):
+        theirs = shape_to_mask((H, W), corner, "rectangle")
+        assert np.array_equal(polygon_mask([shape.points], W, H), theirs), corner
+    assert read.shapes[-2].points == [(10, 10), (20, 10), (20, 20), (10, 20)]  # 10 × 10 px, as labelme fills it
+
+
 def test_coco_area_is_the_rasterised_area_of_the_vertices_as_written() -> None:
     import pycocotools.mask as mask_utils
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 
 import numpy as np
@@ -9,15 +10,49 @@ import pytest
 import torch
 
 from labeling.prelabel.checkpoints import CheckpointError, from_bytes, to_bytes
-from labeling.prelabel.nets import NetConfig, UNet, build
+from labeling.prelabel.nets import BrandModel, NetConfig, UNet, build
 from labeling.prelabel.objects import logits
 
 
 def _net(base: int = 4) -> UNet:
     torch.manual_seed(0)
     net = build(NetConfig("object", 4, 1, base=base, levels=3, uses_depth=True))
+    assert isinstance(net, UNet)
     net.eval()
     return net
+
+
+def test_a_factored_brand_model_reloads_with_both_nets_and_predicts_identically() -> None:
+    torch.manual_seed(0)
+    config = NetConfig("brandname", 1, 1, base=4, levels=2, scale=0.5, classes=("a", "b", "c"), classifier_base=4)
+    model = build(config)
+    assert isinstance(model, BrandModel)
+    model.eval()
+    again = from_bytes(to_bytes(model), expect_kind="brandname")
+    assert isinstance(again, BrandModel) and again.config == config
+    x, patches = torch.randn(2, 1, 40, 56), torch.randn(5, 3, 32, 96)
+    with torch.no_grad():
+        assert torch.equal(again(x), model(x)) and again(x).shape == (2, 1, 40, 56)
+        assert torch.equal(again.classifier(patches), model.classifier(patches))
+        assert model.classifier(patches).shape == (5, 3)
+    plain = NetConfig("brandname", 1, 4, base=4, levels=2, classes=("a", "b", "c"))
+    first_design = dataclasses.replace(config, classifier_base=0)  # the same segmenter, without a classifier
+    out = io.BytesIO()
+    torch.save(
+        {
+            "format": "textpnp-prelabel",
+            "version": 1,
+            "config": first_design.to_dict(),
+            "state_dict": model.state_dict(),
+        },
+        out,
+    )
+    with pytest.raises(CheckpointError, match="weights do not match"):
+        from_bytes(out.getvalue())
+    with pytest.raises(ValueError, match="classifier_base"):
+        build(NetConfig("object", 3, 1, classifier_base=4))
+    with pytest.raises(ValueError, match="classifier_base"):
+        build(dataclasses.replace(plain, classifier_base=4))  # four maps: not the factored model's one
 
 
 def test_any_input_size_gives_logits_of_that_size() -> None:
@@ -31,7 +66,7 @@ def test_reloaded_checkpoint_predicts_identically() -> None:
     inputs = [np.random.default_rng(1).normal(size=(4, 48, 64)).astype(np.float32) for _ in range(3)]
     before = logits(net, inputs)
     again = from_bytes(to_bytes(net), expect_kind="object")
-    assert again.config == net.config
+    assert isinstance(again, UNet) and again.config == net.config
     np.testing.assert_array_equal(logits(again, inputs), before)
     assert np.abs(before).max() > 0  # a real output, not all zeros
 

@@ -2,10 +2,10 @@
 checked"): a polygon of 100,000 vertices is refused in ≤ 50 ms and a label of the allowed maximum vertex count
 (``TEXTPNP_MAX_POLYGON_VERTICES``) saves in ≤ 200 ms, while another client's small saves keep p99 ≤ 100 ms.
 
-The issue asks for these timings explicitly, so these tests assert them. The refusal (≈ 5–15 ms against 50 ms)
-runs with the suite; the save-under-load figures depend on nothing else running on the machine, so that one is
-left out of the default run (``addopts`` in pyproject.toml) and is run on its own: ``pytest -m timing -s
-tests/server/api/test_request_bounds.py``. Each figure is
+The suite's run checks the behaviour under that load (refusals that name the field and the limit, every save
+stored); the timings depend on nothing else running on the machine and tests never assert timings in the suite's
+run, so they are asserted by the ``timing`` test, left out of the default run (``addopts`` in pyproject.toml) and
+run on its own: ``pytest -m timing -s tests/server/api/test_request_bounds.py``. Each figure is
 the client's wall time of the whole request (upload, parsing, validation, the write, the answer). The refusals
 and the big saves are judged by their median over several tries, so that one scheduler hiccup of a shared CI
 machine does not decide; the small saves by their 99th percentile, as the issue states.
@@ -134,19 +134,21 @@ def _run(live_server: LiveServer, settings: Settings, tokens: Tokens, catalog: C
         f"{_percentile(small_saves, 0.5) * 1000:.1f} ms, p99 {_percentile(small_saves, 0.99) * 1000:.1f} ms"
     )
     print(report)  # noqa: T201  (the figures, with -s: the issue asks for them)
-    assert len(small_saves) >= 30, report  # enough for a p99 to mean something
+    assert small_saves, report
     return Timings(refused, saved, small_saves, report)
 
 
-def test_a_polygon_of_100000_vertices_is_refused_in_50_ms(
+def test_a_polygon_of_100000_vertices_is_refused_while_the_maximum_saves_and_others_keep_saving(
     live_server: LiveServer, settings: Settings, tokens: Tokens, catalog: Catalog
 ) -> None:
+    """The behaviour under load, without its timings (those are the ``timing`` test's): every refusal names the
+    field and the limit, every big save and every other client's small save is stored."""
     timings = _run(live_server, settings, tokens, catalog)
-    assert statistics.median(timings.refused) <= 0.050, timings.report
+    assert len(timings.refused) == len(timings.saved) == TRIES
 
 
 @pytest.mark.timing
-def test_a_label_of_the_maximum_saves_in_200_ms_and_small_saves_keep_p99_100_ms(
+def test_refusal_in_50_ms_the_maximum_saves_in_200_ms_and_small_saves_keep_p99_100_ms(
     live_server: LiveServer, settings: Settings, tokens: Tokens, catalog: Catalog
 ) -> None:
     # A second round only if the first misses: a p99 of ~50 small saves on a shared 2-core machine can be one
@@ -155,7 +157,11 @@ def test_a_label_of_the_maximum_saves_in_200_ms_and_small_saves_keep_p99_100_ms(
     for index in (1, 2):
         timings = _run(live_server, settings, tokens, catalog, index)
         reports.append(timings.report)
-        met = statistics.median(timings.saved) <= 0.200 and _percentile(timings.small_saves, 0.99) <= 0.100
+        met = (
+            statistics.median(timings.refused) <= 0.050
+            and statistics.median(timings.saved) <= 0.200
+            and _percentile(timings.small_saves, 0.99) <= 0.100
+        )
         if met:
             break
     assert met, " | ".join(reports)

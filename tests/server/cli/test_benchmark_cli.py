@@ -65,6 +65,7 @@ def test_a_scaled_build_has_the_papers_proportions_and_a_rerun_adds_nothing(text
         assert session.scalar(select(func.count()).select_from(Scene)) == 29
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_benchmark_errors_name_the_problem(textpnp: Run) -> None:
     textpnp("synth", "products", "demo")
     textpnp("synth", "generate", "--dataset", "train", "--scenes", "1", "--views", "1", "--no-augment")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
 from PIL import Image
 from sqlalchemy import func, select
 
@@ -27,6 +28,7 @@ def test_users_create_prints_token_and_password(textpnp: Run, database: Database
     assert "correct-horse" in given
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_users_create_bad_input_is_one_line_and_nonzero(textpnp: Run) -> None:
     dup = textpnp("users", "create", "admin", "--role", "admin", check=False)
     assert dup.returncode == 1
@@ -37,6 +39,7 @@ def test_users_create_bad_input_is_one_line_and_nonzero(textpnp: Run) -> None:
     assert role.returncode != 0 and "king" in role.stderr
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_db_commands(textpnp: Run) -> None:
     head = migrate.head()
     assert head == "0007"  # the newest script in migrations/versions
@@ -82,6 +85,7 @@ def test_views_import_bad_file_imports_nothing(textpnp: Run, tmp_path: Path, dat
     assert missing.returncode == 1 and "is not a folder" in missing.stderr
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_demo_builds_a_labelled_synthetic_dataset_once(textpnp: Run, database: Database) -> None:
     first = textpnp("demo", "--no-serve").stdout
     assert "3 synthetic scene(s) rendered (24 views)" in first

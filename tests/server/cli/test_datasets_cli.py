@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import zipfile
 from pathlib import Path
+from typing import Any
 
+import pytest
 from sqlalchemy import select
 
 from labeling.vocabulary import ProductShape, Subset
@@ -47,12 +49,35 @@ def test_import_export_eval_round(textpnp: Run, database: Database, tmp_path: Pa
     coco = json.loads(zipfile.ZipFile(tmp_path / "bench.zip").read("annotations/fold0_val.json"))
     every = json.loads(zipfile.ZipFile(tmp_path / "bench.zip").read("annotations/fold0_train.json"))
     names = {c["id"]: c["name"] for c in coco["categories"]}
-    results = [
-        {"image_id": a["image_id"], "category_id": a["category_id"], "segmentation": a["segmentation"], "score": 1.0}
-        for a in coco["annotations"] + every["annotations"]
-        if names[a["category_id"]].startswith("brandname/")
-    ]
-    (tmp_path / "pred.json").write_text(json.dumps(results))
+
+    def results(doc: dict[str, Any], view_ids: bool) -> list[dict[str, Any]]:
+        """The file's brand names as results, with its own image ids or (``view_ids``) the views they show."""
+        views = {image["id"]: image["textpnp:view_id"] for image in doc["images"]}
+        return [
+            {
+                "image_id": views[a["image_id"]] if view_ids else a["image_id"],
+                "category_id": a["category_id"],
+                "segmentation": a["segmentation"],
+                "score": 1.0,
+            }
+            for a in doc["annotations"]
+            if names[a["category_id"]].startswith("brandname/")
+        ]
+
+    # image ids run from 1 in each split's file: the two files' ids overlap
+    assert {i["id"] for i in coco["images"]} & {i["id"] for i in every["images"]}
+    (tmp_path / "pred.json").write_text(json.dumps(results(coco, True) + results(every, True)))
+    (tmp_path / "val.json").write_text(json.dumps(results(coco, False)))
+    (tmp_path / "fold0_val.json").write_bytes(
+        zipfile.ZipFile(tmp_path / "bench.zip").read("annotations/fold0_val.json")
+    )
+    val = textpnp(
+        "eval", "segmentation", "--dataset", "bench", "--pred", str(tmp_path / "val.json"),
+        "--categories", str(tmp_path / "fold0_val.json"), "--output", "json",
+    ).stdout  # fmt: skip
+    scored = {row["subset"]: row for row in json.loads(val)}
+    val_views = {i["textpnp:view_id"] for i in coco["images"]}
+    assert scored["all"]["visible"] == 4 and scored["all"]["low_iou"] == 4 - len(val_views) > 0
     table = textpnp("eval", "segmentation", "--dataset", "bench", "--pred", str(tmp_path / "pred.json")).stdout
     lines = {line.split()[0]: line.split() for line in table.splitlines()[2:]}
     assert set(lines) == {"single-1", "clutter-3", "all"}
@@ -71,6 +96,7 @@ def test_import_export_eval_round(textpnp: Run, database: Database, tmp_path: Pa
     assert missed.splitlines()[1].startswith("single-1,1,0.0000,2,2,100.00")
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_cli_errors_are_one_line(textpnp: Run, database: Database, tmp_path: Path) -> None:
     unknown = textpnp("export", "coco", "--dataset", "nope", "--out", str(tmp_path / "x"), check=False)
     assert unknown.returncode == 1 and unknown.stderr.strip() == "error: dataset: no dataset named 'nope'"

@@ -9,6 +9,7 @@ import pytest
 from sqlalchemy import select
 
 from labeling.masks import iou, polygon_mask
+from labeling.prelabel.nets import UNet
 from labeling.prelabel.objects import ViewImages, predict_objects
 from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.blobs import BlobStore
@@ -84,6 +85,7 @@ def test_training_registers_a_model_with_its_labels_and_heldout_iou(
         refs = [r for r in labelled_views(session, single_dataset, [LabelKind.object]) if r.id in held]
     # the recorded held-out IoU is the stored model's on exactly the held-out views
     scores = []
+    assert isinstance(net, UNet)
     for ref, colour, depth in load_images(blobs, refs, True):
         found = predict_objects(net, [ViewImages(colour, depth, 1)])[0]
         truth = np.zeros((ref.height, ref.width), bool)
@@ -104,7 +106,7 @@ def test_a_request_naming_no_steps_trains_what_the_bench_measures() -> None:
     by_api = TrainRequest(**TrainIn(dataset_id=1).model_dump())
     assert by_api.steps is None and by_api.optimiser_steps == DEFAULT_STEPS[ModelKind.object] == 2000
     brand = TrainRequest(**TrainIn(dataset_id=1, kind=ModelKind.brandname).model_dump())
-    assert brand.optimiser_steps == DEFAULT_STEPS[ModelKind.brandname] == 500
+    assert brand.optimiser_steps == DEFAULT_STEPS[ModelKind.brandname] == 1500
     assert TrainRequest(1, steps=7).optimiser_steps == 7
     with pytest.raises(InvalidInput) as bad:
         TrainRequest(1, steps=0).check()

@@ -1,0 +1,177 @@
+"""The ur-rtde arm at its protocol boundary: ur-rtde's own ``RTDEReceiveInterface`` connected to a fake RTDE peer in
+another process (``fake_rtde``), whose TCP pose must come back as a view's ``T_world_cam``; the control side
+through an object that answers moveJ as the controller does."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from capture.hardware import RGBD, Arm, ArmError, BackendUnavailable, Intrinsics, ProtectiveStop
+from capture.kinematics import forward_kinematics, pose_from_vector, vector_from_pose
+from capture.plan import ViewPlan
+from capture.session import run_session
+from capture.ur_rtde import URRTDEArm
+
+ROOT = Path(__file__).resolve().parents[2]
+PROTECTIVE_STOPPED = 0b101  # safety status bits: normal mode (bit 0) and protective stop (bit 2)
+Peer = Callable[..., str]
+
+
+def _loopback(seed: int) -> str:
+    """A loopback address of its own for each peer (RTDE's port 30004 is fixed): 127.a.b.c."""
+    rng = np.random.default_rng([seed, 17])
+    a, b, c = (int(x) for x in rng.integers(1, 255, 3))
+    return f"127.{a}.{b}.{c}"
+
+
+@pytest.fixture
+def rtde_peer(request: pytest.FixtureRequest) -> Iterator[Peer]:
+    """Start fake RTDE peers (separate processes) reporting the TCP pose and joints given; yields their host."""
+    procs: list[subprocess.Popen[str]] = []
+
+    def start(pose: list[float], q: list[float], safety_bits: int = 1) -> str:
+        host = _loopback(hash(request.node.nodeid) % 2**31 + len(procs))
+        args = [sys.executable, "-m", "tests.capture.fake_rtde", host, "30004"]
+        args += ["--pose", ",".join(map(repr, pose)), "--q", ",".join(map(repr, q))]
+        args += ["--safety-status-bits", str(safety_bits)]
+        proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(proc)
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.strip() == "ready", proc.stderr.read() if proc.stderr else line
+        return host
+
+    yield start
+    for proc in procs:
+        proc.terminate()
+        proc.communicate(timeout=10)
+
+
+class ControllerControl:
+    """The control interface as the controller answers it: moveJ / moveL done (or refused when ``refuse``),
+    every call noted."""
+
+    def __init__(self, refuse: bool = False) -> None:
+        self.refuse = refuse
+        self.calls: list[tuple[str, list[float]]] = []
+
+    def moveJ(self, q: list[float], speed: float, acceleration: float) -> bool:  # noqa: N802 (ur-rtde's names)
+        self.calls.append(("moveJ", q))
+        return not self.refuse
+
+    def moveL(self, pose: list[float], speed: float, acceleration: float) -> bool:  # noqa: N802
+        self.calls.append(("moveL", pose))
+        return not self.refuse
+
+    def stopJ(self, a: float) -> None:  # noqa: N802
+        self.calls.append(("stopJ", [a]))
+
+    def setTcp(self, tcp_offset: list[float]) -> bool:  # noqa: N802
+        self.calls.append(("setTcp", tcp_offset))
+        return True
+
+    def disconnect(self) -> None:
+        self.calls.append(("disconnect", []))
+
+
+class FixedCamera:
+    intrinsics = Intrinsics(40.0, 40.0, 16.0, 12.0, 32, 24)
+    depth_scale_mm = 1.0
+
+    def capture(self) -> RGBD:
+        return RGBD(np.zeros((24, 32, 3), np.uint8), np.full((24, 32), 500, np.uint16))
+
+
+def _reached(default_plan: ViewPlan) -> tuple[NDArray[np.float64], list[float]]:
+    """A flange pose 1.5 mm and about 0.3° off plan view 0 (where the arm really is), and view 0's joints."""
+    view = default_plan.views[0]
+    assert view.joints is not None
+    off = np.eye(4)
+    off[:3, :3] = pose_from_vector([0, 0, 0, 0.004, -0.003, 0.002])[:3, :3]
+    off[:3, 3] = (1.5, 0.0, 0.0)
+    return view.T_base_flange @ off, view.joints.tolist()
+
+
+def test_the_peers_tcp_pose_comes_back_as_the_views_T_world_cam(  # noqa: N802
+    rtde_peer: Peer, default_plan: ViewPlan
+) -> None:
+    reached, q = _reached(default_plan)
+    host = rtde_peer(vector_from_pose(reached), q)
+    control = ControllerControl()
+    arm = URRTDEArm(host, control_factory=lambda h: control, dashboard_factory=None)
+    try:
+        assert isinstance(arm, Arm)
+        np.testing.assert_allclose(arm.actual_tcp_pose(), reached, atol=1e-9)
+        np.testing.assert_allclose(arm.actual_joints(), q, atol=1e-12)
+        assert not arm.protective_stopped
+        views = list(run_session(default_plan, arm, FixedCamera(), skip=set(range(1, 31))))
+    finally:
+        arm.close()
+    assert control.calls[0] == ("setTcp", [0.0] * 6)  # getActualTCPPose is then the flange
+    moves = [c for c in control.calls if c[0] == "moveJ"]
+    assert len(moves) == 1
+    np.testing.assert_allclose(
+        forward_kinematics(np.array(moves[0][1])), default_plan.views[0].T_base_flange, atol=1e-6
+    )
+    (view,) = views
+    assert view.index == 0 and not view.missing and view.T_world_cam is not None
+    cell = default_plan.cell
+    expected = np.linalg.inv(cell.T_base_tote) @ reached @ cell.T_flange_cam
+    np.testing.assert_allclose(np.array(view.T_world_cam), expected, atol=1e-6)
+    commanded = np.linalg.inv(cell.T_base_tote) @ default_plan.views[0].T_base_cam
+    assert np.linalg.norm(np.array(view.T_world_cam)[:3, 3] - commanded[:3, 3]) > 1.0  # the reported pose, not this
+
+
+def test_a_protective_stop_reported_by_the_peer_stops_moves(rtde_peer: Peer, default_plan: ViewPlan) -> None:
+    reached, q = _reached(default_plan)
+    host = rtde_peer(vector_from_pose(reached), q, safety_bits=PROTECTIVE_STOPPED)
+    control = ControllerControl()
+    arm = URRTDEArm(host, control_factory=lambda h: control, dashboard_factory=None)
+    try:
+        assert arm.protective_stopped
+        with pytest.raises(ProtectiveStop):
+            arm.move_pose(default_plan.views[1].T_base_flange)
+        assert not [c for c in control.calls if c[0] == "moveJ"]  # nothing sent to a stopped arm
+        with pytest.raises(ArmError, match="no dashboard"):
+            arm.unlock_protective_stop()
+    finally:
+        arm.close()
+
+
+def test_a_refused_move_and_a_read_only_arm_are_arm_errors(rtde_peer: Peer, default_plan: ViewPlan) -> None:
+    reached, q = _reached(default_plan)
+    host = rtde_peer(vector_from_pose(reached), q)
+    arm = URRTDEArm(host, control_factory=lambda h: ControllerControl(refuse=True), dashboard_factory=None)
+    try:
+        with pytest.raises(ArmError, match="did not complete"):
+            arm.move_pose(default_plan.views[1].T_base_flange)
+        far = np.eye(4)
+        far[:3, 3] = (2000.0, 0.0, 0.0)
+        with pytest.raises(ArmError, match="out of reach"):
+            arm.move_pose(far)
+    finally:
+        arm.close()
+    reader = URRTDEArm(host, control_factory=None, dashboard_factory=None)
+    try:
+        with pytest.raises(ArmError, match="without a control interface"):
+            reader.move_joints(np.array(q))
+    finally:
+        reader.close()
+
+
+def test_an_unreachable_controller_is_a_clear_error() -> None:
+    with pytest.raises(BackendUnavailable, match=r"cannot connect the receive interface"):
+        URRTDEArm(_loopback(99), control_factory=None, dashboard_factory=None)
+
+
+def test_a_missing_driver_package_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "rtde_receive", None)  # import rtde_receive now raises ImportError
+    with pytest.raises(BackendUnavailable, match="pip install ur-rtde"):
+        URRTDEArm("127.0.0.1", control_factory=None, dashboard_factory=None)
