@@ -32,11 +32,18 @@ def open_arm(spec: str) -> URRTDEArm:
     return URRTDEArm(arm_host(spec))
 
 
-def open_camera(spec: str) -> RealSenseCamera:
-    """Open the camera named ``realsense``, ``realsense:SERIAL`` or ``realsense:FILE.bag``."""
+def camera_spec(spec: str) -> str:
+    """What follows ``realsense`` in ``realsense``, ``realsense:SERIAL`` or ``realsense:FILE.bag`` ('' for the
+    connected camera), or ValueError saying what was expected."""
     name, _, detail = spec.partition(":")
     if name != "realsense":
         raise ValueError(f"expected realsense, realsense:SERIAL or realsense:FILE.bag, got {spec!r}")
+    return detail
+
+
+def open_camera(spec: str) -> RealSenseCamera:
+    """Open the camera named ``realsense``, ``realsense:SERIAL`` or ``realsense:FILE.bag``."""
+    detail = camera_spec(spec)
     if detail.endswith(".bag"):
         return RealSenseCamera(bag_streams(Path(detail)))
     return RealSenseCamera(live_streams(serial=detail or None))

@@ -285,12 +285,16 @@ def save_hand_eye(calibration: HandEyeCalibration, path: Path) -> None:
         "T_base_board": calibration.T_base_board.tolist(),
     }
     tmp = path.with_name(path.name + ".part")
-    with tmp.open("w", encoding="utf-8") as f:
-        json.dump(data, f, indent=2)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(path)
+    try:
+        with tmp.open("w", encoding="utf-8") as f:
+            json.dump(data, f, indent=2)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # no half-written file left beside ``path``
+        raise
 
 
 def checked_transform(value: Any, name: str = "T_flange_cam") -> NDArray[np.float64]:
@@ -299,8 +303,10 @@ def checked_transform(value: Any, name: str = "T_flange_cam") -> NDArray[np.floa
         T = np.asarray(value, np.float64)
     except (TypeError, ValueError):
         raise HandEyeFileError(f"{name}: expected a 4 × 4 matrix of numbers") from None
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4):
         raise HandEyeFileError(f"{name}: expected a 4 × 4 matrix of finite numbers, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise HandEyeFileError(f"{name}: expected a 4 × 4 matrix of finite numbers, it holds NaN or infinity")
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
         raise HandEyeFileError(f"{name}: its upper-left 3 × 3 is no rotation")

@@ -102,7 +102,11 @@ def draw_plan(plan: ViewPlan, out: Path, size_px: tuple[int, int] = (1200, 900))
         ax.legend(handles=handles, loc="upper left")
         fig.subplots_adjust(left=0.0, right=1.0, bottom=0.02, top=0.95)
         tmp = out.with_name(out.name + ".part")
-        fig.savefig(tmp, dpi=dpi, format="png")
-        tmp.replace(out)
+        try:
+            fig.savefig(tmp, dpi=dpi, format="png")
+            tmp.replace(out)
+        except BaseException:
+            tmp.unlink(missing_ok=True)  # no half-written picture left beside ``out``
+            raise
     finally:
         plt.close(fig)

@@ -54,6 +54,12 @@ def live_streams(width: int = 640, height: int = 480, fps: int = 30, serial: str
 
     def open_live() -> Streams:
         rs = _rs()
+        # asked first: a pipeline started with no camera there waits 15 s before it says so
+        serials = [d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()]
+        if not serials:
+            raise BackendUnavailable("realsense: no camera connected (is it plugged in, and allowed by udev?)")
+        if serial and serial not in serials:
+            raise BackendUnavailable(f"realsense: no camera of serial {serial} (connected: {', '.join(serials)})")
         config = rs.config()
         if serial:
             config.enable_device(serial)

@@ -76,8 +76,12 @@ class RestUploader:
         transport: httpx.BaseTransport | None = None,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
-        if not url.startswith(("http://", "https://")):
-            raise UploadError(f"--server: expected an http:// or https:// URL, got {url!r}")
+        try:
+            parsed = httpx.URL(url)
+        except (httpx.InvalidURL, TypeError):
+            parsed = None
+        if parsed is None or parsed.scheme not in ("http", "https") or not parsed.host:
+            raise UploadError(f"--server: expected an http:// or https:// URL with a host, got {url!r}")
         if retries < 0:
             raise ValueError(f"retries: must be at least 0, got {retries}")
         self.url = url.rstrip("/")
@@ -109,7 +113,7 @@ class RestUploader:
             except httpx.TransportError as exc:
                 if last:
                     raise UploadError(
-                        f"{method} {self.url}{path}: no answer after {attempt + 1} tries ({exc})"
+                        f"{method} {self.url}/api/v1{path}: no answer after {attempt + 1} tries ({exc})"
                     ) from exc
                 log.warning("%s %s: %s; trying again in %.1f s", method, path, exc or type(exc).__name__, pause)
             else:

@@ -22,6 +22,18 @@ if TYPE_CHECKING:
 app = typer.Typer(help="Capture: a UR5 with a wrist RGB-D camera takes 31 views of a tote.", no_args_is_help=True)
 
 
+def _out_file(out: Path, suffix: str | None = None) -> Path:
+    """``out`` if a file can be written there (its folder exists, it is no folder itself, it ends in ``suffix``
+    when one is given), else a one-line failure naming ``--out``; checked before any work is done."""
+    if not out.name or out.is_dir():
+        raise common.fail(f"--out: expected a file name, got the folder {str(out)!r}")
+    if suffix is not None and out.suffix.lower() != suffix:
+        raise common.fail(f"--out: expected a {suffix} file, got {str(out)!r}")
+    if not out.parent.is_dir():
+        raise common.fail(f"--out: folder {str(out.parent)!r} does not exist")
+    return out
+
+
 def _tote(text: str) -> tuple[float, float, float]:
     try:
         values = tuple(float(v) for v in text.split(","))
@@ -44,6 +56,8 @@ def plan(
     if not (math.isfinite(radius) and radius > 0):
         raise common.fail(f"--radius: must be a positive number of mm, got {radius:g}")
     cell = Cell(tote_mm=_tote(tote))
+    if out is not None:
+        _out_file(out, ".png")
     view_plan = plan_views(cell, radius)
     for v in view_plan.views:
         head = f"view {v.index:2d}  (cap vertex {v.sphere_index:2d}, elevation {v.elevation_deg:4.1f}°, "
@@ -61,28 +75,43 @@ def plan(
     if out is not None:
         from capture.draw import draw_plan
 
-        if not out.parent.is_dir():
-            raise common.fail(f"--out: folder {str(out.parent)!r} does not exist")
         draw_plan(view_plan, out)
         typer.echo(f"plan drawn: {out}")
 
 
-def _bar(desc: str) -> tuple[Any, Callable[[int, int], None]]:
-    """A tqdm bar (views/s, ETA) and the ``progress(done, total)`` callback that moves it."""
-    from tqdm import tqdm
+class _Bar:
+    """A tqdm bar (views/s and ETA of this run's views) moved by ``progress(done, total)``; it is drawn from the
+    first call on (so an error before the first view is a line of its own), starting at the views already done
+    (so a resumed run's rate and ETA count only what it takes)."""
 
-    bar = tqdm(unit="view", desc=desc)
-    start, first = time.perf_counter(), -1
+    def __init__(self, desc: str) -> None:
+        self.desc = desc
+        self.bar: Any = None  # a tqdm bar once drawn
+        self.start, self.first = time.perf_counter(), -1
 
-    def progress(done: int, total: int) -> None:
-        nonlocal first
-        bar.total = total
-        first = done if first < 0 else first
-        bar.update(done - bar.n)
-        elapsed = time.perf_counter() - start
-        bar.set_postfix_str(f"{(done - first) / elapsed:.2f} views/s" if elapsed > 0 else "")
+    def progress(self, done: int, total: int) -> None:
+        from tqdm import tqdm
 
-    return bar, progress
+        if self.bar is None:
+            self.bar = tqdm(unit="view", desc=self.desc, total=total, initial=done, unit_scale=False)
+            self.start, self.first = time.perf_counter(), done
+        self.bar.total = total
+        self.bar.update(done - self.bar.n)
+        elapsed = time.perf_counter() - self.start
+        self.bar.set_postfix_str(f"{(done - self.first) / elapsed:.2f} views/s" if elapsed > 0 else "")
+
+    def clear(self) -> None:
+        if self.bar is not None:
+            self.bar.clear()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _bar(desc: str) -> tuple[_Bar, Callable[[int, int], None]]:
+    bar = _Bar(desc)
+    return bar, bar.progress
 
 
 def _cell(hand_eye: Path | None, real: bool) -> Cell:
@@ -99,15 +128,25 @@ def _cell(hand_eye: Path | None, real: bool) -> Cell:
 
 
 def _backends(arm: str, camera: str) -> tuple[Any, Any]:
-    from capture.backends import open_arm, open_camera
+    """The real arm and camera; a bad spec (both checked before anything connects) or a device that cannot be
+    opened is a one-line failure naming its option."""
+    from capture.backends import arm_host, camera_spec, open_arm, open_camera
     from capture.hardware import BackendUnavailable
 
+    for option, check, spec in (("--arm", arm_host, arm), ("--camera", camera_spec, camera)):
+        try:
+            check(spec)
+        except ValueError as exc:
+            raise common.fail(f"{option}: {exc}") from None
     try:
-        return open_arm(arm), open_camera(camera)
-    except ValueError as exc:
-        raise common.fail(f"--arm / --camera: {exc}") from None
+        the_arm = open_arm(arm)
     except BackendUnavailable as exc:
-        raise common.fail(str(exc)) from None
+        raise common.fail(f"--arm: {exc}") from None
+    try:
+        return the_arm, open_camera(camera)
+    except BackendUnavailable as exc:
+        the_arm.close()
+        raise common.fail(f"--camera: {exc}") from None
 
 
 ArmOption = Annotated[str | None, typer.Option(help="The real arm: ur-rtde://HOST (the UR controller).")]
@@ -118,6 +157,7 @@ CameraOption = Annotated[
 
 @app.command("run")
 def run(
+    ctx: typer.Context,
     scene: Annotated[str, typer.Option(help="Scene name; a re-run completes its missing views.")],
     dataset: Annotated[str, typer.Option(help="Dataset name; created when missing (virtual or real train).")],
     sim: Annotated[bool, typer.Option("--sim", help="Use the simulated cell.")] = False,
@@ -145,14 +185,21 @@ def run(
     from capture.hardware import BackendUnavailable
     from capture.upload import RestUploader, UploadError
     from server.services import capture as svc
+    from server.services import capture_remote
 
     real = arm is not None or camera is not None
     if sim == real:
         raise common.fail("choose one backend: --sim, or --arm ur-rtde://HOST --camera realsense")
     if real and (arm is None or camera is None):
         raise common.fail("--arm and --camera go together (the real cell needs both)")
+    source = ctx.get_parameter_source("token")
+    if server is None and token is not None and source is not None and source.name == "ENVIRONMENT":
+        token = None  # $TEXTPNP_TOKEN set for other commands: this run goes into the catalog here
     if (server is None) != (token is None):
         raise common.fail("--server and --token go together")
+    for move in protective_stop or ():
+        if move < 0:
+            raise common.fail(f"--protective-stop: arm moves count from 0, got {move}")
     common.checked_name(dataset, "--dataset")
     common.checked_name(scene, "--scene")
     cell = _cell(hand_eye, real)
@@ -161,12 +208,17 @@ def run(
 
     def confirm(reason: str) -> bool:
         bar.clear()
-        return typer.confirm(f"{reason}. Is the cell safe: unlock the arm and go on?", default=False)
+        try:
+            return typer.confirm(f"{reason}. Is the cell safe: unlock the arm and go on?", default=False)
+        except typer.Abort:  # no answer (end of input, Ctrl-C at the question): the session stops
+            typer.echo("", err=True)
+            return False
 
-    uploader = RestUploader(server, token or "") if server is not None else None
+    uploader: RestUploader | None = None
     opened: tuple[Any, Any] | None = None
     try:
-        if uploader is not None:
+        if server is not None:
+            uploader = RestUploader(server, token or "")
             typer.echo(f"sending to {uploader.url} as {uploader.check()}")
         if real:
             assert arm is not None and camera is not None
@@ -174,7 +226,13 @@ def run(
             request = svc.RealCaptureRequest(dataset, scene, retries)
             if uploader is not None:
                 report = common.run(
-                    svc.capture_real_scene_remote, request, uploader, *opened, cell, confirm=confirm, progress=progress
+                    capture_remote.capture_real_scene_remote,
+                    request,
+                    uploader,
+                    *opened,
+                    cell,
+                    confirm=confirm,
+                    progress=progress,
                 )
             else:
                 common.upgrade(s)
@@ -205,7 +263,7 @@ def run(
                 with db.write_session() as session:
                     if uploader is not None:
                         report = common.run(
-                            svc.capture_sim_scene_remote,
+                            capture_remote.capture_sim_scene_remote,
                             session,
                             common.blobs(s),
                             sim_request,
@@ -229,6 +287,12 @@ def run(
                 db.dispose()
     except (UploadError, BackendUnavailable) as exc:
         raise common.fail(str(exc)) from None
+    except KeyboardInterrupt:
+        bar.close()
+        typer.echo(
+            "interrupted: the views stored so far stay stored; run the same command again to take the rest", err=True
+        )
+        raise typer.Exit(130) from None
     finally:
         bar.close()
         if uploader is not None:
@@ -293,10 +357,10 @@ def calibrate(
         raise common.fail("choose one backend: --sim, or --arm ur-rtde://HOST --camera realsense")
     if real and (arm is None or camera is None):
         raise common.fail("--arm and --camera go together (the real cell needs both)")
-    if not out.parent.is_dir():
-        raise common.fail(f"--out: folder {str(out.parent)!r} does not exist")
-    if pose_noise_mm < 0 or pose_noise_deg < 0:
-        raise common.fail("--pose-noise-mm / --pose-noise-deg: must not be negative")
+    _out_file(out)
+    for option, value in (("--pose-noise-mm", pose_noise_mm), ("--pose-noise-deg", pose_noise_deg)):
+        if not (math.isfinite(value) and value >= 0):
+            raise common.fail(f"{option}: must be a finite number, not negative, got {value:g}")
     bar, progress = _bar("calibrate")
     truth = None
     try:

@@ -23,7 +23,6 @@ from capture.hardware import Arm, Camera
 from capture.plan import DEFAULT_RADIUS_MM, plan_views
 from capture.session import DEFAULT_RETRIES, CapturedView, Confirm, SessionReport, ViewSink, record_session
 from capture.sim import SimArm, SimCamera, SimScene, synth_scene
-from capture.upload import RestUploader
 from labeling.records import ObjectRecord
 from labeling.vocabulary import Environment, LabelStatus, ViewStatus
 from server.blobs import BlobStore
@@ -42,6 +41,7 @@ from server.services.views import create_view
 
 log = logging.getLogger(__name__)
 MISSING_REASON_MAX = 500  # the column's length
+SEED_MAX = 2**31 - 1  # the scene's seed column; synth's generator takes no negative seed
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,8 @@ class CatalogSink:
         return write_view(self.session, self.blobs, self.scene_id, view, self.product_of, self.user)
 
 
-def _check_names(request: SimCaptureRequest | RealCaptureRequest) -> None:
+def check_names(request: SimCaptureRequest | RealCaptureRequest) -> None:
+    """Refuse a dataset or scene name that is no safe name (``InvalidInput`` naming the field)."""
     for field, value in (("dataset", request.dataset), ("scene", request.scene)):
         try:
             check_name(value)
@@ -108,8 +109,13 @@ def _check_names(request: SimCaptureRequest | RealCaptureRequest) -> None:
         raise InvalidInput("radius_mm", f"must be positive, got {request.radius_mm:g}")
 
 
-def _check(request: SimCaptureRequest) -> None:
-    _check_names(request)
+def check_sim_request(request: SimCaptureRequest) -> None:
+    """Refuse a simulated capture request before anything is opened or stored (names, seed, counts, rates)."""
+    check_names(request)
+    if not 0 <= request.seed <= SEED_MAX:
+        raise InvalidInput("seed", f"must be in [0, {SEED_MAX}], got {request.seed}")
+    if any(move < 0 for move in request.protective_stop_on_moves):
+        raise InvalidInput("protective_stop_on_moves", "arm moves count from 0")
     if request.objects < 1:
         raise InvalidInput("objects", f"must be at least 1, got {request.objects}")
     if not 0.0 <= request.drop_rate < 1.0:
@@ -187,7 +193,7 @@ def _sim_cell(
     return arm, SimCamera(sim_scene, arm, cell, rng, drop_rate=request.drop_rate)
 
 
-def _run_sim(
+def run_sim(
     request: SimCaptureRequest,
     cell: Cell,
     seed: int,
@@ -197,6 +203,8 @@ def _run_sim(
     confirm: Confirm | None,
     progress: Callable[[int, int], None] | None,
 ) -> SessionReport:
+    """One simulated session over the plan into ``sink``, skipping the view indices in ``done``; the renderer's
+    GL memory is given back afterwards."""
     arm, camera = _sim_cell(request, cell, seed, len(done), sim_scene)
     try:
         return record_session(
@@ -217,7 +225,8 @@ def _run_sim(
         release_contexts()  # this process may go on (a server, a test run): give back the GL memory
 
 
-def _report(report: SessionReport, dataset_id: int, scene_id: int, start: float) -> CaptureReport:
+def capture_report(report: SessionReport, dataset_id: int, scene_id: int, start: float) -> CaptureReport:
+    """The session's report with where it was stored and its seconds since ``start`` (``time.perf_counter``)."""
     fields = {f.name: getattr(report, f.name) for f in dataclasses.fields(SessionReport)}
     fields["seconds"] = time.perf_counter() - start
     return CaptureReport(**fields, dataset_id=dataset_id, scene_id=scene_id)
@@ -240,14 +249,14 @@ def capture_sim_scene(
     each view is stored. ``cell``: the simulated cell (default :class:`~capture.cell.Cell`; a hand-eye calibration
     sets its ``T_flange_cam``).
     """
-    _check(request)
+    check_sim_request(request)
     start = time.perf_counter()
     cell = cell or Cell()
     catalog = load_catalog(session, blobs)
     if request.objects > len(catalog):
         raise InvalidInput("objects", f"{request.objects} distinct products asked, the catalog has {len(catalog)}")
     dataset = dataset_by_name(session, request.dataset) or create_dataset(
-        session, DatasetCreate(name=request.dataset, kind=DatasetKind.virtual_train)
+        session, DatasetCreate(name=request.dataset, kind=DatasetKind.virtual_train), commit=False
     )
     existing = session.scalar(select(Scene).where(Scene.dataset_id == dataset.id, Scene.name == request.scene))
     seed = request.seed
@@ -265,8 +274,8 @@ def capture_sim_scene(
     # end the reading transaction before the arm moves: on SQLite it would hold the write lock all session long
     session.commit()
     sink = CatalogSink(session, blobs, scene_id, product_of, user)
-    report = _run_sim(request, cell, seed, done, sim_scene, sink, confirm, progress)
-    return _report(report, dataset_id, scene_id, start)
+    report = run_sim(request, cell, seed, done, sim_scene, sink, confirm, progress)
+    return capture_report(report, dataset_id, scene_id, start)
 
 
 def capture_real_scene(
@@ -283,10 +292,10 @@ def capture_real_scene(
 ) -> CaptureReport:
     """Capture (or complete) one scene on the real cell (``arm``, ``camera``: see :mod:`capture.backends`) into
     the catalog: a real scene with no objects yet (annotators name them), its views without labels."""
-    _check_names(request)
+    check_names(request)
     start = time.perf_counter()
     dataset = dataset_by_name(session, request.dataset) or create_dataset(
-        session, DatasetCreate(name=request.dataset, kind=DatasetKind.real_train)
+        session, DatasetCreate(name=request.dataset, kind=DatasetKind.real_train), commit=False
     )
     scene = session.scalar(select(Scene).where(Scene.dataset_id == dataset.id, Scene.name == request.scene))
     if scene is None:
@@ -310,81 +319,7 @@ def capture_real_scene(
         confirm=confirm,
         progress=progress,
     )
-    return _report(report, dataset_id, scene_id, start)
-
-
-def capture_sim_scene_remote(
-    session: Session,
-    blobs: BlobStore,
-    request: SimCaptureRequest,
-    uploader: RestUploader,
-    *,
-    confirm: Confirm | None = None,
-    progress: Callable[[int, int], None] | None = None,
-    cell: Cell | None = None,
-) -> CaptureReport:
-    """:func:`capture_sim_scene` with the views sent to a remote server through its REST API (``uploader``).
-
-    The simulated products come from this (the embedded) catalog; the remote server must hold products of the
-    same slugs. A scene the remote server already has is resumed with its own seed."""
-    _check(request)
-    start = time.perf_counter()
-    cell = cell or Cell()
-    catalog = load_catalog(session, blobs)
-    session.commit()
-    if request.objects > len(catalog):
-        raise InvalidInput("objects", f"{request.objects} distinct products asked, the catalog has {len(catalog)}")
-    dataset_id = uploader.dataset(request.dataset, DatasetKind.virtual_train.value)
-    existing = uploader.scene(dataset_id, request.scene)
-    seed = request.seed
-    if existing is not None:
-        if existing.seed is None or existing.environment != Environment.virtual.value:
-            raise InvalidInput("scene", f"remote scene {request.scene!r} exists and is no simulated capture")
-        seed = existing.seed
-    sim_scene, objects = synth_scene(catalog, seed, request.objects, cell.tote_size_mm)
-    remote = existing or uploader.create_scene(dataset_id, request.scene, Environment.virtual.value, seed, objects)
-    if sorted(remote.objects.items()) != sorted((o.instance, o.product) for o in objects):
-        raise Conflict(
-            f"remote scene {request.scene!r} holds other objects than seed {seed} settles now", field="scene"
-        )
-    product_of = uploader.product_ids(remote)
-    done = uploader.stored_indices(remote.scene_id)
-    sink = uploader.sink(remote.scene_id, product_of)
-    report = _run_sim(request, cell, seed, done, sim_scene, sink, confirm, progress)
-    return _report(report, dataset_id, remote.scene_id, start)
-
-
-def capture_real_scene_remote(
-    request: RealCaptureRequest,
-    uploader: RestUploader,
-    arm: Arm,
-    camera: Camera,
-    cell: Cell,
-    *,
-    confirm: Confirm | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> CaptureReport:
-    """:func:`capture_real_scene` with the views sent to a remote server through its REST API."""
-    _check_names(request)
-    start = time.perf_counter()
-    dataset_id = uploader.dataset(request.dataset, DatasetKind.real_train.value)
-    remote = uploader.scene(dataset_id, request.scene)
-    if remote is None:
-        remote = uploader.create_scene(dataset_id, request.scene, Environment.real.value, None, ())
-    elif remote.environment != Environment.real.value:
-        raise InvalidInput("scene", f"remote scene {request.scene!r} exists and is no real capture")
-    done = uploader.stored_indices(remote.scene_id)
-    report = record_session(
-        plan_views(cell, request.radius_mm),
-        arm,
-        camera,
-        uploader.sink(remote.scene_id, {}),
-        skip=done,
-        retries=request.retries,
-        confirm=confirm,
-        progress=progress,
-    )
-    return _report(report, dataset_id, remote.scene_id, start)
+    return capture_report(report, dataset_id, scene_id, start)
 
 
 def _product_id(session: Session, slug: str) -> int | None:

@@ -138,6 +138,11 @@ def test_the_result_file_is_written_atomically_and_read_back(simulated: object, 
             '"T_flange_cam": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}',
             "no rotation",
         ),
+        (
+            '{"format": "textpnp-hand-eye/1", "units": "mm", '
+            '"T_flange_cam": [[1, 0, 0, NaN], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}',
+            "holds NaN or infinity",
+        ),
     ],
 )
 def test_a_broken_file_names_its_problem(tmp_path: Path, content: str | None, message: str) -> None:
@@ -146,3 +151,14 @@ def test_a_broken_file_names_its_problem(tmp_path: Path, content: str | None, me
         path.write_text(content)
     with pytest.raises(HandEyeFileError, match=message):
         load_hand_eye(path)
+
+
+def test_a_file_that_cannot_be_written_leaves_no_part_file(simulated: object, tmp_path: Path) -> None:
+    from capture.calibration_sim import SimCalibration
+
+    assert isinstance(simulated, SimCalibration)
+    target = tmp_path / "taken"
+    target.mkdir()  # a folder where the file should go: the rename fails
+    with pytest.raises(OSError):
+        save_hand_eye(simulated.calibration, target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]

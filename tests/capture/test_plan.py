@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,3 +90,13 @@ def test_low_flange_breaks_clearance() -> None:
 def test_bad_radius_is_refused() -> None:
     with pytest.raises(ValueError, match="radius_mm"):
         plan_views(radius_mm=0.0)
+
+
+def test_a_picture_that_cannot_be_written_leaves_no_part_file(tmp_path: Path) -> None:
+    from capture.draw import draw_plan
+
+    target = tmp_path / "taken.png"
+    target.mkdir()  # a folder where the picture should go: the rename fails
+    with pytest.raises(OSError):
+        draw_plan(plan_views(Cell()), target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken.png"]

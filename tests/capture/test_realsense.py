@@ -88,3 +88,20 @@ def test_the_end_of_the_frames_is_a_dropped_frame(tmp_path: Path) -> None:
 def test_no_recording_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(BackendUnavailable, match="no recording"):
         RealSenseCamera(bag_streams(tmp_path / "none.bag"))
+
+
+def test_no_connected_camera_is_a_quick_clear_error() -> None:
+    import time
+
+    import pyrealsense2 as rs  # type: ignore[import-untyped]
+
+    from capture.realsense import live_streams
+
+    if len(rs.context().query_devices()):
+        pytest.skip("a RealSense camera is connected here")
+    start = time.monotonic()
+    with pytest.raises(BackendUnavailable, match="no camera connected"):
+        RealSenseCamera(live_streams())
+    with pytest.raises(BackendUnavailable, match="no camera connected"):
+        RealSenseCamera(live_streams(serial="123456"))
+    assert time.monotonic() - start < 5.0  # not the pipeline's 15 s wait for a device

@@ -35,6 +35,7 @@ def test_an_unreachable_controller_is_one_line(textpnp: Run) -> None:
     done = textpnp(*ARGS, "--arm", f"ur-rtde://{_loopback(7)}", "--camera", "realsense", check=False)
     assert done.returncode == 1, done.stderr
     assert "cannot connect the receive interface" in done.stderr and "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1].startswith("error: --arm: ")  # a line of its own, naming --arm
 
 
 @pytest.mark.sqlite_only  # the database only holds what the command stored

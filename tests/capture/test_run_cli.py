@@ -65,6 +65,48 @@ def test_a_protective_stop_asks_and_a_no_stops_the_run(textpnp: Run, database: D
     assert _views(database) == 2
 
 
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
+def test_no_answer_at_a_protective_stop_stops_the_run_with_its_report(
+    textpnp: Run, database: Database, tmp_path: Path
+) -> None:
+    textpnp("synth", "products", "demo")
+    env = {**os.environ, "TEXTPNP_DATA_DIR": str(tmp_path / "data"), "TEXTPNP_DATABASE_URL": database.url}
+    # "y" to the first stop, then the input ends (a script, a closed terminal) at the second
+    args = [*ARGS, "--objects", "1", "--protective-stop", "1", "--protective-stop", "2"]
+    done = subprocess.run([str(TEXTPNP), *args], env=env, input="y\n", capture_output=True, text=True)
+    assert done.returncode == 2, done.stderr
+    assert "Aborted" not in done.stderr + done.stdout
+    assert "1 view(s) taken" in done.stdout and "run the same command again" in done.stdout
+    assert _views(database) == 1
+
+
+@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
+def test_ctrl_c_mid_scene_says_how_to_resume(textpnp: Run, database: Database, tmp_path: Path) -> None:
+    textpnp("synth", "products", "demo")
+    env = {**os.environ, "TEXTPNP_DATA_DIR": str(tmp_path / "data"), "TEXTPNP_DATABASE_URL": database.url}
+    proc = subprocess.Popen(
+        [str(TEXTPNP), *ARGS],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        # a test run started in the background ignores SIGINT, and its children would inherit that
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while _views(database) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.01)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("interrupted: the views stored so far stay stored")
+    assert 2 <= _views(database) < 31
+
+
 def test_capture_run_needs_sim(textpnp: Run) -> None:
     done = textpnp("capture", "run", "--scene", "a", "--dataset", "b", check=False)
     assert done.returncode == 1 and "--sim" in done.stderr

@@ -87,6 +87,9 @@ def test_a_refused_protective_stop_leaves_the_rest_to_a_rerun_without_duplicates
         ({"retries": -1}, "retries"),
         ({"objects": 0}, "objects"),
         ({"scene": "bad/name"}, "scene"),
+        ({"seed": -1}, "seed"),
+        ({"seed": 2**31}, "seed"),
+        ({"protective_stop_on_moves": frozenset({-1})}, "protective_stop_on_moves"),
     ],
 )
 def test_bad_requests_name_the_field_and_store_nothing(
@@ -101,5 +104,24 @@ def test_bad_requests_name_the_field_and_store_nothing(
     with database.write_session() as session, pytest.raises(InvalidInput) as err:
         capture_sim_scene(session, blobs, request, admin_user)
     assert err.value.field == field
+    with database.read_session() as session:
+        assert session.scalar(select(func.count()).select_from(Dataset)) == 0
+
+
+def test_a_failure_before_the_scene_is_stored_leaves_no_empty_dataset(
+    database: Database,
+    blobs: BlobStore,
+    admin_user: User,
+    demo_catalog: None,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import server.services.capture as service
+
+    def broken(*args: object, **kwargs: object) -> object:
+        raise RuntimeError("synth failed")
+
+    monkeypatch.setattr(service, "synth_scene", broken)
+    with database.write_session() as session, pytest.raises(RuntimeError, match="synth failed"):
+        capture_sim_scene(session, blobs, SimCaptureRequest("cap", "s1"), admin_user)
     with database.read_session() as session:
         assert session.scalar(select(func.count()).select_from(Dataset)) == 0

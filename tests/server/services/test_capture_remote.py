@@ -15,13 +15,8 @@ from labeling.vocabulary import Environment
 from server.blobs import BlobStore
 from server.db.engine import Database
 from server.db.models import Label, Scene, User, View
-from server.services.capture import (
-    RealCaptureRequest,
-    SimCaptureRequest,
-    capture_real_scene,
-    capture_real_scene_remote,
-    capture_sim_scene_remote,
-)
+from server.services.capture import RealCaptureRequest, SimCaptureRequest, capture_real_scene
+from server.services.capture_remote import capture_real_scene_remote, capture_sim_scene_remote
 from server.services.errors import InvalidInput
 from server.services.product_assets import install_demo_catalog
 from tests.capture.test_upload import LoseAnswers
