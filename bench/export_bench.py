@@ -7,7 +7,8 @@
    ``catalog_seed``), ≈ 17.5 GB in all, and the zip holds them again: the bench needs about twice that free in
    the temporary folder and says so before seeding if it is not there (``--scenes`` makes a smaller catalog).
 2. Table II evaluation (``evaluate_segmentation``: labels from the database, a COCO results file, matching,
-   rotated rectangles) of a 2,000-view benchmark over the six subsets (target ≤ 2 s).
+   rotated rectangles) of a 2,000-view benchmark over the six subsets (target ≤ 2 s), and the rectangle fits alone,
+   from the RLE runs (as Table II fits them) and, as the baseline, from decoded masks, in the same run.
 
     python bench/export_bench.py [--scenes 920] [--eval-views 2000] [--only table2|export]
 """
@@ -27,10 +28,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pycocotools.mask as mask_utils
 from catalog_seed import PAPER, VIEWS_PER_SCENE, ImagePool, colour_png, seed
 
 from labeling.formats.model import categories_for
-from labeling.masks import polygon_rle
+from labeling.geometry import RotatedRect, min_area_rect
+from labeling.masks import polygon_rle, rle_mask
+from labeling.metrics.brandname import rle_rect
 from labeling.vocabulary import Environment, LabelKind, LabelStatus, ProductShape, Subset
 from server.blobs import BlobStore
 from server.db import migrate
@@ -208,6 +213,36 @@ def bench_table2(tmp: Path, n_views: int) -> None:
             print(f"table2 visible brand names: {rows[-1].visible} brandnames")
         print(f"table2 evaluation time, {name} predictions: {elapsed:.2f} s")
     db.dispose()
+    _rect_fits([p["segmentation"] for p in as_rle])
+
+
+def _decoded_rect(rle: dict[str, Any]) -> RotatedRect | None:
+    """The baseline: the rectangle of the decoded mask's bounding-box crop (each column's top and bottom pixel)."""
+    x, y, w, h = (int(v) for v in mask_utils.toBbox(rle))
+    if w == 0 or h == 0:
+        return None
+    crop = rle_mask(rle)[y : y + h, x : x + w]
+    cols = np.flatnonzero(crop.any(axis=0))
+    top = crop[:, cols].argmax(axis=0)
+    bottom = h - crop[::-1, cols].argmax(axis=0)
+    xs = np.concatenate([cols, cols + 1, cols, cols + 1]) + x
+    ys = np.concatenate([top, top, bottom, bottom]) + y
+    return min_area_rect(np.stack([xs, ys], axis=1).astype(np.float64))
+
+
+def _rect_fits(rles: list[dict[str, Any]]) -> None:
+    """Table II's rectangle fits alone, from the runs (what it uses) and from decoded masks, in the same run."""
+    start = time.perf_counter()
+    from_runs = [rle_rect(r) for r in rles]
+    runs_s = time.perf_counter() - start
+    start = time.perf_counter()
+    decoded = [_decoded_rect(r) for r in rles]
+    decoded_s = time.perf_counter() - start
+    assert all(
+        a is not None and b is not None and abs(a.width - b.width) < 1e-9
+        for a, b in zip(from_runs, decoded, strict=True)
+    )
+    print(f"table2 rectangle fits of {len(rles)} RLE masks: {runs_s:.2f} s from runs, {decoded_s:.2f} s decoded")
 
 
 def main() -> None:

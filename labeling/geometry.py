@@ -205,6 +205,9 @@ def _convex_hull(xy: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.asarray(hull.exterior.coords, dtype=np.float64)[:-1]
 
 
+SMALL_HULL = 64  # hulls of at most this many vertices are projected all pairs (64 × 64 products)
+
+
 def _caliper_extents(
     hull: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -214,12 +217,16 @@ def _caliper_extents(
     memory for a hull of h vertices (the all-pairs projection matrix was h × h: 3.9 GB for 15,000 points)."""
     if _signed_area(hull) < 0:
         hull = hull[::-1]
-    edges = np.roll(hull, -1, axis=0) - hull
+    edges = np.concatenate([hull[1:], hull[:1]]) - hull  # np.roll, without its per-call overhead
     lengths = np.hypot(edges[:, 0], edges[:, 1])
     keep = lengths > 0
     hull, edges, lengths = hull[keep], edges[keep], lengths[keep]
     u = edges / lengths[:, None]
     n = len(hull)
+    if n <= SMALL_HULL:  # every vertex on every edge's axes at once: cheaper than the search below for small hulls
+        v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        on_u, on_v = hull @ u.T, hull @ v.T
+        return u, on_u.min(axis=0), on_u.max(axis=0), on_v.min(axis=0), on_v.max(axis=0)
     # Edge k runs from vertex k to k + 1; vertex j is the support point for the directions between the outward
     # normals of edges j - 1 and j. The normals' angles, unwrapped to increase, over three turns for the lookups.
     normal = np.unwrap(np.arctan2(edges[:, 1], edges[:, 0]) - np.pi / 2)
@@ -242,7 +249,7 @@ def _caliper_extents(
 
 def _signed_area(ring: NDArray[np.float64]) -> float:
     x, y = ring[:, 0], ring[:, 1]
-    return float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0
+    return float(np.dot(x[:-1], y[1:]) + x[-1] * y[0] - np.dot(y[:-1], x[1:]) - y[-1] * x[0]) / 2.0
 
 
 def min_area_rect(points: Sequence[Point] | NDArray[np.floating[Any]]) -> RotatedRect:
