@@ -309,7 +309,22 @@ def capture_real_scene(
     done = set(session.scalars(select(View.index).where(View.scene_id == scene_id)))
     session.commit()
     sink = CatalogSink(session, blobs, scene_id, {}, user)
-    report = record_session(
+    report = run_real(request, cell, arm, camera, sink, done, confirm, progress)
+    return capture_report(report, dataset_id, scene_id, start)
+
+
+def run_real(
+    request: RealCaptureRequest,
+    cell: Cell,
+    arm: Arm,
+    camera: Camera,
+    sink: ViewSink,
+    done: set[int],
+    confirm: Confirm | None,
+    progress: Callable[[int, int], None] | None,
+) -> SessionReport:
+    """One session of the real cell over the plan into ``sink``, skipping the view indices in ``done``."""
+    return record_session(
         plan_views(cell, request.radius_mm),
         arm,
         camera,
@@ -319,7 +334,6 @@ def capture_real_scene(
         confirm=confirm,
         progress=progress,
     )
-    return capture_report(report, dataset_id, scene_id, start)
 
 
 def _product_id(session: Session, slug: str) -> int | None:

@@ -10,8 +10,7 @@ from sqlalchemy.orm import Session
 
 from capture.cell import Cell
 from capture.hardware import Arm, Camera
-from capture.plan import plan_views
-from capture.session import Confirm, record_session
+from capture.session import Confirm
 from capture.sim import synth_scene
 from capture.upload import RestUploader
 from labeling.vocabulary import Environment
@@ -24,6 +23,7 @@ from server.services.capture import (
     capture_report,
     check_names,
     check_sim_request,
+    run_real,
     run_sim,
 )
 from server.services.errors import Conflict, InvalidInput
@@ -91,14 +91,5 @@ def capture_real_scene_remote(
     elif remote.environment != Environment.real.value:
         raise InvalidInput("scene", f"remote scene {request.scene!r} exists and is no real capture")
     done = uploader.stored_indices(remote.scene_id)
-    report = record_session(
-        plan_views(cell, request.radius_mm),
-        arm,
-        camera,
-        uploader.sink(remote.scene_id, {}),
-        skip=done,
-        retries=request.retries,
-        confirm=confirm,
-        progress=progress,
-    )
+    report = run_real(request, cell, arm, camera, uploader.sink(remote.scene_id, {}), done, confirm, progress)
     return capture_report(report, dataset_id, remote.scene_id, start)
