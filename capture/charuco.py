@@ -99,7 +99,7 @@ def detect_board(colour: NDArray[np.uint8], intrinsics: Intrinsics, spec: BoardS
         log.debug("board: %d corners found, %d needed", 0 if ids is None else len(ids), MIN_CORNERS)
         return None
     image_points = np.asarray(corners, np.float64).reshape(-1, 2)
-    object_points = spec.corners_mm()[np.asarray(ids).ravel()]
+    object_points = spec.corners_mm()[np.asarray(ids, np.intp).ravel()]
     K, dist = camera_matrix(intrinsics), np.zeros(5)
     ok, rvec, tvec = cv2.solvePnP(object_points, image_points, K, dist, flags=cv2.SOLVEPNP_IPPE)
     if not ok:

@@ -224,4 +224,5 @@ def bounding_corners(shape: str, size_mm: dict[str, float]) -> NDArray[np.float6
     else:
         half = np.array([size_mm["radius"], size_mm["radius"], size_mm["height"] / 2])
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
-    return signs * half
+    corners: NDArray[np.float64] = signs * half
+    return corners

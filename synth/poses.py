@@ -58,7 +58,8 @@ def brand_rotation(shape: str, region: Mapping[str, Any], facing: str, yaw_deg: 
     if facing == "down":
         R = np.diag([1.0, -1.0, -1.0]) @ R
     c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+    out: NDArray[np.float64] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+    return out
 
 
 def half_height(shape: str, size_mm: dict[str, float], R: NDArray[np.float64]) -> float:

@@ -84,7 +84,7 @@ def object_input(
     height, width = colour.shape[:2]
     size = net_size(width, height, scale)
     rgb = (_resize(colour, size) / 255.0 - 0.5) / 0.25
-    channels = [rgb.transpose(2, 0, 1)]
+    channels: list[NDArray[np.floating]] = [rgb.transpose(2, 0, 1)]
     if uses_depth:
         if depth_mm is None:
             channels.append(np.zeros((DEPTH_CHANNELS, size[1], size[0]), np.float32))

@@ -225,7 +225,8 @@ def test_turning_a_brand_names_reading_direction_flips_the_rule(
 
     def stored() -> dict[str, object]:
         labels = annotator.get(f"/api/v1/views/{editor_view['view']}/labels").json()["data"]
-        return next(lb for lb in labels if lb["source"] == "manual")
+        manual: dict[str, object] = next(lb for lb in labels if lb["source"] == "manual")
+        return manual
 
     assert stored()["reading_guessed"] is True and stored()["reading_deg"] == 0.0
     page.goto(f"/datasets/{editor_view['dataset']}?state=reading-guessed")  # the views with guesses to confirm
