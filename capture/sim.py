@@ -19,7 +19,7 @@ from capture.cell import Cell
 from capture.hardware import RGBD, Arm, ArmError, FrameDropped, Intrinsics, ProtectiveStop
 from capture.kinematics import forward_kinematics, nearest_solution, rotation_from_axis_angle, within_limits
 from labeling.records import LabelRecord, ObjectRecord
-from labeling.vocabulary import BrandFacing, LabelKind
+from labeling.vocabulary import BrandFacing
 from synth.depth_noise import SR300Noise, sr300_depth
 
 if TYPE_CHECKING:
@@ -164,16 +164,12 @@ class SimCamera:
     def auto_labels(self) -> tuple[LabelRecord, ...]:
         """synth's automatic labels (polygons in px) of the last frame :meth:`capture` delivered, from the exact
         render (before depth noise): what a simulated view is pre-labelled with."""
-        from synth.annotate import annotate
+        from synth.annotate import label_records
 
         if self._last is None or self._renderer is None:
             raise RuntimeError("auto_labels: no frame captured yet")
         cam, frame = self._last
-        instances = [p.instance for p in self.scene.placed]
-        labels = annotate(self._renderer, cam, frame.code, instances, depth_mm=frame.depth_mm)
-        return tuple(
-            LabelRecord(LabelKind(lb.kind), lb.instance, lb.parts, lb.visible_fraction, lb.reading_deg) for lb in labels
-        )
+        return label_records(self._renderer, cam, frame.code, [p.instance for p in self.scene.placed], frame.depth_mm)
 
     def close(self) -> None:
         """Free the renderer's GL copies of the scene."""

@@ -17,14 +17,14 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from capture.hardware import ArmError, BackendUnavailable, ProtectiveStop
-from capture.kinematics import nearest_solution, pose_from_vector, vector_from_pose, within_limits
+from capture.kinematics import UR5, URModel, nearest_solution, pose_from_vector, vector_from_pose, within_limits
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +119,9 @@ class URRTDEArm:
 
     ``move_pose`` solves the inverse kinematics itself (the solution within the joint limits nearest the arm's
     actual joints, as the plan chose it) and moves there with moveJ; ``move_linear`` moves the flange in a
-    straight line (moveL). ``control_factory`` None gives an arm that reads its state but refuses to move."""
+    straight line (moveL), ``move_path`` through several poses, every one solved before the first moves.
+    ``model``: the arm's kinematics (the UR5, or the UR3 of the placement cell). ``control_factory`` None gives an arm
+    that reads its state but refuses to move."""
 
     def __init__(
         self,
@@ -133,8 +135,10 @@ class URRTDEArm:
         linear_speed_mm_s: float = 100.0,
         linear_acceleration_mm_s2: float = 300.0,
         first_state_s: float = 2.0,
+        model: URModel = UR5,
     ) -> None:
         self.host = host
+        self.model = model
         self.speed, self.acceleration = speed_rad_s, acceleration_rad_s2
         self.linear_speed, self.linear_acceleration = linear_speed_mm_s / 1000.0, linear_acceleration_mm_s2 / 1000.0
         self._receive: ReceiveInterface = _connect(receive_factory, host, "receive")
@@ -177,7 +181,7 @@ class URRTDEArm:
 
     def move_joints(self, joints: NDArray[np.float64]) -> None:
         q = np.asarray(joints, np.float64)
-        if q.shape != (6,) or not within_limits(q):
+        if q.shape != (6,) or not within_limits(q, model=self.model):
             raise ArmError(f"joints: {np.round(np.degrees(q), 1).tolist()}° are outside the joint limits")
         control = self._controlled()
         if self.protective_stopped:
@@ -189,10 +193,23 @@ class URRTDEArm:
         self._after(ok, "moveJ")
 
     def move_pose(self, T_base_flange: NDArray[np.float64]) -> None:
-        result = nearest_solution(np.asarray(T_base_flange, np.float64), self.actual_joints())
+        result = nearest_solution(np.asarray(T_base_flange, np.float64), self.actual_joints(), model=self.model)
         if result.joints is None:
             raise ArmError(result.reason or "unreachable pose")
         self.move_joints(result.joints)
+
+    def move_path(self, poses: Sequence[NDArray[np.float64]]) -> None:
+        """Move the flange through ``T_base_flange`` waypoints (mm) by moveL, each solved by inverse kinematics
+        from the last within the limits before the first motion (an ``ArmError`` naming the waypoint otherwise);
+        the controller interpolates the lines between them."""
+        q = self.actual_joints()
+        for i, T in enumerate(poses):
+            result = nearest_solution(np.asarray(T, np.float64), q, model=self.model)
+            if result.joints is None:
+                raise ArmError(f"waypoint {i}: {result.reason or 'unreachable pose'}; the arm did not move")
+            q = result.joints
+        for T in poses:
+            self.move_linear(T)
 
     def move_linear(self, T_base_flange: NDArray[np.float64]) -> None:
         """Move the flange along a straight line to ``T_base_flange`` (mm)."""

@@ -13,6 +13,7 @@ from server.cli.capture import app as capture_app
 from server.cli.datasets import eval_app, export, import_app
 from server.cli.db import app as db_app
 from server.cli.prelabel import app as prelabel_app
+from server.cli.robot import app as robot_app
 from server.cli.synth import app as synth_app
 from server.cli.users import app as users_app
 from server.cli.views import app as views_app
@@ -30,6 +31,7 @@ app.add_typer(eval_app, name="eval")
 app.add_typer(prelabel_app, name="prelabel")
 app.add_typer(benchmark_app, name="benchmark")
 app.add_typer(capture_app, name="capture")
+app.add_typer(robot_app, name="robot")
 
 
 @app.callback()

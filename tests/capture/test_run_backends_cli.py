@@ -12,8 +12,8 @@ from sqlalchemy import select
 
 from server.db.engine import Database
 from server.db.models import View
-from tests.capture.test_ur_rtde import _loopback
 from tests.conftest import TEXTPNP, LiveServer, Run, Tokens
+from tests.fake_peers import loopback
 
 ARGS = ["capture", "run", "--scene", "a", "--dataset", "b"]
 
@@ -32,7 +32,7 @@ def test_backend_choices_are_checked(textpnp: Run) -> None:
 
 @pytest.mark.sqlite_only  # the database only holds what the command stored
 def test_an_unreachable_controller_is_one_line(textpnp: Run) -> None:
-    done = textpnp(*ARGS, "--arm", f"ur-rtde://{_loopback(7)}", "--camera", "realsense", check=False)
+    done = textpnp(*ARGS, "--arm", f"ur-rtde://{loopback(7, 17)}", "--camera", "realsense", check=False)
     assert done.returncode == 1, done.stderr
     assert "cannot connect the receive interface" in done.stderr and "Traceback" not in done.stderr
     assert done.stderr.strip().splitlines()[-1].startswith("error: --arm: ")  # a line of its own, naming --arm

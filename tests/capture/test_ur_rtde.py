@@ -4,10 +4,8 @@ through an object that answers moveJ as the controller does."""
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from collections.abc import Callable, Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,40 +16,22 @@ from capture.kinematics import forward_kinematics, pose_from_vector, vector_from
 from capture.plan import ViewPlan
 from capture.session import run_session
 from capture.ur_rtde import URRTDEArm
+from tests.fake_peers import loopback, peers
 
-ROOT = Path(__file__).resolve().parents[2]
 PROTECTIVE_STOPPED = 0b101  # safety status bits: normal mode (bit 0) and protective stop (bit 2)
 Peer = Callable[..., str]
-
-
-def _loopback(seed: int) -> str:
-    """A loopback address of its own for each peer (RTDE's port 30004 is fixed): 127.a.b.c."""
-    rng = np.random.default_rng([seed, 17])
-    a, b, c = (int(x) for x in rng.integers(1, 255, 3))
-    return f"127.{a}.{b}.{c}"
 
 
 @pytest.fixture
 def rtde_peer(request: pytest.FixtureRequest) -> Iterator[Peer]:
     """Start fake RTDE peers (separate processes) reporting the TCP pose and joints given; yields their host."""
-    procs: list[subprocess.Popen[str]] = []
+    with peers(request.node.nodeid, 17) as launch:
 
-    def start(pose: list[float], q: list[float], safety_bits: int = 1) -> str:
-        host = _loopback(hash(request.node.nodeid) % 2**31 + len(procs))
-        args = [sys.executable, "-m", "tests.capture.fake_rtde", host, "30004"]
-        args += ["--pose", ",".join(map(repr, pose)), "--q", ",".join(map(repr, q))]
-        args += ["--safety-status-bits", str(safety_bits)]
-        proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        procs.append(proc)
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        assert line.strip() == "ready", proc.stderr.read() if proc.stderr else line
-        return host
+        def start(pose: list[float], q: list[float], safety_bits: int = 1) -> str:
+            args = ["--pose", ",".join(map(repr, pose)), "--q", ",".join(map(repr, q))]
+            return launch("tests.capture.fake_rtde", 30004, *args, "--safety-status-bits", str(safety_bits))
 
-    yield start
-    for proc in procs:
-        proc.terminate()
-        proc.communicate(timeout=10)
+        yield start
 
 
 class ControllerControl:
@@ -168,10 +148,36 @@ def test_a_refused_move_and_a_read_only_arm_are_arm_errors(rtde_peer: Peer, defa
 
 def test_an_unreachable_controller_is_a_clear_error() -> None:
     with pytest.raises(BackendUnavailable, match=r"cannot connect the receive interface"):
-        URRTDEArm(_loopback(99), control_factory=None, dashboard_factory=None)
+        URRTDEArm(loopback(99, 17), control_factory=None, dashboard_factory=None)
 
 
 def test_a_missing_driver_package_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "rtde_receive", None)  # import rtde_receive now raises ImportError
     with pytest.raises(BackendUnavailable, match="pip install ur-rtde"):
         URRTDEArm("127.0.0.1", control_factory=None, dashboard_factory=None)
+
+
+def test_a_ur3_arm_solves_its_own_kinematics_and_checks_a_whole_path_first(rtde_peer: Peer) -> None:
+    from capture.kinematics import UR3
+
+    home = np.array([2.468, -2.255, 2.061, -1.377, -1.571, -2.245])
+    here = forward_kinematics(home, model=UR3)
+    host = rtde_peer(vector_from_pose(here), home.tolist())
+    control = ControllerControl()
+    arm = URRTDEArm(host, control_factory=lambda h: control, dashboard_factory=None, model=UR3)
+    try:
+        target = here.copy()
+        target[:3, 3] += (30.0, -20.0, -40.0)
+        arm.move_pose(target)
+        (move,) = [c for c in control.calls if c[0] == "moveJ"]
+        # the UR3's own forward kinematics reach the target: a UR5 solution would miss it by tens of centimetres
+        np.testing.assert_allclose(forward_kinematics(np.array(move[1]), model=UR3), target, atol=1e-6)
+        far = here.copy()
+        far[:3, 3] += (900.0, 0.0, 0.0)  # beyond the UR3's 500 mm reach
+        with pytest.raises(ArmError, match="waypoint 1"):
+            arm.move_path([target, far, target])
+        assert [c for c in control.calls if c[0] == "moveL"] == []  # nothing moved
+        arm.move_path([target, here])
+        assert len([c for c in control.calls if c[0] == "moveL"]) == 2
+    finally:
+        arm.close()

@@ -1,0 +1,235 @@
+"""The simulated dual-arm cell: MuJoCo physics of :mod:`robot.sim_model` driven by two :class:`robot.arms.SimPathArm`
+and the two tools of :mod:`robot.sim_tools`.
+
+Units: millimetres, radians, seconds; poses ``T_a_b`` 4×4. The world frame is the cluttered tote's floor centre (z
+up), synth's scene frame. Simulated time passes only inside calls: an arm motion steps physics while the arm's tool
+follows the planned trajectory (so a held object is carried by friction or suction, and may slip or drop), a gripper
+command steps until the fingers stop, :meth:`SimCell.wait` steps for a while. All randomness (the suction sensor's
+noise) comes from the generator passed in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.kinematics import UR3, UR5
+from robot.arms import ArmSpeeds, JointTrajectory, SimPathArm, fk_batch
+from robot.sim_model import MM, TIMESTEP_S, SimCellLayout, SimProduct, build_mjcf, link_segments
+from robot.sim_tools import SealModel, SimGripper, SimSuction
+from robot.suction_signal import SuctionThresholds
+
+TOOLS = ("gripper", "suction")
+
+
+def quats_of(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """MuJoCo (w, x, y, z) quaternions (N, 4) of rotations (N, 3, 3), vectorised (Shepperd's method)."""
+    R = np.asarray(R, np.float64).reshape(-1, 3, 3)
+    tr = np.trace(R, axis1=1, axis2=2)
+    q = np.empty((len(R), 4))
+    cases = np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1).argmax(axis=1)
+    for c in range(4):
+        s = cases == c
+        if not np.any(s):
+            continue
+        r = R[s]
+        if c == 0:
+            t = np.sqrt(1.0 + tr[s]) * 2
+            q[s] = np.stack(
+                [t / 4, (r[:, 2, 1] - r[:, 1, 2]) / t, (r[:, 0, 2] - r[:, 2, 0]) / t, (r[:, 1, 0] - r[:, 0, 1]) / t], 1
+            )
+        else:
+            i, j, k = (c - 1, c % 3, (c + 1) % 3)
+            t = np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, k, k]) * 2
+            out = np.empty((int(s.sum()), 4))
+            out[:, 0] = (r[:, k, j] - r[:, j, k]) / t
+            out[:, 1 + i] = t / 4
+            out[:, 1 + j] = (r[:, j, i] + r[:, i, j]) / t
+            out[:, 1 + k] = (r[:, k, i] + r[:, i, k]) / t
+            q[s] = out
+    return q
+
+
+class SimCell:
+    """The paper's dual-arm cell in MuJoCo: :attr:`ur5` with :attr:`gripper`, :attr:`ur3` with :attr:`suction`.
+
+    ``products`` are placed at their ``T_world_obj`` (a benchmark scene's stored poses or a synth scene) and given
+    ``settle_s`` of physics to come to rest in this model. ``suction_thresholds``: per product slug (see
+    :meth:`SimSuction.expect`). ``table_clearance_mm``: how far above the table the arms' wrists must stay;
+    ``timestep_s``: the physics step (see :func:`robot.sim_model.build_mjcf`).
+    """
+
+    def __init__(
+        self,
+        layout: SimCellLayout | None = None,
+        products: Sequence[SimProduct] = (),
+        rng: np.random.Generator | None = None,
+        *,
+        arm_speeds: ArmSpeeds | None = None,
+        seal: SealModel | None = None,
+        suction_thresholds: Mapping[str, SuctionThresholds] | None = None,
+        settle_s: float = 0.2,
+        table_clearance_mm: float = 20.0,
+        timestep_s: float = TIMESTEP_S,
+    ) -> None:
+        self.layout = layout or SimCellLayout()
+        self.rng = rng or np.random.default_rng(0)
+        self._settle_s = settle_s
+        self._timestep_s = timestep_s
+        lay = self.layout
+        floor = lay.table_top_z_mm + table_clearance_mm
+        self.ur5 = SimPathArm(
+            UR5,
+            lay.T_world_ur5_base,
+            lay.ur5_home_joints,
+            speeds=arm_speeds or lay.ur5_speeds,
+            min_link_z_mm=floor,
+            executor=lambda t: self._play("ur5", t),
+        )
+        self.ur3 = SimPathArm(
+            UR3,
+            lay.T_world_ur3_base,
+            lay.ur3_home_joints,
+            speeds=arm_speeds or lay.ur3_speeds,
+            min_link_z_mm=floor,
+            executor=lambda t: self._play("ur3", t),
+        )
+        self._build(products)
+        self.gripper = SimGripper(self)
+        self.suction = SimSuction(
+            self,
+            self.rng,
+            tcp_mm=lay.suction_tcp_mm,
+            seal=seal or SealModel(radius_mm=lay.cup_radius_mm),
+            thresholds=suction_thresholds,
+        )
+        self._settle()
+
+    # --- physics ----------------------------------------------------------------------------------------------
+    def _build(self, products: Sequence[SimProduct]) -> None:
+        self.products = {p.instance: p for p in products}
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(self.layout, list(products), self._timestep_s))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._mocap = {
+            arm: int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{arm}_target")])
+            for arm in ("ur5", "ur3")
+        }
+        self._bodies = {i: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"obj{i}") for i in self.products}
+        self._geom_instance = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"obj{i}"): i for i in self.products}
+        # the fingers start fully open: SimGripper.bind() sets them from the model's stroke
+        self.pose_arm_links()
+
+    def _settle(self) -> None:
+        self.step(round(self._settle_s / self.model.opt.timestep))
+
+    def reset(self, products: Sequence[SimProduct]) -> None:
+        """A new scene: the model rebuilt with ``products``, both arms at home, the gripper open, the vacuum off,
+        simulated time from 0."""
+        lay = self.layout
+        self.ur5.teleport(lay.ur5_home_joints)
+        self.ur3.teleport(lay.ur3_home_joints)
+        self._build(products)
+        self.gripper.bind()
+        self.suction.bind()
+        self._settle()
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time (s) since the scene was (re)built."""
+        return float(self.data.time)
+
+    def step(self, steps: int = 1) -> None:
+        """``steps`` physics steps, the suction cup updated before each."""
+        for _ in range(steps):
+            self.suction.on_step()
+            mujoco.mj_step(self.model, self.data)
+
+    def wait(self, seconds: float) -> None:
+        """Let ``seconds`` of simulated time pass with the arms standing."""
+        self.step(max(0, round(seconds / self.model.opt.timestep)))
+
+    def _play(self, arm: str, trajectory: JointTrajectory) -> None:
+        """The arm's executor: the tool's mocap target follows ``trajectory`` step by step while physics runs."""
+        path_arm = self.ur5 if arm == "ur5" else self.ur3
+        Q = trajectory.sample(float(self.model.opt.timestep))
+        T = path_arm.T_world_base @ fk_batch(Q, path_arm.model)[:, 5]
+        pos, quat = T[:, :3, 3] / MM, quats_of(T[:, :3, :3])
+        mocap = self._mocap[arm]
+        d = self.data
+        for k in range(len(Q)):
+            d.mocap_pos[mocap] = pos[k]
+            d.mocap_quat[mocap] = quat[k]
+            self.step(1)
+
+    # --- queries ----------------------------------------------------------------------------------------------
+    def object_poses(self) -> dict[int, NDArray[np.float64]]:
+        """Every product's ``T_world_obj`` (mm) now, by instance."""
+        out = {}
+        for i, b in self._bodies.items():
+            T = np.eye(4)
+            T[:3, :3] = self.data.xmat[b].reshape(3, 3)
+            T[:3, 3] = self.data.xpos[b] * MM
+            out[i] = T
+        return out
+
+    def held_by(self, tool: str) -> frozenset[int]:
+        """The product instances the tool holds now: touching both pads ("gripper"), touching the cup with the
+        vacuum on ("suction")."""
+        if tool not in TOOLS:
+            raise ValueError(f"tool: one of {TOOLS}, got {tool!r}")
+        touching: dict[int, set[int]] = {}
+        d = self.data
+        for c in d.contact[: d.ncon]:
+            for mine, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+                if int(other) in self._geom_instance:
+                    touching.setdefault(self._geom_instance[int(other)], set()).add(int(mine))
+        if tool == "gripper":
+            return frozenset(i for i, g in touching.items() if self.gripper.pads <= g)
+        if not self.suction.vacuum:
+            return frozenset()
+        return frozenset(i for i, g in touching.items() if self.suction.cup_geom in g)
+
+    def T_world_tcp(self, tool: str) -> NDArray[np.float64]:  # noqa: N802 (frames in names)
+        """Where the arm puts the tool's centre point now (from its joints, mm): pads' centre or cup lip."""
+        if tool == "gripper":
+            return self.ur5.T_world_base @ self.ur5.actual_tcp_pose() @ self.layout.T_flange_gripper
+        if tool == "suction":
+            return self.ur3.T_world_base @ self.ur3.actual_tcp_pose() @ self.layout.T_flange_cup
+        raise ValueError(f"tool: one of {TOOLS}, got {tool!r}")
+
+    def flange_for(self, tool: str, T_world_tcp: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``T_base_flange`` (mm, in the tool's arm's base frame) that puts the tool's centre point at
+        ``T_world_tcp``: what to pass to that arm's ``move_*``."""
+        if tool == "gripper":
+            arm, T_flange_tcp = self.ur5, self.layout.T_flange_gripper
+        elif tool == "suction":
+            arm, T_flange_tcp = self.ur3, self.layout.T_flange_cup
+        else:
+            raise ValueError(f"tool: one of {TOOLS}, got {tool!r}")
+        return np.asarray(np.linalg.inv(arm.T_world_base) @ T_world_tcp @ np.linalg.inv(T_flange_tcp))
+
+    def push(self, instance: int, force_n: Sequence[float]) -> None:
+        """Apply ``force_n`` (world, N) at the product's centre of mass until changed (zeros to stop)."""
+        if instance not in self._bodies:
+            raise ValueError(f"instance: no product {instance} in the cell")
+        self.data.xfrc_applied[self._bodies[instance], :3] = force_n
+
+    def pose_arm_links(self) -> None:
+        """Put the arms' link capsules where their joints say (they are drawn, never simulated)."""
+        m, d = self.model, self.data
+        for name, arm in (("ur5", self.ur5), ("ur3", self.ur3)):
+            frames = fk_batch(arm.actual_joints(), arm.model)[0]
+            poses = [arm.T_world_base] + [arm.T_world_base @ frames[i] for i in range(6)]
+            quats = quats_of(np.array([T[:3, :3] for T in poses]))
+            for i, T in enumerate(poses):
+                mocap = int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{name}_link{i}")])
+                d.mocap_pos[mocap] = T[:3, 3] / MM
+                d.mocap_quat[mocap] = quats[i]
+        mujoco.mj_forward(m, d)
+
+
+__all__ = ["SimCell", "link_segments", "quats_of"]

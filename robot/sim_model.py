@@ -1,0 +1,391 @@
+"""The simulated dual-arm cell as an MJCF model: a table, the UR5 and UR3 links (capsules), the two tools, two totes,
+a shelf of 6 bins, the products of a scene as free bodies, a fixed camera above the cluttered tote.
+
+Units: millimetres and degrees in every record here; the MJCF is in metres (MuJoCo's unit), converted at this
+boundary only. The world frame is synth's: origin at the centre of the cluttered tote's floor, z up, x along the
+tote's length, so a scene's ``T_world_obj`` loads unchanged.
+
+How the pieces move: each tool is a free body held by a stiff weld to a mocap target that the cell moves along the
+arm's planned trajectory (a mocap body alone has no velocity for the contact solver, so a held object would be left
+behind by friction); the gripper's fingers slide on joints of the tool body, coupled by an equality constraint and
+driven by one force-limited position actuator; the suction cup pulls through an adhesion actuator. The arm links are
+mocap capsules posed from forward kinematics, for pictures only: they collide with nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.kinematics import UR3, UR5, URModel, joint_frames
+from robot.robotiq import GripperModel
+from robot.sim_layout import GRIPPER_PALM_MM, ShelfSpec, SimCellLayout, ToteSpec, pose_xyz_yaw
+from synth.physics import DENSITY_KG_M3
+from synth.views import SR300
+
+MM = 1000.0
+TIMESTEP_S = 0.002
+
+# collision bits (contype / conaffinity): the static cell, products, tools. Products touch everything, tools touch
+# products and the static cell, the static cell touches nothing by itself; the arm links have both set to 0.
+ENV_BIT, PRODUCT_BIT, TOOL_BIT = 1, 2, 4
+# geom groups: products alone in group 2, so the suction cup's rays see only products
+PRODUCT_GROUP = 2
+
+
+@dataclass(frozen=True)
+class SimProduct:
+    """A product in the tote: ``shape`` "box" (``size_mm`` keys ``width``, ``depth``, ``height``: along the object's
+    x, y, z) or "cylinder" (``radius``, ``height``: axis along z), centred on its frame ``T_world_obj`` (mm), as
+    synth's scenes store them. ``friction``: sliding friction against anything; mass from the size at
+    ``density_kg_m3`` (light packaging)."""
+
+    instance: int
+    slug: str
+    shape: str
+    size_mm: Mapping[str, float]
+    T_world_obj: NDArray[np.float64]
+    friction: float = 0.6
+    density_kg_m3: float = DENSITY_KG_M3
+
+    def __post_init__(self) -> None:
+        where = f"product {self.instance} ({self.slug})"
+        keys = {"box": ("width", "depth", "height"), "cylinder": ("radius", "height")}.get(self.shape)
+        if keys is None:
+            raise ValueError(f"{where}: shape must be 'box' or 'cylinder', got {self.shape!r}")
+        for k in keys:
+            v = self.size_mm.get(k)
+            if v is None or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{where}: size_mm.{k} must be a size > 0 mm, got {v}")
+        T = np.asarray(self.T_world_obj, np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"{where}: T_world_obj must be a finite 4×4 pose (mm), got shape {T.shape}")
+        if not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6) or abs(np.linalg.det(T[:3, :3]) - 1) > 1e-6:
+            raise ValueError(f"{where}: T_world_obj's rotation is not a rotation")
+        if not (self.friction > 0 and self.density_kg_m3 > 0):
+            raise ValueError(f"{where}: friction and density_kg_m3 must be > 0")
+
+    @property
+    def mass_kg(self) -> float:
+        return product_mass_kg(self.shape, self.size_mm, self.density_kg_m3)
+
+
+def products_from_scene(
+    objects: Iterable[Any], sizes: Mapping[str, tuple[str, Mapping[str, float]]]
+) -> list[SimProduct]:
+    """Products of a stored scene: ``objects`` with ``slug``, ``instance`` and ``T_world_obj`` (a 4×4 array or nested
+    list, mm), as synth's ``SceneObject`` and labeling's ``ObjectRecord`` have them; ``sizes``: slug → (shape,
+    size_mm) from the catalogue."""
+    out = []
+    for o in objects:
+        if o.slug not in sizes:
+            raise ValueError(f"objects: instance {o.instance} is product {o.slug!r}, which sizes does not list")
+        shape, size = sizes[o.slug]
+        out.append(SimProduct(int(o.instance), o.slug, shape, dict(size), np.asarray(o.T_world_obj, np.float64)))
+    return out
+
+
+def product_mass_kg(shape: str, size_mm: Mapping[str, float], density_kg_m3: float = DENSITY_KG_M3) -> float:
+    """The mass (kg) of a solid box or cylinder of ``size_mm`` at ``density_kg_m3``."""
+    if shape == "box":
+        volume_mm3 = size_mm["width"] * size_mm["depth"] * size_mm["height"]
+    else:
+        volume_mm3 = math.pi * size_mm["radius"] ** 2 * size_mm["height"]
+    return volume_mm3 * 1e-9 * density_kg_m3
+
+
+def _v(values: Sequence[float] | NDArray[np.float64], scale: float = 1 / MM) -> str:
+    return " ".join(f"{float(x) * scale:.6g}" for x in values)
+
+
+def quat_of(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """MuJoCo's (w, x, y, z) quaternion of a 3×3 rotation."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, np.float64).reshape(-1))
+    return q
+
+
+def _posquat(T: NDArray[np.float64]) -> str:
+    return f'pos="{_v(T[:3, 3])}" quat="{_v(quat_of(T[:3, :3]), 1.0)}"'
+
+
+def _box(name: str, half_mm: Sequence[float], T: NDArray[np.float64], rgba: str, extra: str = "") -> str:
+    return f'<geom name="{name}" type="box" size="{_v(half_mm)}" {_posquat(T)} rgba="{rgba}" {extra}/>'
+
+
+ENV = f'contype="{ENV_BIT}" conaffinity="0" group="0"'
+TOTE_RGBA = "0.15 0.35 0.8 1"
+SHELF_RGBA = "0.75 0.6 0.4 1"
+
+
+def _tote(name: str, tote: ToteSpec) -> str:
+    length, width, height = tote.inner_mm
+    w = tote.wall_mm
+    T0 = tote.T_world_tote
+    parts = [
+        ((length / 2 + w, width / 2 + w, w / 2), (0.0, 0.0, -w / 2)),
+        ((w / 2, width / 2 + w, height / 2), (length / 2 + w / 2, 0.0, height / 2)),
+        ((w / 2, width / 2 + w, height / 2), (-length / 2 - w / 2, 0.0, height / 2)),
+        ((length / 2, w / 2, height / 2), (0.0, width / 2 + w / 2, height / 2)),
+        ((length / 2, w / 2, height / 2), (0.0, -width / 2 - w / 2, height / 2)),
+    ]
+    out = []
+    for i, (half, pos) in enumerate(parts):
+        T = np.eye(4)
+        T[:3, 3] = pos
+        out.append(_box(f"{name}_{i}", half, T0 @ T, TOTE_RGBA, ENV))
+    return "".join(out)
+
+
+def _shelf(shelf: ShelfSpec) -> str:
+    w, depth, h = shelf.bin_inner_mm
+    b = shelf.board_mm
+    total_w = shelf.columns * w + (shelf.columns + 1) * b
+    total_h = shelf.floor_z_mm + shelf.rows * (h + b)
+    S = pose_xyz_yaw(shelf.origin_mm, shelf.yaw_deg)
+    boards: list[tuple[tuple[float, float, float], tuple[float, float, float]]] = [
+        ((b / 2, total_w / 2, total_h / 2), (-depth - b / 2, 0.0, total_h / 2))  # back
+    ]
+    for row in range(shelf.rows + 1):  # floors and the top
+        z = shelf.floor_z_mm + row * (h + b) - b / 2
+        boards.append(((depth / 2, total_w / 2, b / 2), (-depth / 2, 0.0, z)))
+    for col in range(shelf.columns + 1):  # sides and dividers
+        y = (col - shelf.columns / 2) * (w + b)
+        boards.append(((depth / 2, b / 2, total_h / 2), (-depth / 2, y, total_h / 2)))
+    out = []
+    for i, (half, pos) in enumerate(boards):
+        T = np.eye(4)
+        T[:3, 3] = pos
+        out.append(_box(f"shelf_{i}", half, S @ T, SHELF_RGBA, ENV))
+    return "".join(out)
+
+
+def _arm_links(prefix: str, model: URModel) -> str:
+    """Mocap capsules, one per DH link: link i runs from frame i-1's origin to frame i's, a segment fixed in frame
+    i (see :func:`link_segments`), so each is one body posed at ``T_world_i``."""
+    radius = 0.06 if model.name == "ur5" else 0.045
+    half = 0.5 * model.d_mm[0] / MM
+    out = [
+        f'<body name="{prefix}_link0" mocap="true"><geom type="cylinder" size="{radius * 1.1} {half}" '
+        f'pos="0 0 {half}" rgba="0.5 0.5 0.55 1" contype="0" conaffinity="0" group="1"/></body>'
+    ]
+    for i, (a, b) in enumerate(link_segments(model), start=1):
+        r = radius if i <= 3 else radius * 0.75
+        out.append(
+            f'<body name="{prefix}_link{i}" mocap="true"><geom type="capsule" size="{r}" '
+            f'fromto="{_v(a)} {_v(b)}" rgba="0.7 0.72 0.75 1" contype="0" conaffinity="0" group="1"/></body>'
+        )
+    return "".join(out)
+
+
+def link_segments(model: URModel) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """For each DH frame i = 1..6: the link from frame i-1's origin to frame i's origin, in frame i (mm). The
+    segment is constant: frame i-1's origin in frame i is ``-Rx(α)ᵀ (a, 0, d)`` whatever joint i's angle."""
+    out = []
+    for d, a, alpha in zip(model.d_mm, model.a_mm, model.alpha_rad, strict=True):
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        # R = Rz(θ) Rx(α), p = Rz(θ) (a, 0, d): origin_{i-1} in frame i = -Rᵀ p = -Rx(α)ᵀ (a, 0, d)
+        p = np.array([a, 0.0, d])
+        Rx = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+        out.append((-Rx.T @ p, np.zeros(3)))
+    return out
+
+
+def _gripper(
+    T_world_tool: NDArray[np.float64], model: GripperModel, tcp_mm: float, T_flange_cam: NDArray[np.float64]
+) -> str:
+    """The gripper's body: a palm from the flange face down to :data:`GRIPPER_PALM_MM`, wide enough to carry the
+    open fingers; two fingers sliding along its y, each a link down from the palm and a pad centred at the TCP
+    (``model``'s pads, its stroke); the wrist camera at ``T_flange_cam`` (OpenCV axes)."""
+    px, py, pz = model.pad_mm
+    pad_z = tcp_mm
+    tool = f'contype="{TOOL_BIT}" conaffinity="{ENV_BIT}" group="1"'
+    link_len = pad_z - pz / 2 - GRIPPER_PALM_MM
+    finger = (
+        '<body name="{side}_finger" pos="0 0 0" gravcomp="1">'
+        '<joint name="{side}_slide" type="slide" axis="0 {sign} 0" range="0 {stroke}" damping="2" armature="0.01"/>'
+        '<geom name="{side}_pad" type="box" size="{pads}" pos="0 {sign_y} {pad_zm}" friction="1.2 0.02 0.001" '
+        'rgba="0.15 0.15 0.15 1" mass="0.05" {tool}/>'
+        '<geom name="{side}_link" type="box" size="{links}" pos="0 {sign_yl} {link_zm}" rgba="0.3 0.3 0.3 1" '
+        'mass="0.05" {tool}/>'
+        "</body>"
+    )
+    fingers = "".join(
+        finger.format(
+            side=side,
+            sign=sign,
+            stroke=model.stroke_mm / 2 / MM,
+            pads=_v((px / 2, py / 2, pz / 2)),
+            sign_y=sign * py / 2 / MM,
+            pad_zm=pad_z / MM,
+            links=_v((px / 2, py / 2, link_len / 2)),
+            sign_yl=sign * (py / 2 + 2.0) / MM,
+            link_zm=(GRIPPER_PALM_MM + link_len / 2) / MM,
+            tool=tool,
+        )
+        for side, sign in (("left", 1), ("right", -1))
+    )
+    cam_R = T_flange_cam[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # OpenCV (z forward, y down) → MuJoCo (−z, y up)
+    palm_half_y = model.stroke_mm / 2 + py + 2.0  # over the fingers fully open
+    cam = (
+        f'<camera name="wrist" pos="{_v(T_flange_cam[:3, 3])}" quat="{_v(quat_of(cam_R), 1.0)}" '
+        f'fovy="{fovy_deg(SR300):.4f}"/>'
+    )
+    return (
+        f'<body name="ur5_target" mocap="true" {_posquat(T_world_tool)}/>'
+        f'<body name="ur5_tool" {_posquat(T_world_tool)} gravcomp="1"><freejoint name="ur5_tool_free"/>'
+        f'<geom name="gripper_palm" type="box" size="{_v((35.0, palm_half_y, GRIPPER_PALM_MM / 2))}" '
+        f'pos="0 0 {GRIPPER_PALM_MM / 2 / MM}" rgba="0.2 0.2 0.22 1" mass="0.8" {tool}/>'
+        f"{cam}{fingers}</body>"
+    )
+
+
+def _suction(T_world_tool: NDArray[np.float64], tcp_mm: float, cup_radius_mm: float) -> str:
+    tool = f'contype="{TOOL_BIT}" conaffinity="{ENV_BIT}" group="1"'
+    shaft = tcp_mm - 20.0
+    # the lip seals on a circle (rays, see robot.sim_tools); what touches is a square pad inscribed in it: box-box
+    # contacts give several points, so a held face stays flat on the cup
+    half = cup_radius_mm / math.sqrt(2.0)
+    return (
+        f'<body name="ur3_target" mocap="true" {_posquat(T_world_tool)}/>'
+        f'<body name="ur3_tool" {_posquat(T_world_tool)} gravcomp="1"><freejoint name="ur3_tool_free"/>'
+        f'<geom name="suction_shaft" type="cylinder" size="{8.0 / MM} {shaft / 2 / MM}" pos="0 0 {shaft / 2 / MM}" '
+        f'rgba="0.6 0.6 0.62 1" mass="0.3" {tool}/>'
+        f'<geom name="suction_bellows" type="cylinder" size="{cup_radius_mm / MM} {7.5 / MM}" '
+        f'pos="0 0 {(shaft + 7.5) / MM}" rgba="0.1 0.1 0.1 1" mass="0.02" contype="0" conaffinity="0" group="1"/>'
+        f'<geom name="suction_cup" type="box" size="{_v((half, half, 2.5))}" pos="0 0 {(tcp_mm - 2.5) / MM}" '
+        f'rgba="0.1 0.1 0.1 1" mass="0.02" friction="1.0 0.02 0.001" {tool}/>'
+        "</body>"
+    )
+
+
+def _product(p: SimProduct) -> str:
+    s = p.size_mm
+    if p.shape == "box":
+        size = _v((s["width"] / 2, s["depth"] / 2, s["height"] / 2))
+    else:
+        size = _v((s["radius"], s["height"] / 2))
+    # a stable colour per slug, for pictures
+    h = sum(ord(c) * 31**i for i, c in enumerate(p.slug)) % 997 / 997
+    rgba = f"{0.5 + 0.4 * math.sin(6.283 * h):.3f} {0.5 + 0.4 * math.sin(6.283 * h + 2.1):.3f} 0.3 1"
+    return (
+        f'<body name="obj{p.instance}" {_posquat(np.asarray(p.T_world_obj))}><freejoint/>'
+        f'<geom name="obj{p.instance}" type="{p.shape}" size="{size}" mass="{p.mass_kg:.6g}" '
+        f'friction="{p.friction} 0.01 0.001" rgba="{rgba}" contype="{PRODUCT_BIT}" '
+        f'conaffinity="{ENV_BIT | PRODUCT_BIT | TOOL_BIT}" group="{PRODUCT_GROUP}"/></body>'
+    )
+
+
+def fovy_deg(intrinsics: Mapping[str, float]) -> float:
+    """The vertical field of view (deg) of pinhole intrinsics (px)."""
+    return math.degrees(2.0 * math.atan(0.5 * float(intrinsics["height"]) / float(intrinsics["fy"])))
+
+
+def _footprint(layout: SimCellLayout, margin_mm: float = 150.0) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The table's extent (world x, y, mm): under both bases, both totes and the shelf, with ``margin_mm`` round."""
+    points = [np.asarray(layout.ur5_base_xyz_mm[:2]), np.asarray(layout.ur3_base_xyz_mm[:2])]
+    for tote in (layout.cluttered_tote, layout.uncluttered_tote):
+        hx, hy = tote.inner_mm[0] / 2 + tote.wall_mm, tote.inner_mm[1] / 2 + tote.wall_mm
+        points += [(tote.T_world_tote @ np.array([sx * hx, sy * hy, 0.0, 1.0]))[:2] for sx in (-1, 1) for sy in (-1, 1)]
+    sh = layout.shelf
+    w, depth, _ = sh.bin_inner_mm
+    half_w = (sh.columns * w + (sh.columns + 1) * sh.board_mm) / 2
+    S = pose_xyz_yaw(sh.origin_mm, sh.yaw_deg)
+    points += [(S @ np.array([x, y, 0.0, 1.0]))[:2] for x in (0.0, -depth - sh.board_mm) for y in (-half_w, half_w)]
+    xy = np.array(points)
+    low, high = xy.min(axis=0) - margin_mm, xy.max(axis=0) + margin_mm
+    return (float(low[0]), float(low[1])), (float(high[0]), float(high[1]))
+
+
+def tool_home_poses(layout: SimCellLayout) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``T_world_tool`` of the gripper and of the cup at the arms' home joints (mm)."""
+    T5 = layout.T_world_ur5_base @ joint_frames(np.array(layout.ur5_home_joints), model=UR5)[-1]
+    T3 = layout.T_world_ur3_base @ joint_frames(np.array(layout.ur3_home_joints), model=UR3)[-1]
+    return T5, T3
+
+
+def build_mjcf(layout: SimCellLayout, products: Sequence[SimProduct], timestep_s: float = TIMESTEP_S) -> str:
+    """The MJCF (metres) of the cell with ``products`` placed where their ``T_world_obj`` says, stepped every
+    ``timestep_s`` (2 ms; up to 4 ms keeps the welds and the finger drive stable, at half the cost)."""
+    if not 0.0005 <= timestep_s <= 0.004:
+        raise ValueError(f"timestep_s: between 0.0005 and 0.004 s, got {timestep_s}")
+    seen: set[int] = set()
+    for p in products:
+        if p.instance in seen:
+            raise ValueError(f"products: instance {p.instance} appears twice")
+        seen.add(p.instance)
+    T5, T3 = tool_home_poses(layout)
+    cam = layout.fixed_camera_mm
+    (x0, y0), (x1, y1) = _footprint(layout)
+    table = (
+        f'<geom name="table" type="box" size="{_v(((x1 - x0) / 2, (y1 - y0) / 2, 10.0))}" '
+        f'pos="{_v(((x0 + x1) / 2, (y0 + y1) / 2, layout.table_top_z_mm - 10.0))}" rgba="0.82 0.82 0.8 1" {ENV}/>'
+    )
+    risers = "".join(  # the plates the bases stand on, from the table up to the base frames
+        f'<geom name="{name}_riser" type="cylinder" size="{radius} {(xyz[2] - layout.table_top_z_mm) / 2 / MM}" '
+        f'pos="{_v((xyz[0], xyz[1], (xyz[2] + layout.table_top_z_mm) / 2))}" rgba="0.35 0.35 0.38 1" {ENV}/>'
+        for name, xyz, radius in (("ur5", layout.ur5_base_xyz_mm, 0.08), ("ur3", layout.ur3_base_xyz_mm, 0.065))
+    )
+    arms = "".join(
+        f'<body name="{name}_base" {_posquat(T)}/>{_arm_links(name, model)}'
+        for name, model, T in (("ur5", UR5, layout.T_world_ur5_base), ("ur3", UR3, layout.T_world_ur3_base))
+    )
+    g = layout.gripper  # named in the model (custom text "gripper_model"): robot.sim_tools.SimGripper reads it
+    return f"""<mujoco model="textpnp_cell">
+<compiler angle="radian" autolimits="true"/>
+<option timestep="{timestep_s}" integrator="implicitfast" iterations="30" ls_iterations="10"/>
+<visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>
+<default><geom friction="0.6 0.01 0.001" condim="3" solref="0.01 1"/></default>
+<custom><text name="gripper_model" data="{g.name}"/></custom>
+<worldbody>
+<light name="sun" pos="0 0.2 2.5" dir="0 -0.1 -1" directional="true" diffuse="0.8 0.8 0.8"/>
+<light name="fill" pos="1 -1 1.5" dir="-0.5 0.5 -0.7" diffuse="0.3 0.3 0.3"/>
+{table}{risers}{_tote("cluttered_tote", layout.cluttered_tote)}{_tote("uncluttered_tote", layout.uncluttered_tote)}
+{_shelf(layout.shelf)}
+<camera name="fixed" pos="{_v(cam)}" xyaxes="1 0 0 0 1 0" fovy="{fovy_deg(layout.camera_intrinsics):.4f}"/>
+<camera name="overview" pos="1.1 -0.75 1.0" xyaxes="0.637 0.771 0 -0.414 0.342 0.843" fovy="55"/>
+{arms}
+{_gripper(T5, g, layout.gripper_tcp_mm, layout.T_flange_wrist_cam)}
+{_suction(T3, layout.suction_tcp_mm, layout.cup_radius_mm)}
+{"".join(_product(p) for p in products)}
+</worldbody>
+<equality>
+<weld name="ur5_weld" body1="ur5_target" body2="ur5_tool" solref="0.004 1"/>
+<weld name="ur3_weld" body1="ur3_target" body2="ur3_tool" solref="0.004 1"/>
+<joint name="finger_coupling" joint1="right_slide" joint2="left_slide" polycoef="0 1 0 0 0" solref="0.004 1"/>
+</equality>
+<actuator>
+<position name="fingers" joint="left_slide" kp="6000" kv="60" ctrlrange="0 {g.stroke_mm / 2 / MM}"
+ forcerange="-{g.force_n[1]} {g.force_n[1]}"/>
+<adhesion name="vacuum" body="ur3_tool" ctrlrange="0 1" gain="40"/>
+</actuator>
+</mujoco>"""
+
+
+__all__ = [
+    "ENV_BIT",
+    "GRIPPER_PALM_MM",
+    "MM",
+    "PRODUCT_BIT",
+    "PRODUCT_GROUP",
+    "TIMESTEP_S",
+    "TOOL_BIT",
+    "ShelfSpec",
+    "SimCellLayout",
+    "SimProduct",
+    "ToteSpec",
+    "build_mjcf",
+    "fovy_deg",
+    "link_segments",
+    "pose_xyz_yaw",
+    "product_mass_kg",
+    "products_from_scene",
+    "quat_of",
+    "tool_home_poses",
+]

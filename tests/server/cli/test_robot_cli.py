@@ -1,0 +1,51 @@
+"""``textpnp robot``: bad input is a one-line error naming the option or the field, exit status 1, nothing left
+behind (the commands that need no catalog, so the file stays quick)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import typer
+
+from robot.cell_file import default_cell, dump_cell
+from server.cli import robot as robot_cli
+from server.db.engine import Database
+from tests.conftest import Run
+
+
+def _one_line_error(done_stderr: str) -> str:
+    lines = [line for line in done_stderr.splitlines() if line.startswith("error: ")]
+    assert len(lines) == 1 and "Traceback" not in done_stderr, done_stderr
+    return lines[0]
+
+
+def test_a_bad_cell_file_names_the_file_once_and_the_field(textpnp: Run, tmp_path: Path) -> None:
+    bad = tmp_path / "typo.toml"
+    bad.write_text(dump_cell(default_cell()).replace("wall_mm = 8.0", "wal_mm = 8.0", 1))
+    done = textpnp("robot", "cell", "--cell", str(bad), check=False)
+    assert done.returncode == 1 and done.stdout == ""
+    line = _one_line_error(done.stderr)
+    assert line == f"error: --cell {bad}: totes.cluttered: unknown key 'wal_mm' (known: inner_mm, pose, wall_mm)"
+
+
+def test_a_folder_as_the_cell_file_is_a_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # in-process (the command's own helper): each `textpnp` run costs seconds of imports
+    with pytest.raises(typer.Exit) as exit_:
+        robot_cli._cell_description(tmp_path)
+    assert exit_.value.exit_code == 1
+    assert _one_line_error(capsys.readouterr().err).startswith(f"error: --cell: cannot read '{tmp_path}'")
+
+
+def test_fcn_suction_without_the_object_model_is_refused_before_any_attempt(textpnp: Run, tmp_path: Path) -> None:
+    before = set(tmp_path.iterdir())
+    done = textpnp("robot", "pick", "--tool", "suction", "--perception", "fcn", "--model", "1", check=False)
+    assert done.returncode == 1 and "pick" not in done.stdout
+    assert _one_line_error(done.stderr).startswith("error: --object-model: the object model's id is needed")
+    assert set(tmp_path.iterdir()) == before
+
+
+def test_a_missing_brand_model_names_the_option(textpnp: Run, database: Database) -> None:
+    done = textpnp("robot", "pick", "--tool", "two-finger", "--perception", "fcn", "--model", "99", check=False)
+    assert done.returncode == 1
+    assert _one_line_error(done.stderr) == "error: --model: model 99 does not exist"
