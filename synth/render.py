@@ -66,22 +66,37 @@ class SceneRenderer:
         self.code = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 1.0], ambient_light=[1.0, 1.0, 1.0])
         self.look.add(tote_mesh(tote_mm))
         self.code_nodes: dict[int, Any] = {}
+        self._look_nodes: dict[int, Any] = {}
+        self._placed = {p.instance: p for p in placed}
         self._tote_node = self.code.add(tote_mesh(tote_mm, rgb=(0.0, 0.0, 0.0)))  # code 0: occludes, labels nothing
         self._corners: dict[int, NDArray[np.float64]] = {}
         # each brand name's centre and reading direction (the texture's +u at the centre), world frame, mm
         self._baselines: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         for p in placed:
             look, code = product_meshes(p)
-            self.look.add(look, pose=p.T_world_obj)
+            self._look_nodes[p.instance] = self.look.add(look, pose=p.T_world_obj)
             self.code_nodes[p.instance] = self.code.add(code, pose=p.T_world_obj)
-            corners = bounding_corners(p.shape, p.size_mm)
-            self._corners[p.instance] = corners @ p.T_world_obj[:3, :3].T + p.T_world_obj[:3, 3]
-            if p.brand_region:
-                R, t = p.T_world_obj[:3, :3], p.T_world_obj[:3, 3]
-                centre = R @ brand_centre(p.shape, p.size_mm, p.brand_region) + t
-                self._baselines[p.instance] = (centre, R @ brand_axes(p.shape, p.brand_region)[1])
+            self._place(p.instance, p.T_world_obj)
         self.light = pyrender.DirectionalLight(color=np.asarray(light_rgb), intensity=light_intensity)
         self.look.add(self.light, pose=np.eye(4))
+
+    def _place(self, instance: int, T_world_obj: NDArray[np.float64]) -> None:
+        p = self._placed[instance]
+        R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
+        self._corners[instance] = bounding_corners(p.shape, p.size_mm) @ R.T + t
+        if p.brand_region:
+            centre = R @ brand_centre(p.shape, p.size_mm, p.brand_region) + t
+            self._baselines[instance] = (centre, R @ brand_axes(p.shape, p.brand_region)[1])
+
+    def set_pose(self, instance: int, T_world_obj: NDArray[np.float64]) -> None:
+        """Move a placed product to ``T_world_obj`` (mm, world frame): what a robot cell does between views. The
+        meshes stay on the GPU; only their poses change."""
+        if instance not in self._placed:
+            raise KeyError(f"instance: {instance} is not in this scene")
+        T = np.asarray(T_world_obj, np.float64)
+        self.look.set_pose(self._look_nodes[instance], T)
+        self.code.set_pose(self.code_nodes[instance], T)
+        self._place(instance, T)
 
     def _set_camera(self, scene: Any, cam: Camera) -> None:
         # One camera node per scene, moved from view to view: adding and removing a node every pass cost more.
