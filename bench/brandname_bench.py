@@ -20,8 +20,8 @@ and ``scenes.<subset>``; then ``generate_s``, ``train_s``, ``total_train_s`` (se
 ``--multi-scenes`` every figure of the second model follows with the prefix ``multi.``. The paper's Table II
 (F-score 0.70 → 0.53 from Single-1 to Clutter-7) is not run here and is not printed as a baseline.
 
-    python bench/brandname_bench.py [--scenes 200] [--views 54] [--augment] [--multi-scenes 0] [--steps N]
-        [--bench-scale 1.0] [--seed 11] [--keep DIR]
+    python bench/brandname_bench.py [--scenes 200 (0: no single-object model)] [--views 54] [--augment]
+        [--multi-scenes 0] [--steps N] [--bench-scale 1.0] [--seed 11] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -35,8 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from demo_db import demo_db
-from sqlalchemy.orm import Session
+from demo_db import dataset_id, demo_db, generate_set, quiet
 
 from labeling.metrics.brandname import SubsetRow
 from server.blobs import BlobStore
@@ -44,35 +43,12 @@ from server.db.engine import Database
 from server.db.enums import ModelKind
 from server.db.models import User
 from server.services.benchmark import build_benchmark
-from server.services.datasets import dataset_by_name
 from server.services.evaluation import evaluate_segmentation
 from server.services.prelabel_run import brand_maps
 from server.services.prelabel_train import DEFAULT_STEPS, TrainRequest, train_model
-from server.services.synthetic import generate
 from synth.generate import GenerateRequest
 
 log = logging.getLogger("brandname_bench")
-
-
-def _quiet(_fraction: float, _message: str) -> bool:
-    return True
-
-
-def _generate(db: Database, blobs: BlobStore, user_id: int, request: GenerateRequest) -> float:
-    start = time.perf_counter()
-    with db.write_session() as session:
-        user = session.get(User, user_id)
-        assert user is not None
-        report = generate(session, blobs, request, user, lambda done, total, views: None, None)
-    log.info("%s: %d views written", request.dataset, report.views_written)
-    return time.perf_counter() - start
-
-
-def _dataset_id(session: Session, name: str) -> int:
-    dataset = dataset_by_name(session, name)
-    if dataset is None:
-        raise SystemExit(f"no dataset {name!r}")
-    return dataset.id
 
 
 def _print_rows(rows: list[SubsetRow], prefix: str) -> None:
@@ -88,27 +64,29 @@ def _print_rows(rows: list[SubsetRow], prefix: str) -> None:
 
 def _train_and_score(
     db: Database, blobs: BlobStore, user_id: int, train_on: str, bench_id: int, steps: int, out: Path, prefix: str
-) -> None:
+) -> float:
+    """Train on ``train_on``, pre-label the benchmark, print its figures; returns the training time (s)."""
     with db.read_session() as session:
-        dataset_id = _dataset_id(session, train_on)
-    request = TrainRequest(dataset_id, ModelKind.brandname, steps=steps, holdout=0.0, name=f"bench {train_on}")
+        train_id = dataset_id(session, train_on)
+    request = TrainRequest(train_id, ModelKind.brandname, steps=steps, holdout=0.0, name=f"bench {train_on}")
     start = time.perf_counter()
-    trained = train_model(db, blobs, request, user_id, _quiet)
+    trained = train_model(db, blobs, request, user_id, quiet)
     train_s = time.perf_counter() - start
     print(f"{prefix}train_s: {train_s:.0f}")
     print(f"{prefix}peak_rss_gb: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20:.2f}")
     maps = out / f"maps-{train_on}"
     start = time.perf_counter()
-    done = brand_maps(db, blobs, bench_id, int(trained["model_id"]), maps, _quiet)
+    done = brand_maps(db, blobs, bench_id, int(trained["model_id"]), maps, quiet)
     print(f"{prefix}inference_views_per_s: {done['views'] / (time.perf_counter() - start):.1f}")
     with db.read_session() as session:
         result = evaluate_segmentation(session, bench_id, maps)
     _print_rows(result.rows, prefix)
+    return train_s
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenes", type=int, default=200, help="single-object training scenes")
+    parser.add_argument("--scenes", type=int, default=200, help="single-object training scenes (0: none)")
     parser.add_argument("--views", type=int, default=54, help="views per training scene")
     parser.add_argument("--augment", action=argparse.BooleanOptionalAction, default=True)
     parser.add_argument("--multi-scenes", type=int, default=0, help="multi-object scenes for a second model")
@@ -124,27 +102,29 @@ def main() -> None:
     print(f"cores: {os.cpu_count()}")
     try:
         db, blobs, user_id = demo_db(folder, "bench")
-        single = GenerateRequest(
-            "virtual-single", args.scenes, args.views, 1, False, 0.0, args.augment, args.seed, args.workers
-        )
-        generate_s = _generate(db, blobs, user_id, single)
-        print(f"generate_s: {generate_s:.0f}")
         start = time.perf_counter()
         with db.write_session() as session:
             user = session.get(User, user_id)
             assert user is not None
             build_benchmark(session, blobs, "benchmark", user, seed=args.seed + 1000, scale=args.bench_scale)
-            bench_id = _dataset_id(session, "benchmark")
+            bench_id = dataset_id(session, "benchmark")
         print(f"benchmark_build_s: {time.perf_counter() - start:.0f}")
-        start = time.perf_counter()
-        _train_and_score(db, blobs, user_id, "virtual-single", bench_id, args.steps, folder, "")
-        print(f"total_train_s: {generate_s + time.perf_counter() - start:.0f}")
+        if args.scenes:  # --scenes 0: the multi-object model alone
+            single = GenerateRequest(
+                "virtual-single", args.scenes, args.views, 1, False, 0.0, args.augment, args.seed, args.workers
+            )
+            generate_s = generate_set(db, blobs, user_id, single)
+            print(f"generate_s: {generate_s:.0f}")
+            train_s = _train_and_score(db, blobs, user_id, "virtual-single", bench_id, args.steps, folder, "")
+            print(f"total_train_s: {generate_s + train_s:.0f}")
         if args.multi_scenes:
             clutter = GenerateRequest(
                 "virtual-multi", args.multi_scenes, args.views, 5, True, 0.3, args.augment, args.seed + 1, args.workers
             )
-            print(f"multi.generate_s: {_generate(db, blobs, user_id, clutter):.0f}")
-            _train_and_score(db, blobs, user_id, "virtual-multi", bench_id, args.steps, folder, "multi.")
+            generate_s = generate_set(db, blobs, user_id, clutter)
+            print(f"multi.generate_s: {generate_s:.0f}")
+            train_s = _train_and_score(db, blobs, user_id, "virtual-multi", bench_id, args.steps, folder, "multi.")
+            print(f"multi.total_train_s: {generate_s + train_s:.0f}")
         db.dispose()
     finally:
         if args.keep is None:

@@ -12,6 +12,8 @@ from numpy.typing import NDArray
 from labeling.criteria import meets_brandname_criterion
 from labeling.geometry import Parts
 from labeling.masks import mask_polygon, mask_rotated_rect
+from labeling.records import LabelRecord
+from labeling.vocabulary import LabelKind
 from synth.camera import Camera, Window
 from synth.meshes import CODE_BARCODE, CODE_BRAND
 from synth.render import SceneRenderer
@@ -119,3 +121,14 @@ def annotate(
             ok = kind != "brandname" or (reading is not None and meets_brandname_criterion(reading, fraction))
             labels.append(AutoLabel(kind, instance, parts, pixels, fraction, angle, ok, reading))
     return labels
+
+
+def label_records(
+    renderer: SceneRenderer, cam: Camera, code: NDArray[np.uint8], instances: list[int], depth_mm: NDArray[np.uint16]
+) -> tuple[LabelRecord, ...]:
+    """:func:`annotate`'s labels of a rendered view as the records pipelines hand over (polygons in px, visible
+    fractions, reading directions): a simulated camera's ground truth."""
+    labels = annotate(renderer, cam, code, instances, depth_mm=depth_mm)
+    return tuple(
+        LabelRecord(LabelKind(lb.kind), lb.instance, lb.parts, lb.visible_fraction, lb.reading_deg) for lb in labels
+    )

@@ -35,6 +35,7 @@ from labeling.prelabel.nets import BrandModel, Net, UNet, for_inference
 from labeling.prelabel.training import bf16_available
 
 MIN_AREA_PX = 30  # smaller areas are speckle, not a ≥ 1.5 cm brand name
+UPRIGHT_THRESHOLD = 0.5  # the factored model's "upright brand name" probability a pixel needs
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,9 @@ def _segment_factored(model: BrandModel, colour: NDArray[np.uint8]) -> list[Bran
     from its upright patch (read in the direction the rotation it fired in gives)."""
     found: list[tuple[NDArray[np.bool_], float, int]] = []
     for k, prob in enumerate(_upright_probabilities(model, colour)):
-        count, components, stats, _ = cv2.connectedComponentsWithStats((prob >= 0.5).astype(np.uint8), connectivity=8)
+        count, components, stats, _ = cv2.connectedComponentsWithStats(
+            (prob >= UPRIGHT_THRESHOLD).astype(np.uint8), connectivity=8
+        )
         for c in range(1, count):
             if stats[c, cv2.CC_STAT_AREA] >= MIN_AREA_PX:
                 mask = components == c

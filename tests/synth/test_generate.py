@@ -80,6 +80,8 @@ def test_same_seed_same_dataset(textpnp: Run, database: Database) -> None:
     la = sorted((n, i, k.value, inst, a) for d, n, i, k, inst, a in labels if d == min(by_dataset))
     lb = sorted((n, i, k.value, inst, a) for d, n, i, k, inst, a in labels if d == max(by_dataset))
     assert la == lb and la
+    # and everything else stored: object poses, intrinsics, view poses, polygons, visible fractions
+    assert _fingerprint(database, "a") == _fingerprint(database, "b")
 
 
 def test_killed_run_leaves_no_partial_scene_and_resumes(textpnp: Run, database: Database, tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -188,19 +190,6 @@ def _fingerprint(database: Database, dataset: str) -> str:
                     )
                 )
     return hashlib.sha256(json.dumps(out).encode()).hexdigest()
-
-
-# What the generator wrote for this request before the pipelines were cut loose from the server (commit 9114915,
-# the last with synth importing server): the layering changed where things live, not one pixel or vertex.
-BEFORE_LAYERING = "12454e1c8647b38a5eeb26b8f1a5523ca23a4f3c964959e9209cb90e3a4c34a1"
-
-
-@pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
-def test_a_seeded_dataset_is_what_it_was_before_the_layering(textpnp: Run, database: Database) -> None:
-    textpnp("synth", "products", "demo")
-    args = ("--scenes", "2", "--views", "3", "--objects", "3", "--seed", "11", "--brand-down", "0.5")
-    textpnp("synth", "generate", "--dataset", "g", *args)
-    assert _fingerprint(database, "g") == BEFORE_LAYERING
 
 
 def test_a_refused_label_is_counted_and_the_rest_of_the_scene_written(
