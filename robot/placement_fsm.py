@@ -1,0 +1,220 @@
+"""The paper's placement state machine (Fig. 3) for both methods, on any cell that offers :class:`PlacementCell`.
+
+The brand-name paper, Sec. V: the baseline — "The grasp is estimated using the brandname segmentation pipeline;
+we assume that the transforms from the brandname poses to grasp poses are known for each object and its brandname
+(Fig. 3a)"; active manipulation — "we adopt the strategy of using a vacuum gripper to pick an object and place it
+in the center of the other uncluttered tote. Then, we conduct another pick-and-place with two-finger gripper (Fig.
+3b)", and "If the brandname is invisible, the objects need to be lifted, in order to obtain the brandname
+underneath. Then, we perform the second pick-and-place by using a two-finger gripper to reach the designated shelf
+(Fig. 3c)."
+
+States (``perceive → plan → pick → check grasp → place → check place``; active first ``perceive object → plan
+suction → suction pick → check suction → present``) decide only from what the robot can sense: perception, the
+gripper's "object detected", the suction's filtered "well attached", the place check (an operator on a real cell).
+Whether a stage succeeded for the record is judged apart, from evidence (:mod:`robot.place_check`). Retries: a
+grasp the gripper does not feel is released and tried again from perception, at most ``Limits.grasp_tries``
+times; a suction that never attaches likewise, at most ``Limits.suction_tries``; then the machine gives up.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from robot.trial_fsm import Next, State, StateMachine
+from robot.trial_record import Method, Transition
+
+PLACED, FAILED = "placed", "failed"
+
+
+class MotionFailed(RuntimeError):
+    """A motion or tool command could not be carried out (out of reach, a protective stop, a jammed gripper)."""
+
+
+@dataclass(frozen=True)
+class Found:
+    """What a perception or planning step found (``item``: opaque to the machine) or, when None, why not."""
+
+    item: object | None
+    reason: str
+
+
+class PlacementCell(Protocol):
+    """What the machine asks of a cell (simulated or real). Motions raise :class:`MotionFailed`."""
+
+    def now_s(self) -> float: ...
+
+    # the two-finger gripper on the UR5 (the baseline, and the active method's second pick)
+    def find_brand(self) -> Found: ...
+    def plan_grasp(self, seen: object) -> Found: ...
+    def grasp(self, plan: object) -> None: ...  # approach, close, lift
+    def grasp_detected(self) -> bool: ...  # the gripper's "object detected" now
+    def release_grasp(self) -> None: ...  # open and back off after a grasp that did not hold
+    def place(self, plan: object) -> None: ...  # carry to the bin, release brand out, back off
+    def place_confirmed(self) -> bool: ...  # the object is in its bin brand out (camera / operator)
+
+    # the suction cup on the UR3 (the active method's first pick)
+    def find_object(self) -> Found: ...
+    def plan_suction(self, seen: object) -> Found: ...
+    def suck(self, plan: object) -> None: ...  # approach, vacuum on, press, lift
+    def suction_attached(self) -> bool: ...  # the filtered "well attached" now
+    def release_suction(self) -> None: ...  # vacuum off and back off after a suction that did not hold
+    def present(self) -> None: ...  # put the object down free of the clutter, its brand name where it can be seen
+
+
+@dataclass(frozen=True)
+class Limits:
+    """How often the machine tries again before it gives up."""
+
+    grasp_tries: int = 2
+    suction_tries: int = 3
+
+    def __post_init__(self) -> None:
+        if self.grasp_tries < 1 or self.suction_tries < 1:
+            raise ValueError(f"grasp_tries, suction_tries: at least 1, got {self.grasp_tries}, {self.suction_tries}")
+
+
+@dataclass
+class TrialContext:
+    """The machine's working memory for one trial: what it found and planned, how often it tried, which stages
+    it entered (``entered``: "first_pick", "pick", "place" in order), and why it failed."""
+
+    cell: PlacementCell
+    method: Method
+    limits: Limits = field(default_factory=Limits)
+    seen: object | None = None
+    plan: object | None = None
+    grasp_tries: int = 0
+    suction_tries: int = 0
+    entered: list[str] = field(default_factory=list)
+    failure: str | None = None
+
+    def fail(self, reason: str) -> Next:
+        self.failure = reason
+        return Next(FAILED, reason)
+
+
+def _moving(ctx: TrialContext, move: Callable[[], None], ok: Next) -> Next:
+    try:
+        move()
+    except MotionFailed as e:
+        return ctx.fail(f"motion: {e}")
+    return ok
+
+
+# --- the two-finger chain -----------------------------------------------------------------------------------------
+
+
+def _perceive(ctx: TrialContext) -> Next:
+    found = ctx.cell.find_brand()
+    if found.item is None:
+        return ctx.fail(f"perceive: {found.reason}")
+    ctx.seen = found.item
+    return Next("plan", found.reason)
+
+
+def _plan(ctx: TrialContext) -> Next:
+    found = ctx.cell.plan_grasp(ctx.seen)
+    if found.item is None:
+        return ctx.fail(f"plan: {found.reason}")
+    ctx.plan = found.item
+    return Next("pick", found.reason)
+
+
+def _pick(ctx: TrialContext) -> Next:
+    ctx.grasp_tries += 1
+    if "pick" not in ctx.entered:
+        ctx.entered.append("pick")
+    plan = ctx.plan
+    return _moving(ctx, lambda: ctx.cell.grasp(plan), Next("check_grasp", f"grasp {ctx.grasp_tries} done"))
+
+
+def _check_grasp(ctx: TrialContext) -> Next:
+    if ctx.cell.grasp_detected():
+        return Next("place", "the gripper holds an object")
+    if ctx.grasp_tries >= ctx.limits.grasp_tries:
+        return ctx.fail(f"grasp lost: gave up after {ctx.grasp_tries} grasps")
+    released = _moving(ctx, ctx.cell.release_grasp, Next("perceive", "grasp lost: perceive again"))
+    return released if released.target == FAILED else Next("perceive", f"grasp lost: try {ctx.grasp_tries + 1}")
+
+
+def _place(ctx: TrialContext) -> Next:
+    ctx.entered.append("place")
+    plan = ctx.plan
+    return _moving(ctx, lambda: ctx.cell.place(plan), Next("check_place", "released in the bin"))
+
+
+def _check_place(ctx: TrialContext) -> Next:
+    if ctx.cell.place_confirmed():
+        return Next(PLACED, "in its bin, brand name out")
+    return ctx.fail("place: not in its bin brand out")
+
+
+# --- the suction chain (active) -----------------------------------------------------------------------------------
+
+
+def _perceive_object(ctx: TrialContext) -> Next:
+    found = ctx.cell.find_object()
+    if found.item is None:
+        return ctx.fail(f"perceive object: {found.reason}")
+    ctx.seen = found.item
+    return Next("plan_suction", found.reason)
+
+
+def _plan_suction(ctx: TrialContext) -> Next:
+    found = ctx.cell.plan_suction(ctx.seen)
+    if found.item is None:
+        return ctx.fail(f"plan suction: {found.reason}")
+    ctx.plan = found.item
+    return Next("suction_pick", found.reason)
+
+
+def _suction_pick(ctx: TrialContext) -> Next:
+    ctx.suction_tries += 1
+    if "first_pick" not in ctx.entered:
+        ctx.entered.append("first_pick")
+    plan = ctx.plan
+    return _moving(ctx, lambda: ctx.cell.suck(plan), Next("check_suction", f"suction {ctx.suction_tries} done"))
+
+
+def _check_suction(ctx: TrialContext) -> Next:
+    if ctx.cell.suction_attached():
+        return Next("present", "well attached")
+    if ctx.suction_tries >= ctx.limits.suction_tries:
+        return ctx.fail(f"suction never attached: gave up after {ctx.suction_tries} tries")
+    released = _moving(ctx, ctx.cell.release_suction, Next("perceive_object", ""))
+    if released.target == FAILED:
+        return released
+    return Next("perceive_object", f"not attached: try {ctx.suction_tries + 1}")
+
+
+def _present(ctx: TrialContext) -> Next:
+    return _moving(ctx, ctx.cell.present, Next("perceive", "put down free of the clutter"))
+
+
+def placement_machine(method: Method) -> StateMachine[TrialContext]:
+    """The machine of ``method``: the baseline starts at ``perceive``, the active method at ``perceive_object``."""
+    two_finger = [
+        State[TrialContext]("perceive", _perceive),
+        State[TrialContext]("plan", _plan),
+        State[TrialContext]("pick", _pick),
+        State[TrialContext]("check_grasp", _check_grasp),
+        State[TrialContext]("place", _place),
+        State[TrialContext]("check_place", _check_place),
+    ]
+    if method is Method.baseline:
+        return StateMachine(two_finger, "perceive", (PLACED, FAILED))
+    suction = [
+        State[TrialContext]("perceive_object", _perceive_object),
+        State[TrialContext]("plan_suction", _plan_suction),
+        State[TrialContext]("suction_pick", _suction_pick),
+        State[TrialContext]("check_suction", _check_suction),
+        State[TrialContext]("present", _present),
+    ]
+    return StateMachine(suction + two_finger, "perceive_object", (PLACED, FAILED))
+
+
+def run_machine(ctx: TrialContext) -> list[Transition]:
+    """Run ``ctx.method``'s machine on ``ctx.cell`` until it places the object or gives up."""
+    return placement_machine(ctx.method).run(ctx, ctx.cell.now_s)

@@ -1,0 +1,212 @@
+"""The placement state machine on scripted sensor sequences, no physics: what it does when a grasp is lost, a
+suction never attaches, a motion fails, the place is not confirmed."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator, Sequence
+
+import pytest
+
+from robot.placement_fsm import FAILED, PLACED, Found, Limits, MotionFailed, TrialContext, run_machine
+from robot.trial_fsm import MachineError, Next, State, StateMachine
+from robot.trial_record import Method
+
+
+def _script(answers: Sequence[bool]) -> Iterator[bool]:
+    """The answers in order, then the last one for ever."""
+    return itertools.chain(answers, itertools.repeat(answers[-1]))
+
+
+class ScriptedCell:
+    """A cell whose sensors answer from scripts, one answer per question (the last repeats); every command is
+    logged; each command advances the clock by one second."""
+
+    def __init__(
+        self,
+        grasp: Sequence[bool] = (True,),
+        suction: Sequence[bool] = (True,),
+        brand: Sequence[bool] = (True,),
+        placed: bool = True,
+        fail_motion: str | None = None,
+    ) -> None:
+        self._grasp = _script(grasp)
+        self._suction = _script(suction)
+        self._brand = _script(brand)
+        self._placed = placed
+        self._fail = fail_motion
+        self.log: list[str] = []
+        self.t = 0.0
+
+    def _do(self, what: str) -> None:
+        self.t += 1.0
+        self.log.append(what)
+        if what == self._fail:
+            raise MotionFailed(f"{what} out of reach")
+
+    def now_s(self) -> float:
+        return self.t
+
+    def find_brand(self) -> Found:
+        self._do("find_brand")
+        return Found("brand", "seen") if next(self._brand) else Found(None, "no brand name of the target seen")
+
+    def plan_grasp(self, seen: object) -> Found:
+        self._do("plan_grasp")
+        return Found(("grasp", seen), "planned")
+
+    def grasp(self, plan: object) -> None:
+        self._do("grasp")
+
+    def grasp_detected(self) -> bool:
+        return next(self._grasp)
+
+    def release_grasp(self) -> None:
+        self._do("release_grasp")
+
+    def place(self, plan: object) -> None:
+        self._do("place")
+
+    def place_confirmed(self) -> bool:
+        return self._placed
+
+    def find_object(self) -> Found:
+        self._do("find_object")
+        return Found("object", "seen")
+
+    def plan_suction(self, seen: object) -> Found:
+        self._do("plan_suction")
+        return Found(("point", seen), "planned")
+
+    def suck(self, plan: object) -> None:
+        self._do("suck")
+
+    def suction_attached(self) -> bool:
+        return next(self._suction)
+
+    def release_suction(self) -> None:
+        self._do("release_suction")
+
+    def present(self) -> None:
+        self._do("present")
+
+
+def _run(cell: ScriptedCell, method: Method, limits: Limits | None = None) -> tuple[TrialContext, list[str]]:
+    ctx = TrialContext(cell, method, limits or Limits())
+    transitions = run_machine(ctx)
+    return ctx, [f"{t.source}>{t.target}" for t in transitions]
+
+
+def test_a_baseline_trial_runs_the_papers_sequence() -> None:
+    cell = ScriptedCell()
+    ctx, path = _run(cell, Method.baseline)
+    assert path == [
+        "perceive>plan",
+        "plan>pick",
+        "pick>check_grasp",
+        "check_grasp>place",
+        "place>check_place",
+        f"check_place>{PLACED}",
+    ]
+    assert ctx.entered == ["pick", "place"] and ctx.failure is None
+
+
+def test_transitions_carry_the_cells_clock_and_a_reason() -> None:
+    cell = ScriptedCell()
+    transitions = run_machine(TrialContext(cell, Method.baseline))
+    times = [t.t_s for t in transitions]
+    assert times == sorted(times) and times[-1] == cell.t
+    assert all(t.reason for t in transitions)
+
+
+def test_a_grasp_lost_during_the_lift_is_released_and_retried_from_perception() -> None:
+    cell = ScriptedCell(grasp=(False, True))
+    ctx, path = _run(cell, Method.baseline)
+    assert path[:5] == ["perceive>plan", "plan>pick", "pick>check_grasp", "check_grasp>perceive", "perceive>plan"]
+    assert path[-1] == f"check_place>{PLACED}"
+    assert cell.log.count("grasp") == 2 and "release_grasp" in cell.log
+    assert ctx.grasp_tries == 2
+
+
+def test_grasps_that_keep_failing_give_up_after_the_limit() -> None:
+    cell = ScriptedCell(grasp=(False, False, False, False))
+    ctx, path = _run(cell, Method.baseline, Limits(grasp_tries=3))
+    assert path[-1] == f"check_grasp>{FAILED}"
+    assert cell.log.count("grasp") == 3 and "place" not in cell.log
+    assert ctx.failure == "grasp lost: gave up after 3 grasps"
+    assert ctx.entered == ["pick"]
+
+
+def test_suction_that_never_attaches_gives_up_after_n_and_never_reaches_the_gripper() -> None:
+    cell = ScriptedCell(suction=(False,) * 5)
+    ctx, path = _run(cell, Method.active, Limits(suction_tries=3))
+    assert cell.log.count("suck") == 3 and cell.log.count("release_suction") == 2
+    assert path[-1] == f"check_suction>{FAILED}"
+    assert "grasp" not in cell.log and "present" not in cell.log
+    assert ctx.failure is not None and "gave up after 3" in ctx.failure
+    assert ctx.entered == ["first_pick"]
+
+
+def test_an_active_trial_presents_the_object_then_picks_it_again_and_places_it() -> None:
+    cell = ScriptedCell(suction=(False, True))
+    ctx, path = _run(cell, Method.active)
+    assert cell.log == [
+        "find_object",
+        "plan_suction",
+        "suck",
+        "release_suction",
+        "find_object",
+        "plan_suction",
+        "suck",
+        "present",
+        "find_brand",
+        "plan_grasp",
+        "grasp",
+        "place",
+    ]
+    assert "check_suction>present" in path and "present>perceive" in path
+    assert ctx.entered == ["first_pick", "pick", "place"] and path[-1].endswith(PLACED)
+
+
+def test_no_brand_name_seen_fails_at_perception_without_moving() -> None:
+    cell = ScriptedCell(brand=(False,))
+    ctx, path = _run(cell, Method.baseline)
+    assert path == [f"perceive>{FAILED}"] and cell.log == ["find_brand"]
+    assert ctx.failure == "perceive: no brand name of the target seen" and ctx.entered == []
+
+
+def test_a_motion_that_fails_ends_the_trial_with_its_reason() -> None:
+    cell = ScriptedCell(fail_motion="place")
+    ctx, path = _run(cell, Method.baseline)
+    assert path[-1] == f"place>{FAILED}"
+    assert ctx.failure == "motion: place out of reach"
+
+
+def test_an_unconfirmed_place_fails_at_the_check() -> None:
+    ctx, path = _run(ScriptedCell(placed=False), Method.baseline)
+    assert path[-1] == f"check_place>{FAILED}" and ctx.entered == ["pick", "place"]
+
+
+def test_the_machine_refuses_unknown_targets_and_endless_loops() -> None:
+    looping = StateMachine([State[int]("a", lambda c: Next("a", "again"))], "a", ("end",), max_steps=5)
+    with pytest.raises(MachineError, match="no final state after 5"):
+        looping.run(0, lambda: 0.0)
+    lost = StateMachine([State[int]("a", lambda c: Next("nowhere", "?"))], "a", ("end",))
+    with pytest.raises(MachineError, match="nowhere"):
+        lost.run(0, lambda: 0.0)
+    with pytest.raises(ValueError, match="start"):
+        StateMachine([State[int]("a", lambda c: Next("end", ""))], "b", ("end",))
+
+
+def test_enter_and_exit_run_around_every_execution() -> None:
+    calls: list[str] = []
+    states = [
+        State[list[str]](
+            "a", lambda c: Next("b", "go"), enter=lambda c: c.append("enter a"), exit=lambda c: c.append("exit a")
+        ),
+        State[list[str]](
+            "b", lambda c: Next("end", "done"), enter=lambda c: c.append("enter b"), exit=lambda c: c.append("exit b")
+        ),
+    ]
+    StateMachine(states, "a", ("end",)).run(calls, lambda: 0.0)
+    assert calls == ["enter a", "exit a", "enter b", "exit b"]
