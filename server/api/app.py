@@ -18,7 +18,7 @@ from server.api.csrf import OriginCheck
 from server.api.deps import SESSION_COOKIE
 from server.api.headers import SecurityHeaders
 from server.api.limits import BodySizeLimit, PointBudget
-from server.api.routes import datasets, exports, jobs, labels, prelabel, products, scenes, users, views
+from server.api.routes import datasets, exports, jobs, labels, prelabel, products, scenes, trials, users, views
 from server.blobs import BlobStore
 from server.db.engine import Database
 from server.services.jobs import fail_interrupted_jobs
@@ -62,7 +62,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
     app.state.blobs = BlobStore(settings.resolved_blob_dir)
 
     api = APIRouter(prefix=API_PREFIX, responses=errors.DOCUMENTED)
-    for module in (users, products, datasets, scenes, views, labels, jobs, exports, prelabel):
+    for module in (users, products, datasets, scenes, views, labels, jobs, exports, prelabel, trials):
         api.include_router(module.router)
     app.include_router(api)
     app.include_router(pages.router)

@@ -1,4 +1,4 @@
-"""Server-rendered pages of the browser UI: login, logout and the dataset overview."""
+"""Server-rendered pages of the browser UI: login, logout, the dataset overview and the placement trials."""
 
 from __future__ import annotations
 
@@ -17,8 +17,9 @@ from server.api.deps import SESSION_COOKIE, SessionDep, SettingsDep, client_addr
 from server.api.routes.users import set_session_cookie
 from server.db.models import User
 from server.services import datasets as dataset_svc
+from server.services import trials_report, trials_store
 from server.services import users as user_svc
-from server.services.errors import TooManyRequests, Unauthenticated
+from server.services.errors import InvalidInput, TooManyRequests, Unauthenticated
 
 router = APIRouter(include_in_schema=False)
 templates = Jinja2Templates(directory=Path(web.__file__).parent / "templates")
@@ -110,3 +111,34 @@ def index(request: Request, session: SessionDep, settings: SettingsDep) -> Respo
     datasets, _ = dataset_svc.list_datasets(session, 0, 1000)
     rows = [(d, dataset_svc.dataset_stats(session, d.id)) for d in datasets]
     return templates.TemplateResponse(request, "index.html", {"user": user, "rows": rows})
+
+
+@router.get("/trials", response_class=HTMLResponse)
+def trials_page(
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    benchmark: str | None = None,
+    perception: str | None = None,
+) -> Response:
+    """Table III of a benchmark (the newest run's by default) with its intervals, the plot of baseline against
+    active place success, and the trials with their state timelines and key frames (drawn by trials.js)."""
+    user = page_user(request, session, settings)
+    if user is None and not settings.public_read:
+        return to_login(request)
+    runs = trials_store.list_runs(session)
+    benchmarks = trials_store.benchmark_names(session)
+    context: dict[str, object] = {"user": user, "benchmarks": benchmarks, "perceptions": trials_store.PERCEPTIONS}
+    chosen = benchmark or (runs[0].benchmark if runs else benchmarks[0] if benchmarks else None)
+    if chosen is None:
+        return templates.TemplateResponse(request, "trials.html", {**context, "table": None})
+    try:
+        seen = perception or trials_report.default_perception(session, chosen)
+        table = trials_report.to_json(trials_report.trials_table(session, chosen, perception=seen))
+    except InvalidInput as exc:
+        error = {"user": user, "title": "Unknown choice", "message": exc.message, "back": "/trials"}
+        return templates.TemplateResponse(request, "error.html", error, status_code=400)
+    retried = [r for r in table["retries"] if r["failed"] or r["retried"]]
+    context |= {"benchmark": chosen, "perception": seen, "table": table, "retried": retried}
+    context["table_json"] = page_json(table)
+    return templates.TemplateResponse(request, "trials.html", context)

@@ -15,6 +15,7 @@ from server.cli.db import app as db_app
 from server.cli.prelabel import app as prelabel_app
 from server.cli.robot import app as robot_app
 from server.cli.synth import app as synth_app
+from server.cli.trials import app as trials_app
 from server.cli.users import app as users_app
 from server.cli.views import app as views_app
 
@@ -32,6 +33,7 @@ app.add_typer(prelabel_app, name="prelabel")
 app.add_typer(benchmark_app, name="benchmark")
 app.add_typer(capture_app, name="capture")
 app.add_typer(robot_app, name="robot")
+app.add_typer(trials_app, name="trials")
 
 
 @app.callback()

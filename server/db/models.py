@@ -9,7 +9,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint, false
+from sqlalchemy import JSON, Boolean, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint, false, text
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from labeling.vocabulary import (
@@ -22,6 +22,7 @@ from labeling.vocabulary import (
     Subset,
     ViewStatus,
 )
+from robot.trial_record import Method
 from server.db.base import AUTOINCREMENT, Base, str_enum, utcnow
 from server.db.enums import DatasetKind, HistoryAction, JobStatus, ModelKind, ReviewStatus, Role, TokenKind
 
@@ -261,3 +262,82 @@ class LoginFailure(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     key: Mapped[str] = mapped_column(String(200), index=True)  # "user:<name>" or "addr:<ip>"
     at: Mapped[datetime] = mapped_column(default=utcnow, index=True)
+
+
+class TrialRun(Base):
+    """One run of the placement trials (issue 19): ``method`` on every object of benchmark dataset ``dataset_id``
+    with ``perception`` "truth" or "fcn" (then ``model_id``, the brand-name model), seeded by ``seed``, in the cell
+    described by ``cell`` (its name and parameters). A re-run with the same parameters continues this row.
+
+    NULL ``model_id`` never collides in a unique constraint (PostgreSQL and SQLite alike), hence the second, partial
+    unique index for runs without a model; the service finds the run by these columns either way.
+    """
+
+    __tablename__ = "trial_runs"
+    __table_args__ = (
+        UniqueConstraint("dataset_id", "method", "perception", "model_id", "seed"),
+        Index(
+            "uq_trial_runs_without_model",
+            "dataset_id",
+            "method",
+            "perception",
+            "seed",
+            unique=True,
+            sqlite_where=text("model_id IS NULL"),
+            postgresql_where=text("model_id IS NULL"),
+        ),
+        AUTOINCREMENT,
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    # no index of its own: the unique constraint's index begins with it (so do the trials' run_id below)
+    dataset_id: Mapped[int] = mapped_column(ForeignKey("datasets.id", ondelete="CASCADE"))
+    method: Mapped[Method] = mapped_column(str_enum(Method, "trial_method"))
+    perception: Mapped[str] = mapped_column(String(16))
+    # RESTRICT: a model that trials used is part of their evidence
+    model_id: Mapped[int | None] = mapped_column(
+        ForeignKey("prelabel_models.id", ondelete="RESTRICT"), default=None, index=True
+    )
+    seed: Mapped[int] = mapped_column(Integer)
+    cell: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    finished_at: Mapped[datetime | None] = mapped_column(default=None)
+    created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
+
+
+class Trial(Base):
+    """One trial of a run: object ``instance`` of benchmark scene ``scene_id`` aimed at shelf bin ``bin``.
+
+    ``outcomes`` maps each stage the method scores to true / false / null (not reached or not attempted);
+    ``transitions`` is the state machine's log (``t_s`` in s since the trial began, source, target, reason);
+    ``traces`` sensor rows by name (first column the time in s); ``seconds`` wall-clock seconds per state;
+    ``final_T_world_obj`` where the object ended (4 × 4, mm, the cell's world frame), ``final_place`` where it was
+    judged to be; ``keyframes`` blob digests of PNG key frames by moment. ``retry`` marks the retry of a failed item
+    at the end of a run, kept apart from first attempts.
+    """
+
+    __tablename__ = "trials"
+    __table_args__ = (UniqueConstraint("run_id", "scene_id", "instance", "retry"), AUTOINCREMENT)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("trial_runs.id", ondelete="CASCADE"))
+    scene_id: Mapped[int] = mapped_column(ForeignKey("scenes.id", ondelete="CASCADE"), index=True)
+    instance: Mapped[int] = mapped_column(Integer)
+    product_id: Mapped[int] = mapped_column(ForeignKey("products.id", ondelete="RESTRICT"), index=True)
+    subset: Mapped[Subset] = mapped_column(str_enum(Subset, "subset"))
+    brand_facing: Mapped[BrandFacing] = mapped_column(str_enum(BrandFacing, "brand_facing"))
+    bin: Mapped[str] = mapped_column(String(32))
+    retry: Mapped[bool] = mapped_column(Boolean, default=False)
+    attempted: Mapped[bool] = mapped_column(Boolean)
+    outcomes: Mapped[dict[str, bool | None]] = mapped_column(JSON)
+    succeeded: Mapped[bool] = mapped_column(Boolean)
+    transitions: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list)
+    traces: Mapped[dict[str, list[list[float]]]] = mapped_column(JSON, default=dict)
+    seconds: Mapped[dict[str, float]] = mapped_column(JSON, default=dict)
+    sim_seconds: Mapped[float] = mapped_column(Float, default=0.0)
+    final_T_world_obj: Mapped[list[list[float]] | None] = mapped_column(JSON, default=None)
+    final_place: Mapped[str | None] = mapped_column(String(32), default=None)
+    failure: Mapped[str | None] = mapped_column(Text, default=None)
+    keyframes: Mapped[dict[str, str]] = mapped_column(JSON, default=dict)
+    seed: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)

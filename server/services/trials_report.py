@@ -1,0 +1,403 @@
+"""Table III of the brand-name paper from the trials in the catalog: rates per subset (and BN-UP / BN-DOWN), each
+with its 95% Wilson score interval, as aligned text, JSON or CSV; retries counted apart.
+
+The paper's metrics (Sec. VII-B): "Pick Succ.: The picking stage is success if the robot can grasp the object
+without dropping it before placing it. Place Succ.: The placement stage is success if the object is put in the
+designated bin with brandname facing outward"; for active manipulation "“First Pick Succ.,” if the suction cup
+stably suck the item without dropping it. The “Second Pick Succ.” follows the baseline “Pick Succ.”". Its layout:
+rows Single-1, Duplicated-2, Multiple-2, then Clutter-3/5/7 each split into BN-UP and BN-DOWN; ``-`` where a
+method was not attempted (the baseline on brand-down objects).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from labeling.vocabulary import BrandFacing, Subset
+from robot.trial_record import Method, Stage
+from server.db.models import Dataset, Scene, SceneObject, Trial, TrialRun
+from server.schemas.trials import TrialRunOut
+from server.services.errors import InvalidInput
+from server.services.trials_store import PERCEPTIONS, benchmark_dataset, run_out
+
+CONFIDENCE = 0.95
+Z_95 = 1.959963984540054  # the standard normal's 97.5th percentile: a two-sided 95% interval
+DEFAULT_PERCEPTION = "fcn"  # the paper's: brand names found by the FCN
+
+UNCLUTTERED = (Subset.single_1, Subset.duplicated_2, Subset.multiple_2)
+CLUTTERED = (Subset.clutter_3, Subset.clutter_5, Subset.clutter_7)
+SUBSET_LABELS = {
+    Subset.single_1: "Single-1",
+    Subset.duplicated_2: "Duplicated-2",
+    Subset.multiple_2: "Multiple-2",
+    Subset.clutter_3: "Clutter-3",
+    Subset.clutter_5: "Clutter-5",
+    Subset.clutter_7: "Clutter-7",
+}
+FACING_LABELS = {BrandFacing.up: "BN-UP", BrandFacing.down: "BN-DOWN"}
+COLUMNS: tuple[tuple[Method, Stage, str], ...] = (
+    (Method.baseline, Stage.pick, "Pick Succ."),
+    (Method.baseline, Stage.place, "Place Succ."),
+    (Method.active, Stage.first_pick, "First Pick Succ."),
+    (Method.active, Stage.second_pick, "Second Pick Succ."),
+    (Method.active, Stage.place, "Place Succ."),
+)
+
+
+def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial rate p̂ = successes / trials:
+
+        centre = (p̂ + z²/2n) / (1 + z²/n),   half-width = z / (1 + z²/n) · √(p̂(1 − p̂)/n + z²/4n²)
+
+    with n = trials and z = 1.96 for 95%. Unlike p̂ ± z√(p̂(1 − p̂)/n) it stays inside [0, 1] and does not shrink
+    to nothing at 0 or n successes (0 of 10 → 0.000–0.278).
+    """
+    if trials <= 0 or not 0 <= successes <= trials:
+        raise ValueError(f"successes: 0 to trials (> 0), got {successes} of {trials}")
+    p = successes / trials
+    z2 = z * z
+    denominator = 1 + z2 / trials
+    centre = (p + z2 / (2 * trials)) / denominator
+    half = z / denominator * math.sqrt(p * (1 - p) / trials + z2 / (4 * trials * trials))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+@dataclass(frozen=True)
+class Rate:
+    """``successes`` of ``trials`` first attempts."""
+
+    successes: int
+    trials: int
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.trials
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson_interval(self.successes, self.trials)
+
+    def json(self) -> dict[str, Any]:
+        low, high = self.interval
+        return {"successes": self.successes, "trials": self.trials, "rate": self.rate, "low": low, "high": high}
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row of Table III. ``brand_facing`` None: the whole subset; ``group``: a Clutter-N row above its
+    BN-UP / BN-DOWN rows, with counts only. ``objects``: the benchmark's objects in the row (the paper's Trials);
+    ``trials`` / ``not_attempted`` per method: first attempts stored, and those the method could not try;
+    ``cells`` per column of :data:`COLUMNS`: a rate, or None for the paper's ``-``."""
+
+    label: str
+    subset: Subset
+    brand_facing: BrandFacing | None
+    group: bool
+    objects: int
+    trials: Mapping[Method, int]
+    not_attempted: Mapping[Method, int]
+    cells: Mapping[tuple[Method, Stage], Rate | None]
+
+
+@dataclass(frozen=True)
+class RetryCount:
+    """A row's failed first attempts (tried, not placed), how many were retried, and how many a retry placed;
+    ``label`` names the row in full ("Clutter-3 BN-UP")."""
+
+    label: str
+    subset: Subset
+    brand_facing: BrandFacing | None
+    method: Method
+    failed: int
+    retried: int
+    placed: int
+
+
+@dataclass(frozen=True)
+class TrialsTable:
+    benchmark: str
+    perception: str
+    model_id: int | None
+    seed: int | None
+    runs: Mapping[Method, TrialRunOut | None]
+    rows: Sequence[Row]
+    retries: Sequence[RetryCount]
+
+
+@dataclass(frozen=True)
+class _Done:
+    """What the table needs of one stored trial."""
+
+    subset: Subset
+    brand_facing: BrandFacing
+    retry: bool
+    attempted: bool
+    outcomes: Mapping[str, bool | None]
+    succeeded: bool
+
+
+def default_perception(session: Session, benchmark: str) -> str:
+    """The perception of ``benchmark``'s newest run, or the paper's (FCN) when it has none."""
+    dataset = benchmark_dataset(session, benchmark)
+    newest = session.scalar(
+        select(TrialRun.perception)
+        .where(TrialRun.dataset_id == dataset.id)
+        .order_by(TrialRun.created_at.desc(), TrialRun.id.desc())
+        .limit(1)
+    )
+    return newest or DEFAULT_PERCEPTION
+
+
+def _newest_run(
+    session: Session, dataset: Dataset, method: Method, perception: str, model_id: int | None, seed: int | None
+) -> TrialRunOut | None:
+    stmt = select(TrialRun).where(
+        TrialRun.dataset_id == dataset.id, TrialRun.method == method, TrialRun.perception == perception
+    )
+    if model_id is not None:
+        stmt = stmt.where(TrialRun.model_id == model_id)
+    if seed is not None:
+        stmt = stmt.where(TrialRun.seed == seed)
+    run = session.scalars(stmt.order_by(TrialRun.created_at.desc(), TrialRun.id.desc()).limit(1)).first()
+    if run is None:
+        return None
+    count = session.scalar(select(func.count(Trial.id)).where(Trial.run_id == run.id)) or 0
+    return run_out(run, dataset.name, count)
+
+
+def _stored(session: Session, run_id: int) -> list[_Done]:
+    columns = (Trial.subset, Trial.brand_facing, Trial.retry, Trial.attempted, Trial.outcomes, Trial.succeeded)
+    return [_Done(*row) for row in session.execute(select(*columns).where(Trial.run_id == run_id))]
+
+
+def _in_row(done: _Done, subset: Subset, facing: BrandFacing | None) -> bool:
+    return done.subset is subset and (facing is None or done.brand_facing is facing)
+
+
+def _cells(method: Method, first: Sequence[_Done], has_run: bool) -> dict[tuple[Method, Stage], Rate | None]:
+    """A rate per stage of ``method`` over the row's first attempts ``first``: successes / all of them (an
+    object the method could not try counts as a failure); None (``-``) when no run exists, the row has no
+    trial, or the method tried none of them."""
+    cells: dict[tuple[Method, Stage], Rate | None] = {}
+    scored = has_run and bool(first) and any(d.attempted for d in first)
+    for m, stage, _ in COLUMNS:
+        if m is method:
+            ok = sum(1 for d in first if d.outcomes.get(stage.value) is True)
+            cells[(m, stage)] = Rate(ok, len(first)) if scored else None
+    return cells
+
+
+def _leaves() -> list[tuple[Subset, BrandFacing | None]]:
+    leaves: list[tuple[Subset, BrandFacing | None]] = [(s, None) for s in UNCLUTTERED]
+    for subset in CLUTTERED:
+        leaves += [(subset, BrandFacing.up), (subset, BrandFacing.down)]
+    return leaves
+
+
+def trials_table(
+    session: Session, benchmark: str, *, perception: str, model_id: int | None = None, seed: int | None = None
+) -> TrialsTable:
+    """Table III of benchmark dataset ``benchmark`` from the newest run per method with ``perception`` (and
+    ``model_id``, ``seed`` when given). A rate counts first attempts only (``retry`` False): successes / the
+    row's trials; the retries of failed items are counted in :attr:`TrialsTable.retries`, not in the rates."""
+    if perception not in PERCEPTIONS:
+        raise InvalidInput("perception", f"one of {', '.join(PERCEPTIONS)}, got {perception!r}")
+    dataset = benchmark_dataset(session, benchmark)
+    objects: dict[tuple[Subset, BrandFacing | None], int] = {}
+    counted = session.execute(
+        select(Scene.subset, SceneObject.brand_facing, func.count(SceneObject.id))
+        .join(Scene, Scene.id == SceneObject.scene_id)
+        .where(Scene.dataset_id == dataset.id, Scene.subset.is_not(None))
+        .group_by(Scene.subset, SceneObject.brand_facing)
+    )
+    for subset, facing, n in counted:
+        if subset is None:
+            continue
+        objects[(subset, None)] = objects.get((subset, None), 0) + n
+        if facing is not None:
+            objects[(subset, facing)] = objects.get((subset, facing), 0) + n
+    runs = {m: _newest_run(session, dataset, m, perception, model_id, seed) for m in Method}
+    stored = {m: _stored(session, run.id) if run else [] for m, run in runs.items()}
+    leaves: dict[tuple[Subset, BrandFacing | None], Row] = {}
+    retries: list[RetryCount] = []
+    for subset, facing in _leaves():
+        label = SUBSET_LABELS[subset] if facing is None else FACING_LABELS[facing]
+        trials: dict[Method, int] = {}
+        not_attempted: dict[Method, int] = {}
+        cells: dict[tuple[Method, Stage], Rate | None] = {}
+        for method in Method:
+            row = [d for d in stored[method] if _in_row(d, subset, facing)]
+            first = [d for d in row if not d.retry]
+            again = [d for d in row if d.retry]
+            trials[method] = len(first)
+            not_attempted[method] = sum(1 for d in first if not d.attempted)
+            cells |= _cells(method, first, runs[method] is not None)
+            if runs[method] is not None and (first or again):
+                failed = sum(1 for d in first if d.attempted and not d.succeeded)
+                placed = sum(1 for d in again if d.succeeded)
+                name = SUBSET_LABELS[subset] + (f" {label}" if facing else "")
+                retries.append(RetryCount(name, subset, facing, method, failed, len(again), placed))
+        leaves[(subset, facing)] = Row(
+            label, subset, facing, False, objects.get((subset, facing), 0), trials, not_attempted, cells
+        )
+    rows: list[Row] = [leaves[(s, None)] for s in UNCLUTTERED]
+    for subset in CLUTTERED:
+        parts = [leaves[(subset, BrandFacing.up)], leaves[(subset, BrandFacing.down)]]
+        total = {m: sum(p.trials[m] for p in parts) for m in Method}
+        skipped = {m: sum(p.not_attempted[m] for p in parts) for m in Method}
+        empty = {(m, s): None for m, s, _ in COLUMNS}
+        rows.append(
+            Row(SUBSET_LABELS[subset], subset, None, True, objects.get((subset, None), 0), total, skipped, empty)
+        )
+        rows += parts
+    return TrialsTable(dataset.name, perception, model_id, seed, runs, rows, retries)
+
+
+# --- output --------------------------------------------------------------------------------------------------------
+
+CELL_WIDTH = 19
+LABEL_WIDTH = 14
+
+
+def _cell_text(rate: Rate | None) -> str:
+    if rate is None:
+        return "-"
+    low, high = rate.interval
+    return f"{rate.rate:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def _run_line(method: Method, run: TrialRunOut | None) -> str:
+    if run is None:
+        return f"  {method.value + ':':<10}no run"
+    model = f", model {run.model_id}" if run.model_id is not None else ""
+    state = f"finished {run.finished_at:%Y-%m-%d %H:%M}" if run.finished_at else "not finished"
+    return f"  {method.value + ':':<10}run {run.id}, seed {run.seed}{model}, {run.trials} trial(s), {state}"
+
+
+def format_table(t: TrialsTable) -> str:
+    """Table III as aligned plain text in the paper's layout, the runs it comes from above it, then the
+    incomplete rows and the retries (apart from the rates)."""
+    out = [f"Table III: placement trials on benchmark {t.benchmark!r}, {t.perception} perception"]
+    out += [_run_line(m, t.runs[m]) for m in Method]
+    out.append("")
+    head = " " * (LABEL_WIDTH + 8)
+    out.append(f"{head}{'Baseline':<{2 * CELL_WIDTH}}Active")
+    titles = "".join(f"{title:<{CELL_WIDTH}}" for _, _, title in COLUMNS)
+    out.append(f"{'':<{LABEL_WIDTH}}{'Trials':>6}  {titles}".rstrip())
+    for row in t.rows:
+        label = row.label if row.brand_facing is None else f"  {row.label}"
+        cells = "" if row.group else "".join(f"{_cell_text(row.cells[(m, s)]):<{CELL_WIDTH}}" for m, s, _ in COLUMNS)
+        out.append(f"{label:<{LABEL_WIDTH}}{row.objects:>6}  {cells}".rstrip())
+    out.append(
+        f"Rates of first attempts with their {CONFIDENCE:.0%} Wilson score intervals; '-': not attempted or no run."
+    )
+    # a row of a run not yet done (or stopped): its rates are over fewer trials than the benchmark's objects
+    missing = [
+        f"  {m.value} run {run.id}: {row.trials[m]} of {row.objects} {_full_label(row)} trial(s) stored"
+        for row in t.rows
+        if not row.group
+        for m in Method
+        if (run := t.runs[m]) is not None and 0 < row.trials[m] != row.objects
+    ]
+    if missing:
+        out += ["", "Incomplete rows (rates over the trials stored):", *missing]
+    retried = [r for r in t.retries if r.failed or r.retried]
+    if retried:
+        out += [
+            "",
+            "Retries at the end of a run (not in the rates): failed first attempts, retried, placed by the retry",
+        ]
+        for r in retried:
+            out.append(
+                f"  {r.label:<22}{r.method.value:<10}{r.failed:>4} failed{r.retried:>5} retried{r.placed:>5} placed"
+            )
+    return "\n".join(out) + "\n"
+
+
+def _full_label(row: Row) -> str:
+    return SUBSET_LABELS[row.subset] + (f" {FACING_LABELS[row.brand_facing]}" if row.brand_facing else "")
+
+
+def _key(method: Method, stage: Stage) -> str:
+    return f"{method.value}_{stage.value}"
+
+
+def to_json(t: TrialsTable) -> dict[str, Any]:
+    """The table as JSON (the shape of ``server.schemas.trials.TrialsTableOut``)."""
+    return {
+        "benchmark": t.benchmark,
+        "perception": t.perception,
+        "model_id": t.model_id,
+        "seed": t.seed,
+        "confidence": CONFIDENCE,
+        "runs": {m.value: (run.model_dump(mode="json") if run else None) for m, run in t.runs.items()},
+        "columns": [{"method": m.value, "stage": s.value, "title": title} for m, s, title in COLUMNS],
+        "rows": [
+            {
+                "label": row.label,
+                "subset": row.subset.value,
+                "brand_facing": row.brand_facing.value if row.brand_facing else None,
+                "group": row.group,
+                "objects": row.objects,
+                "trials": {m.value: n for m, n in row.trials.items()},
+                "not_attempted": {m.value: n for m, n in row.not_attempted.items()},
+                "cells": {
+                    m.value: {
+                        s.value: (c.json() if (c := row.cells[(m, s)]) else None) for mm, s, _ in COLUMNS if mm is m
+                    }
+                    for m in Method
+                },
+            }
+            for row in t.rows
+        ],
+        "retries": [
+            {
+                "label": r.label,
+                "subset": r.subset.value,
+                "brand_facing": r.brand_facing.value if r.brand_facing else None,
+                "method": r.method.value,
+                "failed": r.failed,
+                "retried": r.retried,
+                "placed": r.placed,
+            }
+            for r in t.retries
+        ],
+    }
+
+
+def to_csv(t: TrialsTable) -> str:
+    """One line per row of the table: row, subset, brand_facing, group, objects, the trials stored per method, then
+    per column ``<method>_<stage>_{rate,low,high,successes,trials}`` (empty for ``-``). Retries are not in it."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    stats = ("rate", "low", "high", "successes", "trials")
+    writer.writerow(
+        ["row", "subset", "brand_facing", "group", "objects", *(f"{m.value}_trials" for m in Method)]
+        + [f"{_key(m, s)}_{stat}" for m, s, _ in COLUMNS for stat in stats]
+    )
+    for row in t.rows:
+        values: list[Any] = [
+            row.label,
+            row.subset.value,
+            row.brand_facing.value if row.brand_facing else "",
+            int(row.group),
+            row.objects,
+            *(row.trials[m] for m in Method),
+        ]
+        for m, s, _ in COLUMNS:
+            cell = row.cells[(m, s)]
+            if cell is None:
+                values += [""] * len(stats)
+            else:
+                low, high = cell.interval
+                values += [f"{cell.rate:.4f}", f"{low:.4f}", f"{high:.4f}", cell.successes, cell.trials]
+        writer.writerow(values)
+    return buffer.getvalue()
