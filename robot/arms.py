@@ -216,6 +216,21 @@ class SimPathArm:
     def actual_joints(self) -> NDArray[np.float64]:
         return self._joints.copy()
 
+    def twin(self) -> SimPathArm:
+        """A copy standing at the same joints with the same checks and no executor: its moves change only its own
+        joints, so a whole sequence can be tried before the real arm makes any of it."""
+        copy = SimPathArm(
+            self.model,
+            self.T_world_base,
+            self._joints,
+            speeds=self.speeds,
+            step_mm=self._step_mm,
+            step_deg=math.degrees(self._step_rad),
+            max_joint_step_rad=self._max_joint_step,
+            min_link_z_mm=self._min_z,
+        )
+        return copy
+
     def actual_tcp_pose(self) -> NDArray[np.float64]:
         return forward_kinematics(self._joints, model=self.model)
 

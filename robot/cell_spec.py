@@ -280,7 +280,7 @@ def default_cell() -> CellDescription:
             "cluttered": BoxSpec(Pose()),
             "uncluttered": BoxSpec(Pose((330.0, 0.0, 0.0)), (200.0, 300.0, 100.0)),
         },
-        shelf=ShelfSpec(Pose((-380.0, 670.0, -8.0))),
+        shelf=ShelfSpec(Pose((-700.0, 670.0, -8.0))),
         tools=ToolsSpec(GripperSpec(tcp=Pose((0.0, 0.0, 145.0))), SuctionSpec(tcp=Pose((0.0, 0.0, 120.0)))),
         table_top_z_mm=-8.0,
     )

@@ -10,7 +10,7 @@ noise) comes from the generator passed in.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import mujoco
 import numpy as np
@@ -97,6 +97,8 @@ class SimCell:
             min_link_z_mm=floor,
             executor=lambda t: self._play("ur3", t),
         )
+        self._watches: list[tuple[int, Callable[[], None]]] = []
+        self._ticks = 0
         self._build(products)
         self.gripper = SimGripper(self)
         self.suction = SimSuction(
@@ -132,6 +134,7 @@ class SimCell:
         lay = self.layout
         self.ur5.teleport(lay.ur5_home_joints)
         self.ur3.teleport(lay.ur3_home_joints)
+        self._watches.clear()
         self._build(products)
         self.gripper.bind()
         self.suction.bind()
@@ -143,10 +146,22 @@ class SimCell:
         return float(self.data.time)
 
     def step(self, steps: int = 1) -> None:
-        """``steps`` physics steps, the suction cup updated before each."""
+        """``steps`` physics steps, the suction cup updated before each, the watches called after theirs."""
         for _ in range(steps):
             self.suction.on_step()
             mujoco.mj_step(self.model, self.data)
+            if self._watches:
+                self._ticks += 1
+                for period, watch in self._watches:
+                    if self._ticks % period == 0:
+                        watch()
+
+    def watch(self, every_s: float, fn: Callable[[], None]) -> None:
+        """Call ``fn`` every ``every_s`` of simulated time (rounded to whole steps) while physics runs, until the
+        next :meth:`reset`: how a trial samples its evidence (is the object still held?) during a motion."""
+        if not every_s > 0:
+            raise ValueError(f"every_s: a positive period (s), got {every_s}")
+        self._watches.append((max(1, round(every_s / self.model.opt.timestep)), fn))
 
     def wait(self, seconds: float) -> None:
         """Let ``seconds`` of simulated time pass with the arms standing."""

@@ -210,8 +210,10 @@ def _gripper(
     finger = (
         '<body name="{side}_finger" pos="0 0 0" gravcomp="1">'
         '<joint name="{side}_slide" type="slide" axis="0 {sign} 0" range="0 {stroke}" damping="2" armature="0.01"/>'
+        # condim 4: the pads resist turning about the closing axis (torsional friction), as rubber pads do; without
+        # it a product pivots in the grip when the wrist turns it to face a bin
         '<geom name="{side}_pad" type="box" size="{pads}" pos="0 {sign_y} {pad_zm}" friction="1.2 0.02 0.001" '
-        'rgba="0.15 0.15 0.15 1" mass="0.05" {tool}/>'
+        'condim="4" rgba="0.15 0.15 0.15 1" mass="0.05" {tool}/>'
         '<geom name="{side}_link" type="box" size="{links}" pos="0 {sign_yl} {link_zm}" rgba="0.3 0.3 0.3 1" '
         'mass="0.05" {tool}/>'
         "</body>"

@@ -89,6 +89,14 @@ class SimGripper:
         self._move(0.0, _fraction("speed", speed), _fraction("force", force))
         return self.object_detected
 
+    def move_to_mm(self, opening_mm: float, speed: float = 1.0, force: float = 0.5) -> None:
+        """Open or close to ``opening_mm`` between the pads (clipped to the stroke), as the Robotiq's POS register
+        does: a release that opens only as far as needed keeps a finger from hitting what is beside it."""
+        if not math.isfinite(opening_mm):
+            raise ValueError(f"opening_mm: a finite width (mm), got {opening_mm}")
+        target = min(max(opening_mm / 2 / MM, 0.0), self._open_m)
+        self._move(target, _fraction("speed", speed), _fraction("force", force))
+
     @property
     def object_detected(self) -> bool:
         # closing and stopped short of the closed position: something is between the pads

@@ -1,0 +1,165 @@
+"""The UR5's whole pick-and-place motion, tried on a twin of the arm before the real one moves.
+
+A place in a shelf bin turns the tool from pointing down into the tote to pointing into the bin, and the arm's
+nearest-solution moves do not always find a way: a joint move to the bin can sweep the links under the table, and
+the straight line into a bin can need a configuration flip half way. So the route is chosen, not hoped for: the
+product is lifted straight up to ``carry_z_mm``, the arm takes one of the inverse-kinematics solutions of the pose
+high in front of the bin (``carry``) by a joint move, goes straight down to ``back_mm`` in front of the release
+(``pre-place``) and straight in (``place``); back out the same line, then home. Each candidate solution is tried in
+full — every waypoint solved, every joint limit and the table clearance checked, exactly as
+:class:`robot.arms.SimPathArm` will check it — and the first that passes all of it is the route.
+
+Units: millimetres, radians; ``T_world_*`` in the cell's world frame, TCP poses of the arm's tool.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.hardware import ArmError
+from capture.kinematics import ik_solutions, joint_distance, nearest_turns
+from robot.arms import SimPathArm
+from robot.grasps import translation
+
+CARRY_Z_MM = (450.0, 350.0, 250.0)  # above the shelf's top board (404 mm in the paper's cell), then lower
+BACK_MM = (250.0, 180.0)  # the product's far end stays in front of the shelf until the last line
+FRONT_MM = 150.0
+
+
+@dataclass(frozen=True, eq=False)
+class Route:
+    """The motion of one pick and place, TCP poses (world, mm) and the carry's joints (rad)."""
+
+    T_world_pregrasp_tcp: NDArray[np.float64]
+    T_world_grasp_tcp: NDArray[np.float64]
+    T_world_lift_tcp: NDArray[np.float64]
+    T_world_up_tcp: NDArray[np.float64]
+    carry_joints: NDArray[np.float64]
+    T_world_carry_tcp: NDArray[np.float64]
+    T_world_pre_tcp: NDArray[np.float64]
+    T_world_place_tcp: NDArray[np.float64]
+
+
+class RouteArm:
+    """An arm and its tool's ``T_flange_tcp``: TCP poses in, moves out."""
+
+    def __init__(self, arm: SimPathArm, T_flange_tcp: NDArray[np.float64]) -> None:
+        self.arm = arm
+        self._inv_tcp = np.linalg.inv(T_flange_tcp)
+        self._inv_base = np.linalg.inv(arm.T_world_base)
+
+    def flange(self, T_world_tcp: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray(self._inv_base @ T_world_tcp @ self._inv_tcp)
+
+    def pose(self, T_world_tcp: NDArray[np.float64]) -> None:
+        self.arm.move_pose(self.flange(T_world_tcp))
+
+    def line(self, T_world_tcp: NDArray[np.float64]) -> None:
+        self.arm.move_linear(self.flange(T_world_tcp))
+
+    def joints(self, q: NDArray[np.float64]) -> None:
+        self.arm.move_joints(q)
+
+
+def up_to(T_world_tcp: NDArray[np.float64], z_mm: float) -> NDArray[np.float64]:
+    """``T_world_tcp`` raised to world height ``z_mm`` (never lowered)."""
+    T = T_world_tcp.copy()
+    T[2, 3] = max(float(T[2, 3]), z_mm)
+    return T
+
+
+def _pick_moves(arm: RouteArm, route: Route) -> None:
+    arm.pose(route.T_world_pregrasp_tcp)
+    arm.line(route.T_world_grasp_tcp)
+    arm.line(route.T_world_lift_tcp)
+    arm.line(route.T_world_up_tcp)
+
+
+def _place_moves(arm: RouteArm, route: Route) -> None:
+    arm.joints(route.carry_joints)
+    arm.line(route.T_world_pre_tcp)
+    arm.line(route.T_world_place_tcp)
+
+
+def plan_route(
+    arm: SimPathArm,
+    T_flange_tcp: NDArray[np.float64],
+    T_world_pregrasp_tcp: NDArray[np.float64],
+    T_world_grasp_tcp: NDArray[np.float64],
+    T_world_lift_tcp: NDArray[np.float64],
+    T_world_place_tcp: NDArray[np.float64],
+    home_joints: Sequence[float] | NDArray[np.float64],
+    *,
+    carry_z_mm: Sequence[float] = CARRY_Z_MM,
+    back_mm: Sequence[float] = BACK_MM,
+    front_mm: float = FRONT_MM,
+) -> Route | str:
+    """The route from the arm's current joints through the grasp to the release in the bin and home again, or why
+    there is none (the last candidate's failure). Carry heights and pre-place distances are tried in the order
+    given: high and far back first, as a person would carry a product past the tote's rim and into a bin."""
+    reason = "no route tried"
+    for z in carry_z_mm:
+        T_up = up_to(T_world_lift_tcp, z)
+        probe = RouteArm(arm.twin(), T_flange_tcp)
+        start = Route(T_world_pregrasp_tcp, T_world_grasp_tcp, T_world_lift_tcp, T_up, np.zeros(6), T_up, T_up, T_up)
+        try:
+            _pick_moves(probe, start)
+        except ArmError as e:
+            reason = f"pick: {e}"
+            continue
+        at_up = probe.arm.actual_joints()
+        for back in back_mm:
+            T_pre = T_world_place_tcp @ translation((0.0, 0.0, -back))
+            # the joint move ends well in front of the shelf: its arc never sweeps the product into the boards
+            T_carry = up_to(T_pre @ translation((0.0, 0.0, -front_mm)), z)
+            solutions = ik_solutions(probe.flange(T_carry), model=arm.model)
+            candidates = [q for q in (nearest_turns(s, at_up, model=arm.model) for s in solutions) if q is not None]
+            if not candidates:
+                reason = f"carry: no pose {back:.0f} mm in front of the bin at z = {z:.0f} mm within reach and limits"
+                continue
+            for q in sorted(candidates, key=lambda q: joint_distance(q, at_up)):
+                route = Route(
+                    T_world_pregrasp_tcp,
+                    T_world_grasp_tcp,
+                    T_world_lift_tcp,
+                    T_up,
+                    q,
+                    T_carry,
+                    T_pre,
+                    T_world_place_tcp,
+                )
+                twin = RouteArm(probe.arm.twin(), T_flange_tcp)
+                try:
+                    _place_moves(twin, route)
+                    twin.line(T_pre)
+                    twin.joints(np.asarray(home_joints, np.float64))
+                except ArmError as e:
+                    reason = f"place: {e}"
+                    continue
+                return route
+    return reason
+
+
+def run_pick(arm: RouteArm, route: Route) -> None:
+    """Pre-grasp, grasp (the caller closes the gripper between this and :func:`run_lift`)."""
+    arm.pose(route.T_world_pregrasp_tcp)
+    arm.line(route.T_world_grasp_tcp)
+
+
+def run_lift(arm: RouteArm, route: Route) -> None:
+    arm.line(route.T_world_lift_tcp)
+    arm.line(route.T_world_up_tcp)
+
+
+def run_place(arm: RouteArm, route: Route) -> None:
+    """Carry, pre-place, into the bin (the caller opens the gripper, then :func:`run_retreat`)."""
+    _place_moves(arm, route)
+
+
+def run_retreat(arm: RouteArm, route: Route, home_joints: Sequence[float] | NDArray[np.float64]) -> None:
+    arm.line(route.T_world_pre_tcp)
+    arm.joints(np.asarray(home_joints, np.float64))

@@ -1,0 +1,433 @@
+"""The simulated cell as the placement state machine sees it (:class:`robot.placement_fsm.PlacementCell`), and the
+evidence that judges each stage apart from what the machine believes.
+
+What the machine may sense is what a real cell senses: the camera's view through a perceiver (ground truth or the
+brand-name FCN), the gripper's "object detected", the suction's filtered "well attached". What the record says
+comes from the physics: a :class:`robot.place_check.HoldMonitor` per stage samples whether the tool holds the trial's
+object every ``WATCH_S`` of simulated time from the lift until the release, and the place is judged on the settled
+pose (:func:`robot.place_check.judge_place`, which also plays the operator who confirms the place on a real cell).
+
+The active method puts the object down "free of the clutter" in two ways, chosen by what perception saw before the
+suction pick: a brand name that was visible → the UR3 sets the object down in the centre of the uncluttered tote
+(the paper's Fig. 3b), seen there by an overhead camera (the simulation's stand-in for the UR5's wrist camera, which
+cannot look straight down on that tote from high enough in the paper's layout); a brand name that was not seen (Fig.
+3c, the brand name underneath) → the UR3 lifts the object, turns the cup up so the underside faces the fixed camera
+and holds it there, and the UR5 takes it from the cup (the paper: "Active manipulation is able to handle BN-invisible
+cases that require cooperative dual-arm").
+
+Units: millimetres, seconds (simulated); ``T_world_*`` in the cell's world frame (the cluttered tote's floor centre).
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.hardware import ArmError
+from robot.brand_pose import BrandPose, BrandPoseError, brand_pose
+from robot.cell_spec import CellDescription
+from robot.grasps import ProductGeometry, ShelfBin, TwoFingerGrasp, plan_two_finger, translation
+from robot.hardware import ToolError
+from robot.perception import BrandDetection, ObjectDetection, Perceiver, Perception
+from robot.pick import CellPlanner
+from robot.place_check import HoldMonitor, PlaceVerdict, judge_place
+from robot.place_route import Route, RouteArm, plan_route, run_lift, run_pick, run_place, run_retreat, up_to
+from robot.placement_fsm import Found, MotionFailed
+from robot.reach import Tote, check_suction, check_two_finger
+from robot.sim_camera import CellCamera, looking_down
+from robot.sim_cell import SimCell
+from robot.suction_points import SuctionPoses, suction_points, suction_poses
+
+log = logging.getLogger(__name__)
+
+WATCH_S = 0.02  # how often the evidence is sampled (s of simulated time)
+RELEASE_ABOVE_FLOOR_MM = 20.0  # the shelf bin's release height: a tilt of a few degrees in the grip clears the lip
+RELEASE_GAP_MM = 20.0  # the gripper opens only this much wider than the object: a finger under it stays clear
+PUT_DOWN_GAP_MM = 10.0  # the object's underside above the uncluttered tote's floor when the vacuum goes off
+PRESENT_AT_MM = (0.0, -60.0, 260.0)  # where the UR3 holds a turned object for the fixed camera and the UR5
+GRIP_FORCE = 0.5  # of the gripper's force range
+LIFT_MM = 150.0
+PRESS_MM = 3.0
+KEYFRAME_PX = (320, 240)
+
+Keyframer = Callable[[SimCell], bytes]
+
+
+def png_keyframe(cell: SimCell) -> bytes:
+    """A PNG of the cell from the overview camera, :data:`KEYFRAME_PX` (MuJoCo's offscreen renderer)."""
+    from PIL import Image
+
+    from robot.cell_picture import cell_picture
+
+    buffer = io.BytesIO()
+    Image.fromarray(cell_picture(cell, *KEYFRAME_PX)).save(buffer, format="PNG", optimize=True)
+    return buffer.getvalue()
+
+
+@dataclass(frozen=True, eq=False)
+class BrandSeen:
+    detection: BrandDetection
+    pose: BrandPose
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectSeen:
+    detection: ObjectDetection
+    depth_mm: NDArray[np.uint16]
+
+
+@dataclass(frozen=True, eq=False)
+class GraspPlan:
+    grasp: TwoFingerGrasp
+    route: Route
+
+
+class SimPlacementCell:
+    """One trial's object ``instance`` (a product of ``catalog``) in ``cell``, seen by ``camera`` through
+    ``perceiver``, to be placed in bin ``bin_name`` of ``description``'s shelf. ``keyframer`` (None: no pictures)
+    renders the moments "perceive", "grasp", "lift", "place". With a perceiver that cannot tell instances apart (the
+    FCN) the trial's object becomes the instance of the same product the gripper or cup actually holds."""
+
+    def __init__(
+        self,
+        cell: SimCell,
+        camera: CellCamera,
+        perceiver: Perceiver,
+        catalog: Mapping[str, ProductGeometry],
+        description: CellDescription,
+        instance: int,
+        bin_name: str,
+        keyframer: Keyframer | None = None,
+    ) -> None:
+        if instance not in cell.products:
+            raise ValueError(f"instance: no object {instance} in the cell (objects: {sorted(cell.products)})")
+        self.cell = cell
+        self.camera = camera
+        self.perceiver = perceiver
+        self.catalog = catalog
+        self.description = description
+        self.instance = instance
+        self.slug = cell.products[instance].slug
+        if self.slug not in catalog:
+            raise ValueError(f"catalog: no geometry for {self.slug!r}")
+        self.bin_name = bin_name
+        self.bin = description.shelf.bin(bin_name)
+        depth, width, height = self.bin.inner_mm
+        self.shelf_bin = ShelfBin(
+            tuple(float(v) for v in self.bin.pose.T[:3, 3]),  # type: ignore[arg-type]
+            tuple(float(v) for v in self.bin.opening),  # type: ignore[arg-type]
+            (width, depth, height),
+            release_mm=RELEASE_ABOVE_FLOOR_MM,
+        )
+        self.planner = CellPlanner.of(cell)
+        self.keyframer = keyframer
+        self.keyframes: dict[str, bytes] = {}
+        self.monitors = {"first_pick": HoldMonitor(), "pick": HoldMonitor()}
+        self.traces: dict[str, list[list[float]]] = {"gripper": [], "suction": []}
+        self.where = "cluttered"  # where the object is to be picked from: cluttered, uncluttered, air (held up)
+        self.brand_seen_in_clutter = False
+        self.verdict: PlaceVerdict | None = None
+        self._fixed_T_world_cam = camera.T_world_cam.copy()
+        self._width_mm = 0.0
+        self._suction_height_mm = 0.0
+        cell.watch(WATCH_S, self._sample)
+
+    # --- evidence ---------------------------------------------------------------------------------------------
+    def _sample(self) -> None:
+        t = self.cell.time_s
+        grip = self.cell.held_by("gripper")
+        cup = self.cell.held_by("suction")
+        for stage, held in (("pick", grip), ("first_pick", cup)):
+            self.monitors[stage].sample(t, self.instance in held)  # ignored outside lift … release
+        g, s = self.cell.gripper, self.cell.suction
+        self.traces["gripper"].append([round(t, 3), round(g.opening_mm, 2), float(g.object_detected)])
+        self.traces["suction"].append(
+            [round(t, 3), float(s.vacuum), round(s.signal.fast, 4), round(s.signal.slow, 4), float(s.well_attached)]
+        )
+
+    def _keyframe(self, moment: str) -> None:
+        if self.keyframer is not None and moment not in self.keyframes:
+            self.keyframes[moment] = self.keyframer(self.cell)
+
+    def _adopt(self, held: frozenset[int]) -> None:
+        """Where perception cannot tell copies apart, the trial follows the copy the tool took."""
+        if self.instance in held:
+            return
+        same = [i for i in held if self.cell.products[i].slug == self.slug]
+        if len(same) == 1:
+            log.debug("trial object %d → %d (the same product)", self.instance, same[0])
+            self.instance = same[0]
+
+    # --- perception -------------------------------------------------------------------------------------------
+    def _look(self) -> tuple[Perception, NDArray[np.uint16]]:
+        rgbd = self.camera.capture()
+        return self.perceiver.perceive(rgbd.colour, rgbd.depth, self.camera.intrinsics), rgbd.depth
+
+    def _brands(self, perception: Perception) -> list[BrandDetection]:
+        mine = [
+            b
+            for b in perception.brands
+            if (b.instance == self.instance if b.instance is not None else b.product_slug == self.slug)
+        ]
+        return sorted(mine, key=lambda b: -b.score)
+
+    def now_s(self) -> float:
+        return self.cell.time_s
+
+    def find_brand(self) -> Found:
+        self._keyframe("perceive")
+        perception, depth = self._look()
+        reasons = []
+        for detection in self._brands(perception):
+            try:
+                pose = brand_pose(detection, depth, self.camera.intrinsics, self.camera.T_world_cam)
+            except BrandPoseError as e:
+                reasons.append(str(e))
+                continue
+            return Found(BrandSeen(detection, pose), f"brand name of {self.slug} seen (score {detection.score:.2f})")
+        if reasons:
+            return Found(None, f"brand name of {self.slug} seen, no pose: {reasons[0]}")
+        return Found(None, f"no brand name of {self.slug} seen")
+
+    def find_object(self) -> Found:
+        self._keyframe("perceive")
+        perception, depth = self._look()
+        self.brand_seen_in_clutter = bool(self._brands(perception))
+        objects = [
+            o
+            for o in perception.objects
+            if (o.instance == self.instance if o.instance is not None else o.product_slug == self.slug)
+        ]
+        if not objects:
+            return Found(None, f"no object of {self.slug} seen")
+        best = max(objects, key=lambda o: int(o.mask.sum()))
+        return Found(ObjectSeen(best, depth), f"{self.slug} seen ({int(best.mask.sum())} px)")
+
+    # --- the two-finger chain ---------------------------------------------------------------------------------
+    def _tote(self) -> Tote:
+        tote = self.planner.tote
+        if self.where == "uncluttered":
+            spec = self.cell.layout.uncluttered_tote
+            return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
+        return tote
+
+    def plan_grasp(self, seen: object) -> Found:
+        assert isinstance(seen, BrandSeen)
+        product = self.catalog[self.slug]
+        mount, tool = self.planner.gripper_mount, self.planner.gripper
+        reasons: list[str] = []
+        # fingers along the reading direction first: horizontal once the brand name faces out of the bin, so
+        # neither finger ends under the object when it lets go
+        for axis in ("x", None):
+            plan = plan_two_finger(seen.pose, product, tool, self.shelf_bin, finger_axis=axis)
+            if plan.grasp is None:
+                reasons.append(plan.reason or "no grasp")
+                continue
+            for grasp in (plan.grasp, plan.grasp.flipped()):
+                check = check_two_finger(grasp, tool, self._tote(), mount, self.cell.ur5.actual_joints(), False)
+                if not check.ok and check.failure == "collision":
+                    reasons.append(check.reason or "collision")
+                    break
+                assert grasp.place is not None
+                route = plan_route(
+                    self.cell.ur5,
+                    self.cell.layout.T_flange_gripper,
+                    grasp.T_world_pregrasp_tcp,
+                    grasp.T_world_tcp,
+                    grasp.T_world_lift_tcp,
+                    grasp.place.T_world_tcp,
+                    self.cell.layout.ur5_home_joints,
+                )
+                if isinstance(route, str):
+                    reasons.append(route)
+                    continue
+                return Found(GraspPlan(grasp, route), f"grasp across {grasp.width_mm:.0f} mm, bin {self.bin_name}")
+        return Found(None, "; ".join(dict.fromkeys(reasons)) or "no grasp")
+
+    def grasp(self, plan: object) -> None:
+        assert isinstance(plan, GraspPlan)
+        arm = RouteArm(self.cell.ur5, self.cell.layout.T_flange_gripper)
+        self._width_mm = plan.grasp.width_mm
+        try:
+            self.cell.gripper.activate()
+            self.cell.gripper.open()
+            run_pick(arm, plan.route)
+            self.cell.gripper.close(force=GRIP_FORCE)
+            self._adopt(self.cell.held_by("gripper"))
+            self._keyframe("grasp")
+            self.monitors["pick"] = HoldMonitor()
+            self.monitors["pick"].start(self.cell.time_s)
+            if self.where == "air":
+                self._hand_over()
+            run_lift(arm, plan.route)
+        except (ArmError, ToolError) as e:
+            raise MotionFailed(str(e)) from e
+        self._keyframe("lift")
+
+    def _hand_over(self) -> None:
+        """The UR5 holds the object the UR3 presented: the cup lets go and the UR3 goes home."""
+        self.cell.suction.vacuum_off()
+        _stop(self.monitors["first_pick"], self.cell.time_s)
+        self.cell.wait(0.2)
+        self.cell.ur3.move_joints(np.asarray(self.cell.layout.ur3_home_joints, np.float64))
+        self.where = "gripper"
+
+    def grasp_detected(self) -> bool:
+        return bool(self.cell.gripper.object_detected)
+
+    def release_grasp(self) -> None:
+        try:
+            self.cell.gripper.open()
+            self.cell.ur5.move_joints(np.asarray(self.cell.layout.ur5_home_joints, np.float64))
+        except (ArmError, ToolError) as e:
+            raise MotionFailed(str(e)) from e
+
+    def place(self, plan: object) -> None:
+        assert isinstance(plan, GraspPlan)
+        arm = RouteArm(self.cell.ur5, self.cell.layout.T_flange_gripper)
+        try:
+            run_place(arm, plan.route)
+            _stop(self.monitors["pick"], self.cell.time_s)
+            self.cell.gripper.move_to_mm(self._width_mm + RELEASE_GAP_MM)
+            run_retreat(arm, plan.route, self.cell.layout.ur5_home_joints)
+            self.cell.wait(0.5)
+        except (ArmError, ToolError) as e:
+            raise MotionFailed(str(e)) from e
+        finally:
+            _stop(self.monitors["pick"], self.cell.time_s)
+        self._keyframe("place")
+
+    def place_confirmed(self) -> bool:
+        """The simulation's operator: the settled pose judged by the place rule."""
+        self.verdict = judge_place(
+            self.cell.object_poses()[self.instance], self.catalog[self.slug], self.description, self.bin_name
+        )
+        return self.verdict.success
+
+    # --- the suction chain ------------------------------------------------------------------------------------
+    def plan_suction(self, seen: object) -> Found:
+        assert isinstance(seen, ObjectSeen)
+        points = suction_points(
+            seen.depth_mm,
+            self.camera.intrinsics,
+            seen.detection.mask,
+            self.camera.T_world_cam,
+            self.planner.suction_params,
+        )
+        if not points:
+            return Found(None, "no flat, level point away from the edges")
+        reasons = []
+        for point in points:
+            poses = suction_poses(point, lift_mm=LIFT_MM, press_mm=PRESS_MM)
+            check = check_suction(
+                poses,
+                self.planner.suction,
+                self.planner.tote,
+                self.planner.suction_mount,
+                self.cell.ur3.actual_joints(),
+            )
+            if check.ok:
+                return Found(poses, f"suction point at z = {point.T_world_point[2, 3]:.0f} mm")
+            reasons.append(check.reason or "refused")
+        return Found(None, "; ".join(dict.fromkeys(reasons[:3])))
+
+    def suck(self, plan: object) -> None:
+        assert isinstance(plan, SuctionPoses)
+        cell = self.cell
+        cell.suction.expect(self.slug)
+        try:
+            cell.ur3.move_pose(cell.flange_for("suction", plan.T_world_pre_tcp))
+            cell.suction.vacuum_on()
+            cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_tcp))
+            cell.wait(0.1)
+            self._adopt(cell.held_by("suction"))
+            self._keyframe("grasp")
+            self.monitors["first_pick"] = HoldMonitor()
+            self.monitors["first_pick"].start(cell.time_s)
+            cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_lift_tcp))
+            cell.wait(0.3)
+        except (ArmError, ToolError) as e:
+            raise MotionFailed(str(e)) from e
+        # how far the cup sits above what the object stood on: the put-down lowers it that far above a floor
+        self._suction_height_mm = float(plan.T_world_tcp[2, 3]) + PRESS_MM
+        self._keyframe("lift")
+
+    def suction_attached(self) -> bool:
+        return bool(self.cell.suction.well_attached)
+
+    def release_suction(self) -> None:
+        cell = self.cell
+        cell.suction.vacuum_off()
+        _stop(self.monitors["first_pick"], cell.time_s)
+        try:
+            cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
+        except ArmError as e:
+            raise MotionFailed(str(e)) from e
+
+    def present(self) -> None:
+        try:
+            if self.brand_seen_in_clutter:
+                self._put_down()
+            else:
+                self._turn_up()
+        except (ArmError, ToolError) as e:
+            raise MotionFailed(str(e)) from e
+
+    def _cup_down(self, xyz: tuple[float, float, float]) -> NDArray[np.float64]:
+        T = np.diag([1.0, -1.0, -1.0, 1.0])
+        T[:3, 3] = xyz
+        return T
+
+    def _put_down(self) -> None:
+        """Fig. 3b: the object to the centre of the uncluttered tote, set down, the vacuum off; the camera that
+        sees that tote takes over."""
+        cell = self.cell
+        spec = cell.layout.uncluttered_tote
+        centre = spec.T_world_tote[:3, 3]
+        floor = float(centre[2])
+        above = self._cup_down((float(centre[0]), float(centre[1]), floor + self._suction_height_mm + LIFT_MM))
+        down = above @ translation((0.0, 0.0, LIFT_MM - PUT_DOWN_GAP_MM))
+        cell.ur3.move_linear(cell.flange_for("suction", up_to(cell.T_world_tcp("suction"), 300.0)))
+        cell.ur3.move_pose(cell.flange_for("suction", above))
+        cell.ur3.move_linear(cell.flange_for("suction", down))
+        cell.suction.vacuum_off()
+        _stop(self.monitors["first_pick"], cell.time_s)
+        cell.wait(0.3)
+        cell.ur3.move_linear(cell.flange_for("suction", above))
+        cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
+        cell.wait(0.2)
+        self.where = "uncluttered"
+        self.camera.T_world_cam = looking_down((float(centre[0]), float(centre[1]), floor), 700.0)
+
+    def _turn_up(self) -> None:
+        """Fig. 3c: the cup turned to point up where the fixed camera sees the object's underside, held there for
+        the UR5."""
+        cell = self.cell
+        cell.ur3.move_linear(cell.flange_for("suction", up_to(cell.T_world_tcp("suction"), 300.0)))
+        up = np.eye(4)
+        up[:3, 3] = PRESENT_AT_MM
+        cell.ur3.move_pose(cell.flange_for("suction", up))
+        cell.wait(0.3)
+        self.where = "air"
+        self.camera.T_world_cam = self._fixed_T_world_cam.copy()
+
+    # --- the record ---------------------------------------------------------------------------------------------
+    def stage_held(self, stage: str) -> bool:
+        """Whether the tool of ``stage`` held the object from its lift until its release, sampled throughout."""
+        return self.monitors[stage].held_throughout
+
+    def traces_json(self) -> dict[str, list[list[float]]]:
+        out = dict(self.traces)
+        out.update({f"held.{k}": m.trace() for k, m in self.monitors.items() if m.start_s is not None})
+        return out
+
+
+def _stop(monitor: HoldMonitor, t_s: float) -> None:
+    """End a monitor's watch (the release) unless it never began or has already ended."""
+    if monitor.start_s is not None and monitor.stop_s is None:
+        monitor.stop(t_s)
