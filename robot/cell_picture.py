@@ -37,7 +37,7 @@ from numpy.typing import NDArray  # noqa: E402
 if TYPE_CHECKING:
     from robot.sim_cell import SimCell
 
-CAMERAS = ("overview", "fixed", "wrist")
+CAMERAS = ("overview", "fixed", "wrist", "shelf")
 _local = threading.local()
 
 
@@ -55,8 +55,8 @@ def _egl_context(width: int, height: int) -> Any:
 
 def cell_picture(cell: SimCell, width: int = 640, height: int = 480, camera: str = "overview") -> NDArray[np.uint8]:
     """An RGB picture (``height`` × ``width`` × 3, ``uint8``) of the cell as it stands now, from ``camera``:
-    "overview" (the whole cell from a corner), "fixed" (the camera above the cluttered tote) or "wrist" (the SR300
-    on the UR5). The arms' links are posed from their joints first."""
+    "overview" (the whole cell from a corner), "fixed" (the camera above the cluttered tote), "wrist" (the SR300
+    on the UR5) or "shelf" (the bins, from in front). The arms' links are posed from their joints first."""
     import mujoco
 
     if camera not in CAMERAS:

@@ -157,7 +157,7 @@ class ShelfSpec:
     pose: Pose
     rows: int = 2
     columns: int = 3
-    bin_inner_mm: Vec3 = (220.0, 200.0, 160.0)
+    bin_inner_mm: Vec3 = (220.0, 200.0, 230.0)
     board_mm: float = 12.0
     floor_z_mm: float = 60.0
 

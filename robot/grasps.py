@@ -196,13 +196,15 @@ class ShelfBin:
     """A shelf bin (mm, world frame): the centre of its floor, the horizontal unit direction ``opening_world`` out of
     its open front, and its inner ``width`` (across the opening), ``depth`` (along it) and ``height``. The object
     is released with its lowest point (or the lower finger's) ``release_mm`` above the floor and its brand face
-    ``front_inset_mm`` behind the opening."""
+    ``front_inset_mm`` behind the opening; ``roll_deg`` turns it about the opening's axis (0: the text upright, 90:
+    the text reading upward, a product too wide for the fingers stood on its side so they close level)."""
 
     floor_centre_world: tuple[float, float, float]
     opening_world: tuple[float, float, float]
     inner_size_mm: tuple[float, float, float]
     front_inset_mm: float = 15.0
     release_mm: float = 5.0
+    roll_deg: float = 0.0
 
     def __post_init__(self) -> None:
         o = _unit(np.asarray(self.opening_world, np.float64), "opening_world")
@@ -369,12 +371,14 @@ def plan_two_finger(
     )
 
 
-def placed_brand_rotation(opening_world: NDArray[np.float64]) -> NDArray[np.float64]:
+def placed_brand_rotation(opening_world: NDArray[np.float64], roll_deg: float = 0.0) -> NDArray[np.float64]:
     """``R_world_brand`` facing out of a bin: z along the opening, y (text up) world up, x = y × z horizontal
-    (left to right for someone looking into the bin)."""
+    (left to right for someone looking into the bin); ``roll_deg`` turns x and y about z (counter-clockwise seen
+    from the front)."""
     z = _unit(opening_world, "opening_world")
     x = np.cross(WORLD_UP, z)
-    return np.stack([x, WORLD_UP, z], axis=1)
+    c, s = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
+    return np.stack([c * x + s * WORLD_UP, -s * x + c * WORLD_UP, z], axis=1)
 
 
 def _place(
@@ -387,7 +391,7 @@ def _place(
 ) -> PlacePlan | str:
     """The release pose in the bin, or the reason the product does not fit."""
     o = _unit(np.asarray(shelf_bin.opening_world, np.float64), "opening_world")
-    R_world_brand = placed_brand_rotation(o)
+    R_world_brand = placed_brand_rotation(o, shelf_bin.roll_deg)
     T_obj_brand = product.obj_to_brand()
     R_world_obj = R_world_brand @ T_obj_brand[:3, :3].T
     lateral = R_world_brand[:, 0]

@@ -25,7 +25,7 @@ from capture.kinematics import ik_solutions, joint_distance, nearest_turns
 from robot.arms import SimPathArm
 from robot.grasps import translation
 
-CARRY_Z_MM = (450.0, 350.0, 250.0)  # above the shelf's top board (404 mm in the paper's cell), then lower
+CARRY_Z_MM = (450.0, 350.0, 250.0)  # well above the totes' rims (the joint move happens in front of the shelf)
 BACK_MM = (250.0, 180.0)  # the product's far end stays in front of the shelf until the last line
 FRONT_MM = 150.0
 
@@ -155,9 +155,15 @@ def run_lift(arm: RouteArm, route: Route) -> None:
     arm.line(route.T_world_up_tcp)
 
 
-def run_place(arm: RouteArm, route: Route) -> None:
-    """Carry, pre-place, into the bin (the caller opens the gripper, then :func:`run_retreat`)."""
-    _place_moves(arm, route)
+def run_carry(arm: RouteArm, route: Route) -> None:
+    """Carry the product to the bin's front (pre-place): where the pick ends and the place begins."""
+    arm.joints(route.carry_joints)
+    arm.line(route.T_world_pre_tcp)
+
+
+def run_insert(arm: RouteArm, route: Route) -> None:
+    """Straight into the bin (the caller opens the gripper, then :func:`run_retreat`)."""
+    arm.line(route.T_world_place_tcp)
 
 
 def run_retreat(arm: RouteArm, route: Route, home_joints: Sequence[float] | NDArray[np.float64]) -> None:

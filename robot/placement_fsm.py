@@ -215,6 +215,12 @@ def placement_machine(method: Method) -> StateMachine[TrialContext]:
     return StateMachine(suction + two_finger, "perceive_object", (PLACED, FAILED))
 
 
-def run_machine(ctx: TrialContext) -> list[Transition]:
-    """Run ``ctx.method``'s machine on ``ctx.cell`` until it places the object or gives up."""
-    return placement_machine(ctx.method).run(ctx, ctx.cell.now_s)
+def run_machine(ctx: TrialContext, seconds: dict[str, float] | None = None) -> list[Transition]:
+    """Run ``ctx.method``'s machine on ``ctx.cell`` until it places the object or gives up; the wall time spent in
+    each state is added to ``seconds`` where given."""
+    machine = placement_machine(ctx.method)
+    transitions = machine.run(ctx, ctx.cell.now_s)
+    if seconds is not None:
+        for state, s in machine.seconds.items():
+            seconds[state] = seconds.get(state, 0.0) + s
+    return transitions

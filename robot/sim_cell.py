@@ -128,6 +128,12 @@ class SimCell:
     def _settle(self) -> None:
         self.step(round(self._settle_s / self.model.opt.timestep))
 
+    def reseed(self, seed: int | Sequence[int]) -> None:
+        """Every random draw of the cell (the suction sensor's noise) from a generator seeded with ``seed``: with
+        :meth:`reset`, a scene runs the same whatever ran in this cell before."""
+        self.rng = np.random.default_rng(seed)
+        self.suction.reseed(self.rng)
+
     def reset(self, products: Sequence[SimProduct]) -> None:
         """A new scene: the model rebuilt with ``products``, both arms at home, the gripper open, the vacuum off,
         simulated time from 0."""
@@ -162,6 +168,10 @@ class SimCell:
         if not every_s > 0:
             raise ValueError(f"every_s: a positive period (s), got {every_s}")
         self._watches.append((max(1, round(every_s / self.model.opt.timestep)), fn))
+
+    def clear_watches(self) -> None:
+        """Stop every watch (a new trial on the same scene brings its own)."""
+        self._watches.clear()
 
     def wait(self, seconds: float) -> None:
         """Let ``seconds`` of simulated time pass with the arms standing."""

@@ -143,6 +143,24 @@ def _tote(name: str, tote: ToteSpec) -> str:
     return "".join(out)
 
 
+def look_at(eye_mm: NDArray[np.float64], target_mm: NDArray[np.float64]) -> str:
+    """MuJoCo ``xyaxes`` of a camera at ``eye_mm`` looking at ``target_mm`` (world, z up): x right, y up."""
+    f = (target_mm - eye_mm) / np.linalg.norm(target_mm - eye_mm)
+    right = np.cross(f, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, f)
+    return " ".join(f"{v:.4f}" for v in (*right, *up))
+
+
+def _shelf_camera(shelf: ShelfSpec) -> str:
+    """The "shelf" camera: in front of the shelf and to one side, looking at its bins (where the places land)."""
+    w, _, h = shelf.bin_inner_mm
+    S = pose_xyz_yaw(shelf.origin_mm, shelf.yaw_deg)
+    target = (S @ np.array([-60.0, 0.0, shelf.floor_z_mm + shelf.rows * (h + shelf.board_mm) / 2, 1.0]))[:3]
+    eye = (S @ np.array([900.0, -0.9 * shelf.columns * w, 650.0, 1.0]))[:3]
+    return f'<camera name="shelf" pos="{_v(eye)}" xyaxes="{look_at(eye, target)}" fovy="45"/>'
+
+
 def _shelf(shelf: ShelfSpec) -> str:
     w, depth, h = shelf.bin_inner_mm
     b = shelf.board_mm
@@ -352,6 +370,7 @@ def build_mjcf(layout: SimCellLayout, products: Sequence[SimProduct], timestep_s
 {_shelf(layout.shelf)}
 <camera name="fixed" pos="{_v(cam)}" xyaxes="1 0 0 0 1 0" fovy="{fovy_deg(layout.camera_intrinsics):.4f}"/>
 <camera name="overview" pos="1.1 -0.75 1.0" xyaxes="0.637 0.771 0 -0.414 0.342 0.843" fovy="55"/>
+{_shelf_camera(layout.shelf)}
 {arms}
 {_gripper(T5, g, layout.gripper_tcp_mm, layout.T_flange_wrist_cam)}
 {_suction(T3, layout.suction_tcp_mm, layout.cup_radius_mm)}

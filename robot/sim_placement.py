@@ -23,8 +23,9 @@ from __future__ import annotations
 import io
 import logging
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -36,36 +37,49 @@ from robot.hardware import ToolError
 from robot.perception import BrandDetection, ObjectDetection, Perceiver, Perception
 from robot.pick import CellPlanner
 from robot.place_check import HoldMonitor, PlaceVerdict, judge_place
-from robot.place_route import Route, RouteArm, plan_route, run_lift, run_pick, run_place, run_retreat, up_to
+from robot.place_route import Route, RouteArm, plan_route, run_carry, run_insert, run_lift, run_pick, run_retreat, up_to
 from robot.placement_fsm import Found, MotionFailed
 from robot.reach import Tote, check_suction, check_two_finger
 from robot.sim_camera import CellCamera, looking_down
 from robot.sim_cell import SimCell
+from robot.sim_model import MM
 from robot.suction_points import SuctionPoses, suction_points, suction_poses
 
 log = logging.getLogger(__name__)
 
 WATCH_S = 0.02  # how often the evidence is sampled (s of simulated time)
-RELEASE_ABOVE_FLOOR_MM = 20.0  # the shelf bin's release height: a tilt of a few degrees in the grip clears the lip
-RELEASE_GAP_MM = 20.0  # the gripper opens only this much wider than the object: a finger under it stays clear
+DROP_MM = 15.0  # the object moved this far in the tool: it was dropped (or slid out)
+STAGE_TOOL = {"pick": "gripper", "first_pick": "suction"}
+TOOL_BODIES = {"gripper": "ur5_tool", "suction": "ur3_tool"}
+RELEASE_ABOVE_FLOOR_MM = 25.0  # the shelf bin's release height: a tilt of a few degrees in the grip clears the lip
+FRONT_INSET_MM = 15.0  # the brand face at least this far inside the opening
+BACK_WALL_GAP_MM = 8.0  # and the product's back this far from the bin's back wall
+RELEASE_GAP_MM = 40.0  # the gripper opens this much wider than the object (a bin wall beside it stays clear)
 PUT_DOWN_GAP_MM = 10.0  # the object's underside above the uncluttered tote's floor when the vacuum goes off
-PRESENT_AT_MM = (0.0, -60.0, 260.0)  # where the UR3 holds a turned object for the fixed camera and the UR5
+PRESENT_AT_MM = (0.0, -30.0, 280.0)  # where the UR3 holds a turned object for the fixed camera and the UR5
+HAND_OVER_DROP_MM = 40.0  # how far the cup backs off (along its axis) once the UR5 holds the object
+TURN_AT_MM = (0.0, -150.0, 350.0)  # where the cup turns: high, the object swinging round the lip clear of the tote
 GRIP_FORCE = 0.5  # of the gripper's force range
 LIFT_MM = 150.0
 PRESS_MM = 3.0
 KEYFRAME_PX = (320, 240)
 
-Keyframer = Callable[[SimCell], bytes]
+Keyframer = Callable[[SimCell, str], bytes]  # the cell, the moment → PNG bytes
 
 
-def png_keyframe(cell: SimCell) -> bytes:
-    """A PNG of the cell from the overview camera, :data:`KEYFRAME_PX` (MuJoCo's offscreen renderer)."""
+KEYFRAME_CAMERAS = {"perceive": "overview", "grasp": "overview", "lift": "overview", "place": "shelf"}
+
+
+def png_keyframe(cell: SimCell, moment: str) -> bytes:
+    """A PNG of the cell at ``moment`` (:data:`KEYFRAME_PX`, MuJoCo's offscreen renderer): the whole cell, and the
+    shelf close up for the place."""
     from PIL import Image
 
     from robot.cell_picture import cell_picture
 
     buffer = io.BytesIO()
-    Image.fromarray(cell_picture(cell, *KEYFRAME_PX)).save(buffer, format="PNG", optimize=True)
+    camera = KEYFRAME_CAMERAS.get(moment, "overview")
+    Image.fromarray(cell_picture(cell, *KEYFRAME_PX, camera=camera)).save(buffer, format="PNG", optimize=True)
     return buffer.getvalue()
 
 
@@ -118,10 +132,15 @@ class SimPlacementCell:
         self.bin_name = bin_name
         self.bin = description.shelf.bin(bin_name)
         depth, width, height = self.bin.inner_mm
+        # set down against the bin's back wall: a tall, thin product that tips as it is let go leans on the wall
+        # and still shows its brand name, where one set down at the front falls flat
+        n = catalog[self.slug].obj_to_brand()[:3, 2]
+        extent = catalog[self.slug].support_mm(n) + catalog[self.slug].support_mm(-n)
         self.shelf_bin = ShelfBin(
             tuple(float(v) for v in self.bin.pose.T[:3, 3]),  # type: ignore[arg-type]
             tuple(float(v) for v in self.bin.opening),  # type: ignore[arg-type]
             (width, depth, height),
+            front_inset_mm=max(FRONT_INSET_MM, depth - extent - BACK_WALL_GAP_MM),
             release_mm=RELEASE_ABOVE_FLOOR_MM,
         )
         self.planner = CellPlanner.of(cell)
@@ -132,18 +151,45 @@ class SimPlacementCell:
         self.where = "cluttered"  # where the object is to be picked from: cluttered, uncluttered, air (held up)
         self.brand_seen_in_clutter = False
         self.verdict: PlaceVerdict | None = None
-        self._fixed_T_world_cam = camera.T_world_cam.copy()
+        self.fixed_T_world_cam = camera.T_world_cam.copy()
         self._width_mm = 0.0
         self._suction_height_mm = 0.0
+        self._held_at: dict[str, NDArray[np.float64]] = {}
+        m = cell.model
+        self._tool_bodies = {
+            tool: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body) for tool, body in TOOL_BODIES.items()
+        }
         cell.watch(WATCH_S, self._sample)
 
     # --- evidence ---------------------------------------------------------------------------------------------
+    def _in_tool(self, tool: str) -> NDArray[np.float64]:
+        """The object's centre in the tool body's frame now (mm): the physical tool, not the arm's joints."""
+        d, body = self.cell.data, self._tool_bodies[tool]
+        R, p = d.xmat[body].reshape(3, 3), d.xpos[body] * MM
+        return np.asarray(R.T @ (self.cell.object_poses()[self.instance][:3, 3] - p))
+
+    def _start(self, stage: str) -> None:
+        """A stage's watch begins (its lift): the object's place in the tool is the reference."""
+        self.monitors[stage] = HoldMonitor()
+        self.monitors[stage].start(self.cell.time_s)
+        self._held_at[stage] = self._in_tool(STAGE_TOOL[stage])
+
+    def _held(self, stage: str, touching: frozenset[int]) -> bool:
+        """Held: the tool touches the object as holding it (both pads / the cup with vacuum), or the object has
+        not moved in the tool by more than ``DROP_MM`` (a contact that flickers for a step is no drop)."""
+        if self.instance in touching:
+            return True
+        ref = self._held_at.get(stage)
+        return ref is not None and float(np.linalg.norm(self._in_tool(STAGE_TOOL[stage]) - ref)) < DROP_MM
+
     def _sample(self) -> None:
         t = self.cell.time_s
         grip = self.cell.held_by("gripper")
         cup = self.cell.held_by("suction")
-        for stage, held in (("pick", grip), ("first_pick", cup)):
-            self.monitors[stage].sample(t, self.instance in held)  # ignored outside lift … release
+        for stage, touching in (("pick", grip), ("first_pick", cup)):
+            monitor = self.monitors[stage]
+            if monitor.start_s is not None and monitor.stop_s is None:
+                monitor.sample(t, self._held(stage, touching))
         g, s = self.cell.gripper, self.cell.suction
         self.traces["gripper"].append([round(t, 3), round(g.opening_mm, 2), float(g.object_detected)])
         self.traces["suction"].append(
@@ -152,7 +198,7 @@ class SimPlacementCell:
 
     def _keyframe(self, moment: str) -> None:
         if self.keyframer is not None and moment not in self.keyframes:
-            self.keyframes[moment] = self.keyframer(self.cell)
+            self.keyframes[moment] = self.keyframer(self.cell, moment)
 
     def _adopt(self, held: frozenset[int]) -> None:
         """Where perception cannot tell copies apart, the trial follows the copy the tool took."""
@@ -198,15 +244,23 @@ class SimPlacementCell:
         self._keyframe("perceive")
         perception, depth = self._look()
         self.brand_seen_in_clutter = bool(self._brands(perception))
-        objects = [
-            o
-            for o in perception.objects
-            if (o.instance == self.instance if o.instance is not None else o.product_slug == self.slug)
-        ]
+        objects = [o for o in perception.objects if o.instance == self.instance]
+        if not objects and any(o.instance is None for o in perception.objects):
+            # an object FCN segments objects, not products: the trial points at its object, and the mask that
+            # covers the object's centre in the image is the one to pick
+            u, v = self._pixel_of(self.instance)
+            objects = [o for o in perception.objects if o.instance is None and _covers(o.mask, u, v)]
         if not objects:
             return Found(None, f"no object of {self.slug} seen")
         best = max(objects, key=lambda o: int(o.mask.sum()))
         return Found(ObjectSeen(best, depth), f"{self.slug} seen ({int(best.mask.sum())} px)")
+
+    def _pixel_of(self, instance: int) -> tuple[int, int]:
+        """The pixel (column, row) where the camera sees the centre of ``instance`` now."""
+        centre = self.cell.object_poses()[instance][:, 3]
+        x, y, z = (np.linalg.inv(self.camera.T_world_cam) @ centre)[:3]
+        i = self.camera.intrinsics
+        return int(i.fx * x / z + i.cx), int(i.fy * y / z + i.cy)
 
     # --- the two-finger chain ---------------------------------------------------------------------------------
     def _tote(self) -> Tote:
@@ -221,10 +275,12 @@ class SimPlacementCell:
         product = self.catalog[self.slug]
         mount, tool = self.planner.gripper_mount, self.planner.gripper
         reasons: list[str] = []
-        # fingers along the reading direction first: horizontal once the brand name faces out of the bin, so
-        # neither finger ends under the object when it lets go
-        for axis in ("x", None):
-            plan = plan_two_finger(seen.pose, product, tool, self.shelf_bin, finger_axis=axis)
+        # the fingers must close level at the bin, or the lower one ends under the product and drags it out as
+        # it backs off: along the reading direction with the text upright, or across the text's height with the
+        # product stood on its side (too wide for the stroke the other way); a vertical pinch is the last resort
+        for axis, roll in (("x", 0.0), ("y", 90.0), (None, 0.0)):
+            shelf_bin = replace(self.shelf_bin, roll_deg=roll)
+            plan = plan_two_finger(seen.pose, product, tool, shelf_bin, finger_axis=axis)
             if plan.grasp is None:
                 reasons.append(plan.reason or "no grasp")
                 continue
@@ -260,8 +316,7 @@ class SimPlacementCell:
             self.cell.gripper.close(force=GRIP_FORCE)
             self._adopt(self.cell.held_by("gripper"))
             self._keyframe("grasp")
-            self.monitors["pick"] = HoldMonitor()
-            self.monitors["pick"].start(self.cell.time_s)
+            self._start("pick")
             if self.where == "air":
                 self._hand_over()
             run_lift(arm, plan.route)
@@ -271,10 +326,14 @@ class SimPlacementCell:
 
     def _hand_over(self) -> None:
         """The UR5 holds the object the UR3 presented: the cup lets go and the UR3 goes home."""
-        self.cell.suction.vacuum_off()
-        _stop(self.monitors["first_pick"], self.cell.time_s)
-        self.cell.wait(0.2)
-        self.cell.ur3.move_joints(np.asarray(self.cell.layout.ur3_home_joints, np.float64))
+        cell = self.cell
+        cell.suction.vacuum_off()
+        _stop(self.monitors["first_pick"], cell.time_s)
+        cell.wait(0.2)
+        # straight down off the object first: a cup swinging home from under it would drag it out of the fingers
+        away = cell.T_world_tcp("suction") @ translation((0.0, 0.0, -HAND_OVER_DROP_MM))
+        cell.ur3.move_linear(cell.flange_for("suction", away))
+        cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
         self.where = "gripper"
 
     def grasp_detected(self) -> bool:
@@ -291,9 +350,17 @@ class SimPlacementCell:
         assert isinstance(plan, GraspPlan)
         arm = RouteArm(self.cell.ur5, self.cell.layout.T_flange_gripper)
         try:
-            run_place(arm, plan.route)
+            run_carry(arm, plan.route)
+            # the pick ends at the bin's front: "the gripper held it without a drop until the place"
             _stop(self.monitors["pick"], self.cell.time_s)
-            self.cell.gripper.move_to_mm(self._width_mm + RELEASE_GAP_MM)
+            run_insert(arm, plan.route)
+            try:
+                self.cell.gripper.move_to_mm(self._width_mm + RELEASE_GAP_MM)
+            except ToolError as e:
+                # fingers that do not reach the release width have let go all the same: back out, the place
+                # is judged from where the product lies
+                log.debug("release: %s", e)
+            self.cell.wait(0.2)  # let go before backing off: pads still touching would drag it out
             run_retreat(arm, plan.route, self.cell.layout.ur5_home_joints)
             self.cell.wait(0.5)
         except (ArmError, ToolError) as e:
@@ -347,8 +414,7 @@ class SimPlacementCell:
             cell.wait(0.1)
             self._adopt(cell.held_by("suction"))
             self._keyframe("grasp")
-            self.monitors["first_pick"] = HoldMonitor()
-            self.monitors["first_pick"].start(cell.time_s)
+            self._start("first_pick")
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_lift_tcp))
             cell.wait(0.3)
         except (ArmError, ToolError) as e:
@@ -408,13 +474,19 @@ class SimPlacementCell:
         """Fig. 3c: the cup turned to point up where the fixed camera sees the object's underside, held there for
         the UR5."""
         cell = self.cell
-        cell.ur3.move_linear(cell.flange_for("suction", up_to(cell.T_world_tcp("suction"), 300.0)))
-        up = np.eye(4)
+        high = self._cup_down(TURN_AT_MM)
+        cell.ur3.move_linear(cell.flange_for("suction", high))  # straight toward the tote's centre and up
+        # turned about the cup's lip, high above the rim, in two quarter turns (a half turn has no unique axis)
+        quarter, half = high.copy(), high.copy()
+        quarter[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+        half[:3, :3] = np.eye(3)
+        cell.ur3.move_path([cell.flange_for("suction", quarter), cell.flange_for("suction", half)])
+        up = half.copy()
         up[:3, 3] = PRESENT_AT_MM
-        cell.ur3.move_pose(cell.flange_for("suction", up))
+        cell.ur3.move_linear(cell.flange_for("suction", up))
         cell.wait(0.3)
         self.where = "air"
-        self.camera.T_world_cam = self._fixed_T_world_cam.copy()
+        self.camera.T_world_cam = self.fixed_T_world_cam.copy()
 
     # --- the record ---------------------------------------------------------------------------------------------
     def stage_held(self, stage: str) -> bool:
@@ -425,6 +497,13 @@ class SimPlacementCell:
         out = dict(self.traces)
         out.update({f"held.{k}": m.trace() for k, m in self.monitors.items() if m.start_s is not None})
         return out
+
+
+def _covers(mask: NDArray[np.bool_], u: int, v: int, radius_px: int = 10) -> bool:
+    """Whether ``mask`` has a pixel within ``radius_px`` of column ``u``, row ``v``."""
+    h, w = mask.shape
+    window = mask[max(0, v - radius_px) : max(0, v + radius_px + 1), max(0, u - radius_px) : max(0, u + radius_px + 1)]
+    return 0 <= u < w and 0 <= v < h and bool(window.any())
 
 
 def _stop(monitor: HoldMonitor, t_s: float) -> None:

@@ -220,6 +220,12 @@ class SimSuction:
         self.signal = SuctionSignal(self.signal.thresholds)
         self._physics.data.ctrl[self._act] = 0.0
 
+    def reseed(self, rng: np.random.Generator) -> None:
+        """Draw the sensor's noise from ``rng`` from now on (a scene replayed with the same seed reads the same)."""
+        self._rng = rng
+        self._noise = []
+        self._noise_at = 0
+
     def expect(self, slug: str | None) -> None:
         """Use the thresholds of product ``slug`` (the default ones for None or an unknown slug)."""
         th = self._thresholds.get(slug, self._default) if slug is not None else self._default

@@ -11,6 +11,7 @@ Times are seconds from the context's clock (simulated time in the simulated cell
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from typing import Generic, TypeVar
@@ -80,17 +81,21 @@ class StateMachine(Generic[C]):
         self.start = start
         self.final = frozenset(final)
         self.max_steps = max_steps
+        self.seconds: dict[str, float] = {}  # wall-clock seconds spent in each state during the last run
 
     def run(self, ctx: C, clock: Callable[[], float]) -> list[Transition]:
         log_: list[Transition] = []
+        self.seconds = {}
         current = self.start
         self.states[current].enter(ctx)
         for _ in range(self.max_steps):
             state = self.states[current]
+            began = time.perf_counter()
             try:
                 step = state.execute(ctx)
             finally:
                 state.exit(ctx)
+                self.seconds[current] = self.seconds.get(current, 0.0) + time.perf_counter() - began
             if step.target not in self.states and step.target not in self.final:
                 raise MachineError(f"{current} → {step.target!r}: no such state")
             log_.append(Transition(round(clock(), 4), current, step.target, step.reason))

@@ -1,7 +1,8 @@
 """``textpnp trials``: the placement trials of the brand-name paper on a benchmark dataset (issue 19).
 
-Commands: ``report`` prints Table III from the trials in the catalog. (``run`` and ``task``, the runner's commands,
-belong here too; each command is one function below that parses its options and calls a service.)
+Commands: ``run`` runs (or continues) the trials of a method on a benchmark in the simulated cell, ``report`` prints
+Table III from the trials in the catalog, ``task`` carries out an APC-style work order. Each command is one function
+below that parses its options and calls a service.
 """
 
 from __future__ import annotations
@@ -9,8 +10,9 @@ from __future__ import annotations
 import enum
 import json
 import logging
+import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -28,6 +30,11 @@ class Perception(enum.StrEnum):
 
     truth = "truth"
     fcn = "fcn"
+
+
+class MethodChoice(enum.StrEnum):
+    baseline = "baseline"
+    active = "active"
 
 
 class ReportFormat(enum.StrEnum):
@@ -75,3 +82,164 @@ def report(
     except OSError as exc:
         raise common.fail(f"--out: cannot write {out}: {exc.strerror}") from None
     log.info("Table III of %s written to %s", benchmark, out)
+
+
+# --- run -------------------------------------------------------------------------------------------------------------
+
+
+def _subsets(values: list[str]) -> tuple[Any, ...]:
+    from labeling.vocabulary import Subset
+
+    out = []
+    for value in values:
+        try:
+            out.append(Subset(value.lower()))
+        except ValueError:
+            known = ", ".join(s.value for s in Subset)
+            raise common.fail(f"--subset: {value!r} is not a subset ({known})") from None
+    return tuple(out)
+
+
+@app.command()
+def run(
+    benchmark: Annotated[str, typer.Option(help="The benchmark dataset (`textpnp benchmark build`).")],
+    method: Annotated[MethodChoice, typer.Option(help="baseline: the UR5 alone; active: the UR3's suction first.")],
+    subset: Annotated[list[str], typer.Option(help="Only these subsets (repeatable), e.g. clutter-7.")] = [],  # noqa: B006
+    perception: Annotated[Perception, typer.Option(help="truth: the scene's own labels; fcn: the trained nets.")] = (
+        Perception.truth
+    ),
+    model: Annotated[int | None, typer.Option(help="The brand-name model's id (with --perception fcn).")] = None,
+    object_model: Annotated[
+        int | None, typer.Option(help="The object model's id (fcn, active: the first pick's masks).")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="The run's seed: same seed, same table.")] = 0,
+    workers: Annotated[int, typer.Option(help="Simulation processes (one cell each).")] = 1,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Run the trials on a Dask cluster, e.g. tcp://host:8786.")
+    ] = None,
+    keyframes: Annotated[bool, typer.Option(help="Render the key frames of every trial.")] = True,
+    retry: Annotated[bool, typer.Option(help="Retry failed items once at the end of the run.")] = True,
+) -> None:
+    """Run the placement trials of a method on every object of a benchmark (one trial each), storing each as it
+    ends; a re-run continues the run and never repeats a finished trial."""
+    from tqdm import tqdm
+
+    from robot.trial_record import Method
+    from server.services.trials_run import TrialsRequest, run_trials
+
+    common.checked_name(benchmark, "--benchmark")
+    if workers > 1 and scheduler:
+        raise common.fail("--workers, --scheduler: choose one (the cluster has its own workers)")
+    request = TrialsRequest(
+        benchmark,
+        Method(method.value),
+        _subsets(subset),
+        perception.value,
+        model,
+        object_model,
+        seed,
+        workers,
+        keyframes,
+        retry,
+    )
+    s = common.settings()
+    common.upgrade(s)
+    db = common.database(s)
+    bar = tqdm(unit="trial", desc=f"trials {method.value}")
+
+    def progress(done: int, total: int, what: str) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+        bar.set_postfix_str(what)
+        log.info(what)
+
+    client = None
+    if scheduler:
+        from distributed import Client
+
+        try:
+            client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
+        except OSError as exc:
+            raise common.fail(f"--scheduler: cannot reach {scheduler} ({exc})") from None
+    try:
+        with db.read_session() as session:
+            user = common.admin_user(session)
+        executor = client.get_executor() if client is not None else None  # type: ignore[no-untyped-call]
+        report = common.run(run_trials, db, common.blobs(s), request, user, progress, executor)
+    except KeyboardInterrupt:
+        bar.close()
+        raise common.fail(
+            "interrupted: every finished trial is stored; run the same command again to continue"
+        ) from None
+    finally:
+        bar.close()
+        db.dispose()
+        if client is not None:
+            client.close()  # type: ignore[no-untyped-call]
+    typer.echo(
+        f"run {report.run_id}: {report.ran} trial(s) run, {report.skipped} already done, {report.retried} retried; "
+        f"{report.placed} placed; {report.seconds:.1f} s"
+    )
+
+
+# --- task ------------------------------------------------------------------------------------------------------------
+
+
+@app.command()
+def task(
+    file: Annotated[Path, typer.Argument(help="The work order (JSON): a benchmark scene and items with target bins.")],
+    out: Annotated[Path, typer.Option(help="Where to write the item-location report (JSON).")],
+    method: Annotated[MethodChoice, typer.Option(help="baseline or active.")] = MethodChoice.active,
+    perception: Annotated[Perception, typer.Option(help="truth or fcn.")] = Perception.truth,
+    model: Annotated[int | None, typer.Option(help="The brand-name model's id (fcn).")] = None,
+    object_model: Annotated[int | None, typer.Option(help="The object model's id (fcn, active).")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the cell's randomness.")] = 0,
+) -> None:
+    """Carry out an APC-style work order in the simulated cell, item after item on one scene, and write where every
+    item ended (the item-location report)."""
+    from tqdm import tqdm
+
+    from robot.task_file import write_report
+    from robot.trial_record import Method
+    from server.services.trials_task import run_task
+
+    if not file.is_file():
+        raise common.fail(f"FILE: {file} is not a file")
+    if not out.parent.is_dir():
+        raise common.fail(f"--out: the folder {out.parent} does not exist")
+    s = common.settings()
+    common.upgrade(s)
+    db = common.database(s)
+    bar = tqdm(unit="item", desc="task")
+    start = time.perf_counter()
+
+    def progress(done: int, total: int, what: str) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+        log.info(what)
+
+    try:
+        result = common.run(
+            run_task,
+            db,
+            common.blobs(s),
+            file,
+            Method(method.value),
+            perception=perception.value,
+            model_id=model,
+            object_model_id=object_model,
+            seed=seed,
+            progress=progress,
+        )
+    finally:
+        bar.close()
+        db.dispose()
+    try:
+        write_report(out, result.report)
+    except OSError as exc:
+        raise common.fail(f"--out: cannot write {out}: {exc.strerror}") from None
+    placed = sum(r.succeeded for r in result.records)
+    typer.echo(
+        f"{placed} of {len(result.records)} item(s) placed in their bins; report in {out} "
+        f"({time.perf_counter() - start:.1f} s)"
+    )

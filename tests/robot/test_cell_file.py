@@ -71,7 +71,7 @@ def test_the_paper_cell_geometry() -> None:
     a1, a2, b1 = cell.shelf.bin("A1"), cell.shelf.bin("A2"), cell.shelf.bin("B1")
     assert a2.pose.xyz_mm[1] - a1.pose.xyz_mm[1] == pytest.approx(200.0 + 12.0)
     assert b1.pose.xyz_mm[2] - a1.pose.xyz_mm[2] == pytest.approx(160.0 + 12.0)
-    assert a1.pose.xyz_mm[2] == pytest.approx(cell.shelf.pose.xyz_mm[2] + 60.0) and a1.inner_mm == (220.0, 200.0, 160.0)
+    assert a1.pose.xyz_mm[2] == pytest.approx(cell.shelf.pose.xyz_mm[2] + 60.0) and a1.inner_mm == (220.0, 200.0, 230.0)
     with pytest.raises(KeyError, match="no bin 'C1'"):
         cell.shelf.bin("C1")
     gripper = cell.tools.gripper

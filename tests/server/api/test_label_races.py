@@ -83,6 +83,8 @@ def test_contended_writes_apply_only_against_seen_revisions(
                         )
                 else:
                     instance = rng.randrange(1, 10_000)
+                    if instance == target["instance"]:  # the same value is no change: 200 and no new revision
+                        instance = instance % 9_999 + 1
                     r = api.patch(f"/api/v1/labels/{target['id']}", json={"revision": seen, "instance": instance})
                     action = "update"
                 with lock:
