@@ -1,0 +1,125 @@
+"""Placement trials in the simulated cell, physics and all: outcomes come from the evidence (a product knocked out
+of the fingers is a failed pick whatever the machine believed), a scene is cleared top-most first and replays the
+same, routes are tried on a twin before the arm moves."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import pytest
+
+from robot.cell_scene import CellObject, CellProduct
+from robot.cell_spec import default_cell
+from robot.perception import GroundTruthPerceiver, Perceiver
+from robot.place_route import plan_route
+from robot.sim_camera import CellCamera
+from robot.sim_cell import SimCell
+from robot.sim_placement import DROP_MM, SimPlacementCell
+from robot.sim_trial_run import TrialSpec, run_scene, run_trial
+from robot.trial_record import Method, Stage
+from synth.poses import brand_rotation, resting_pose
+from synth.products import demo_catalog
+
+CATALOG = {
+    p.slug: CellProduct(p.slug, p.shape, p.size_mm, p.brand_region.as_dict(), p.barcode_region.as_dict(), p.faces)
+    for p in demo_catalog()
+}
+GEOMETRY = {slug: p.geometry for slug, p in CATALOG.items()}
+
+
+def _obj(instance: int, slug: str, facing: str, x: float, y: float, yaw: float) -> CellObject:
+    p = CATALOG[slug]
+    assert p.brand_region is not None
+    R = brand_rotation(p.shape, p.brand_region, facing, yaw)
+    return CellObject(instance, p, resting_pose(p.shape, dict(p.size_mm), R, x, y))
+
+
+def _truth(camera: CellCamera, slugs: Mapping[int, str]) -> Perceiver:
+    return GroundTruthPerceiver(camera.ground_truth, dict(slugs))
+
+
+def _spec(method: Method, instance: int, facing: str = "up", bin_name: str = "A1") -> TrialSpec:
+    return TrialSpec(method, "s", "clutter-3", instance, facing, bin_name, 0, "truth")
+
+
+@pytest.fixture(scope="module")
+def cell() -> SimCell:
+    return SimCell()
+
+
+def _scene(
+    cell: SimCell, objects: Sequence[tuple[CellObject, str]], method: Method
+) -> list[tuple[int, bool, dict[str, bool | None], object]]:
+    specs = [_spec(method, o.instance, facing, ("A1", "B2")[o.instance - 1]) for o, facing in objects]
+    records = run_scene(cell, [o for o, _ in objects], specs, default_cell(), _truth, GEOMETRY, seed=3)
+    return [
+        (r.instance, r.retry, r.outcomes_json(), r.final_T_world_obj and np.round(r.final_T_world_obj, 6).tolist())
+        for r in records
+    ]
+
+
+def test_a_scene_is_cleared_top_most_first_and_replays_the_same(cell: SimCell) -> None:
+    # two boxes lying on their faces: the iris brand down, the juno brand up and (85 mm deep) the higher one
+    objects = [
+        (_obj(1, "demo-iris", "down", 80.0, 30.0, 40.0), "down"),
+        (_obj(2, "demo-juno", "up", -90.0, 10.0, -15.0), "up"),
+    ]
+    first = _scene(cell, objects, Method.active)
+    assert [i for i, retry, *_ in first if not retry] == [2, 1]  # the top-most first
+    juno = next(o for i, r, o, _ in first if i == 2 and not r)
+    assert juno == {"first_pick": True, "second_pick": True, "place": True}
+    assert _scene(cell, objects, Method.active) == first  # reseeded per scene: the same trials again
+
+
+def test_the_baseline_does_not_attempt_a_brand_down_object(cell: SimCell) -> None:
+    record = run_trial(
+        cell,
+        [_obj(1, "demo-iris", "down", 0.0, 0.0, 0.0)],
+        _spec(Method.baseline, 1, "down"),
+        default_cell(),
+        _truth,
+        GEOMETRY,
+    )
+    assert not record.attempted and record.outcomes == {Stage.pick: None, Stage.place: None}
+    assert record.sim_seconds == 0.0 and record.transitions == ()
+
+
+def test_a_product_knocked_out_of_the_fingers_is_a_failed_pick(cell: SimCell, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The machine sees its gripper close on the product; the evidence sees it leave the fingers on the way."""
+    shoved: list[float] = []
+    start = SimPlacementCell._start
+
+    def start_then_shove(self: SimPlacementCell, stage: str) -> None:
+        start(self, stage)
+        if stage == "pick":
+
+            def shove() -> None:
+                shoved.append(self.cell.time_s)
+                self.cell.push(self.instance, (0.0, 0.0, -400.0))
+
+            self.cell.watch(0.05, shove)
+
+    monkeypatch.setattr(SimPlacementCell, "_start", start_then_shove)
+    record = run_trial(
+        cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.baseline, 1), default_cell(), _truth, GEOMETRY
+    )
+    assert shoved, "the shove never ran"
+    assert record.outcomes[Stage.pick] is False and record.outcomes[Stage.place] is False
+    held = record.traces["held.pick"]
+    assert held[0][1] == 1.0 and held[-1][1] == 0.0  # held at the lift, gone before the bin
+    assert record.failure is not None
+    assert DROP_MM > 0
+
+
+def test_a_place_out_of_reach_is_refused_before_the_arm_moves(cell: SimCell) -> None:
+    cell.reset([])
+    before = cell.ur5.actual_joints()
+    grasp = np.eye(4)
+    grasp[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    grasp[:3, 3] = (0.0, 0.0, 150.0)
+    far = np.eye(4)
+    far[:3, 3] = (-3000.0, 670.0, 150.0)
+    route = plan_route(cell.ur5, cell.layout.T_flange_gripper, grasp, grasp, grasp, far, cell.layout.ur5_home_joints)
+    assert isinstance(route, str) and ("reach" in route or "carry" in route)
+    np.testing.assert_array_equal(cell.ur5.actual_joints(), before)
