@@ -128,17 +128,19 @@ def run_loaded(
     transitions = run_machine(ctx, seconds)
     T_final = cell.object_poses()[sim.instance]
     verdict = sim.verdict or judge_place(T_final, catalog[slug], description, spec.bin_name)
-    placed = "place" in ctx.entered and verdict.success
+    # "Pick Succ.: The picking stage is success if the robot can grasp the object without dropping it before
+    # placing it": a product that slipped from the fingers and landed in the bin anyway was not placed
+    picked = "pick" in ctx.entered and sim.stage_held("pick")
+    placed = picked and "place" in ctx.entered and verdict.success
     if spec.method is Method.baseline:
-        outcomes: dict[Stage, bool | None] = {
-            Stage.pick: sim.stage_held("pick") if "pick" in ctx.entered else False,
-            Stage.place: placed,
-        }
+        outcomes: dict[Stage, bool | None] = {Stage.pick: picked, Stage.place: placed}
     else:
+        first = "first_pick" in ctx.entered and sim.stage_held("first_pick")
+        reached = "pick" in ctx.entered
         outcomes = {
-            Stage.first_pick: sim.stage_held("first_pick") if "first_pick" in ctx.entered else False,
-            Stage.second_pick: (sim.stage_held("pick") if "pick" in ctx.entered else None),
-            Stage.place: placed if "pick" in ctx.entered else None,
+            Stage.first_pick: first,
+            Stage.second_pick: picked if reached else None,
+            Stage.place: placed if reached else None,
         }
     seconds["total"] = time.perf_counter() - started
     camera.T_world_cam = sim.fixed_T_world_cam.copy()  # the next item is looked for in the tote again
