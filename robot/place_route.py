@@ -79,12 +79,6 @@ def _pick_moves(arm: RouteArm, route: Route) -> None:
     arm.line(route.T_world_up_tcp)
 
 
-def _place_moves(arm: RouteArm, route: Route) -> None:
-    arm.joints(route.carry_joints)
-    arm.line(route.T_world_pre_tcp)
-    arm.line(route.T_world_place_tcp)
-
-
 def plan_route(
     arm: SimPathArm,
     T_flange_tcp: NDArray[np.float64],
@@ -134,7 +128,8 @@ def plan_route(
                 )
                 twin = RouteArm(probe.arm.twin(), T_flange_tcp)
                 try:
-                    _place_moves(twin, route)
+                    run_carry(twin, route)
+                    run_insert(twin, route)
                     twin.line(T_pre)
                     twin.joints(np.asarray(home_joints, np.float64))
                 except ArmError as e:

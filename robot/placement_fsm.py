@@ -106,20 +106,28 @@ def _moving(ctx: TrialContext, move: Callable[[], None], ok: Next) -> Next:
 # --- the two-finger chain -----------------------------------------------------------------------------------------
 
 
-def _perceive(ctx: TrialContext) -> Next:
-    found = ctx.cell.find_brand()
+def _seeing(ctx: TrialContext, found: Found, what: str, then: str) -> Next:
+    """A perception state's end: what was seen is kept for planning, or the trial fails saying why not."""
     if found.item is None:
-        return ctx.fail(f"perceive: {found.reason}")
+        return ctx.fail(f"{what}: {found.reason}")
     ctx.seen = found.item
-    return Next("plan", found.reason)
+    return Next(then, found.reason)
+
+
+def _planning(ctx: TrialContext, found: Found, what: str, then: str) -> Next:
+    """A planning state's end: the plan is kept for the motion, or the trial fails saying why not."""
+    if found.item is None:
+        return ctx.fail(f"{what}: {found.reason}")
+    ctx.plan = found.item
+    return Next(then, found.reason)
+
+
+def _perceive(ctx: TrialContext) -> Next:
+    return _seeing(ctx, ctx.cell.find_brand(), "perceive", "plan")
 
 
 def _plan(ctx: TrialContext) -> Next:
-    found = ctx.cell.plan_grasp(ctx.seen)
-    if found.item is None:
-        return ctx.fail(f"plan: {found.reason}")
-    ctx.plan = found.item
-    return Next("pick", found.reason)
+    return _planning(ctx, ctx.cell.plan_grasp(ctx.seen), "plan", "pick")
 
 
 def _pick(ctx: TrialContext) -> Next:
@@ -155,19 +163,11 @@ def _check_place(ctx: TrialContext) -> Next:
 
 
 def _perceive_object(ctx: TrialContext) -> Next:
-    found = ctx.cell.find_object()
-    if found.item is None:
-        return ctx.fail(f"perceive object: {found.reason}")
-    ctx.seen = found.item
-    return Next("plan_suction", found.reason)
+    return _seeing(ctx, ctx.cell.find_object(), "perceive object", "plan_suction")
 
 
 def _plan_suction(ctx: TrialContext) -> Next:
-    found = ctx.cell.plan_suction(ctx.seen)
-    if found.item is None:
-        return ctx.fail(f"plan suction: {found.reason}")
-    ctx.plan = found.item
-    return Next("suction_pick", found.reason)
+    return _planning(ctx, ctx.cell.plan_suction(ctx.seen), "plan suction", "suction_pick")
 
 
 def _suction_pick(ctx: TrialContext) -> Next:

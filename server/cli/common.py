@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import typer
 from pydantic import ValidationError
@@ -113,3 +113,15 @@ def serve(s: Settings, host: str, port: int) -> None:
         proxy_headers=proxies is not None,
         forwarded_allow_ips=proxies,
     )
+
+
+def dask_client(scheduler: str | None, option: str = "--scheduler") -> Any:
+    """A client of the Dask cluster at ``scheduler`` (None: none), or a one-line failure naming ``option``."""
+    if not scheduler:
+        return None
+    from distributed import Client
+
+    try:
+        return Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
+    except OSError as exc:
+        raise fail(f"{option}: cannot reach {scheduler} ({exc})") from None

@@ -140,17 +140,10 @@ def generate(
         elapsed = time.perf_counter() - start
         bar.set_postfix_str(f"{written_views / elapsed:.1f} views/s" if elapsed > 0 else "")
 
-    client = None
-    if scheduler:
-        from distributed import Client
-
-        try:
-            client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
-        except OSError as exc:
-            raise common.fail(f"scheduler: cannot reach {scheduler} ({exc})") from None
+    client = common.dask_client(scheduler)
     try:
         with db.write_session() as session:
-            executor = client.get_executor() if client is not None else None  # type: ignore[no-untyped-call]
+            executor = client.get_executor() if client is not None else None
             report = common.run(
                 run_generate, session, common.blobs(s), request, common.admin_user(session), progress, executor
             )
@@ -158,7 +151,7 @@ def generate(
         bar.close()
         db.dispose()
         if client is not None:
-            client.close()  # type: ignore[no-untyped-call]
+            client.close()
     count = report.labels_dropped
     dropped = f"; {count} label(s) refused by the label checks (see the log)" if count else ""
     typer.echo(

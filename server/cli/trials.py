@@ -153,18 +153,11 @@ def run(
         bar.set_postfix_str(what)
         log.info(what)
 
-    client = None
-    if scheduler:
-        from distributed import Client
-
-        try:
-            client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
-        except OSError as exc:
-            raise common.fail(f"--scheduler: cannot reach {scheduler} ({exc})") from None
+    client = common.dask_client(scheduler)
     try:
         with db.read_session() as session:
             user = common.admin_user(session)
-        executor = client.get_executor() if client is not None else None  # type: ignore[no-untyped-call]
+        executor = client.get_executor() if client is not None else None
         report = common.run(run_trials, db, common.blobs(s), request, user, progress, executor)
     except KeyboardInterrupt:
         bar.close()
@@ -175,7 +168,7 @@ def run(
         bar.close()
         db.dispose()
         if client is not None:
-            client.close()  # type: ignore[no-untyped-call]
+            client.close()
     typer.echo(
         f"run {report.run_id}: {report.ran} trial(s) run, {report.skipped} already done, {report.retried} retried; "
         f"{report.placed} placed; {report.seconds:.1f} s"

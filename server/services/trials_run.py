@@ -37,7 +37,7 @@ from robot.sim_trial_run import TrialSpec, run_scene
 from robot.trial_record import Method, TrialRecord
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.models import Product, Scene, SceneObject, Trial, TrialRun, User
+from server.db.models import Product, Scene, Trial, TrialRun, User
 from server.services.errors import InvalidInput
 from server.services.robot_cell import cell_catalog, scene_cell_objects
 from server.services.trials_store import benchmark_dataset, finish_run, finished, open_run, store_trial
@@ -339,14 +339,3 @@ def run_trials(
     return TrialsRunReport(
         run_id, counts["ran"], counts["skipped"], counts["retried"], counts["placed"], time.perf_counter() - started
     )
-
-
-def scene_products(session: Session, scene_id: int) -> list[tuple[int, str]]:
-    """(instance, product slug) of a scene's objects."""
-    rows = session.execute(
-        select(SceneObject.instance, Product.slug)
-        .join(Product, Product.id == SceneObject.product_id)
-        .where(SceneObject.scene_id == scene_id)
-        .order_by(SceneObject.instance)
-    ).all()
-    return [(int(i), str(s)) for i, s in rows]

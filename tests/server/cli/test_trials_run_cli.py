@@ -15,7 +15,7 @@ from sqlalchemy import func, select
 
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.models import Trial
+from server.db.models import Dataset, Scene, Trial
 from tests.conftest import TEXTPNP, Run
 from tests.server.trial_bench import LAYOUT, trial_bench
 
@@ -96,3 +96,43 @@ def test_a_work_order_writes_the_item_location_report(
     assert {b["bin_id"]: b["contents"] for b in report["bins"]}["A3"] == ["demo-iris"]
     bad = textpnp("trials", "task", str(order), "--out", str(tmp_path / "no" / "r.json"), check=False)
     assert bad.returncode == 1 and "error: --out" in bad.stderr
+
+
+def test_a_dask_cluster_runs_the_same_trials_as_the_local_process(
+    textpnp: Run, database: Database, blobs: BlobStore
+) -> None:
+    """`--scheduler` sends the scenes to a Dask cluster (a local one with 2 worker processes): the same trials."""
+    from distributed import LocalCluster
+
+    with database.write_session() as session:
+        trial_bench(session, blobs, "local")
+        trial_bench(session, blobs, "dask")
+    textpnp("trials", "run", "--benchmark", "local", "--method", "baseline", "--no-keyframes")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:  # type: ignore[no-untyped-call]
+        out = textpnp(
+            "trials",
+            "run",
+            "--benchmark",
+            "dask",
+            "--method",
+            "baseline",
+            "--no-keyframes",
+            "--scheduler",
+            cluster.scheduler_address,
+        ).stdout
+    assert "3 trial(s) run" in out
+    with database.read_session() as session:
+        rows = session.execute(
+            select(Dataset.name, Scene.name, Trial.instance, Trial.retry, Trial.outcomes, Trial.final_place)
+            .join(Scene, Scene.id == Trial.scene_id)
+            .join(Dataset, Dataset.id == Scene.dataset_id)
+            .order_by(Scene.name, Trial.instance, Trial.retry)
+        ).all()
+    by_benchmark: dict[str, list[tuple[object, ...]]] = {}
+    for benchmark, *rest in rows:
+        by_benchmark.setdefault(benchmark, []).append(tuple(rest))
+    assert by_benchmark["local"] == by_benchmark["dask"] and len(by_benchmark["local"]) >= 3
+    bad = textpnp(
+        "trials", "run", "--benchmark", "dask", "--method", "active", "--scheduler", "tcp://127.0.0.1:1", check=False
+    )
+    assert bad.returncode == 1 and "--scheduler: cannot reach" in bad.stderr
