@@ -20,6 +20,7 @@ and the key-frame strip of one active trial there (the README's pictures).
 
     python bench/trials_bench.py [--scale 1.0] [--seed 0] [--workers N] [--methods baseline,active]
         [--perception truth|fcn --model-from DIR --model-id N --object-model-id M] [--keyframes] [--pictures DIR]
+        [--keep DIR]
 """
 
 from __future__ import annotations
@@ -89,8 +90,8 @@ def plot(table: TrialsTable, path: Path) -> None:
             low, high = rate.interval
             xs.append(i + (k - 0.5) * 0.36)
             ys.append(rate.rate)
-            lo.append(rate.rate - low)
-            hi.append(high - rate.rate)
+            lo.append(max(0.0, rate.rate - low))  # the interval's ends can round past the rate at 0 and 1
+            hi.append(max(0.0, high - rate.rate))
         ax.bar(xs, ys, width=0.34, color=colour, label=f"{method.value} place")
         ax.errorbar(xs, ys, yerr=[lo, hi], fmt="none", ecolor="black", capsize=2, linewidth=0.8)
     ax.set_xticks(range(len(rows)), labels, fontsize=7)
@@ -146,11 +147,14 @@ def main() -> None:
     parser.add_argument("--object-model-id", type=int, help="the object model's id there (fcn, active)")
     parser.add_argument("--keyframes", action="store_true", help="render every trial's key frames (slower)")
     parser.add_argument("--pictures", type=Path, help="write the plot and a key-frame strip here")
+    parser.add_argument("--keep", type=Path, help="keep the catalog (database and blobs) in this new folder")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     methods = [Method(m) for m in args.methods.split(",")]
     print(f"cores: {os.cpu_count()} (load average {os.getloadavg()[0]:.1f})")
-    folder = Path(tempfile.mkdtemp(prefix="trials-bench-"))
+    if args.keep is not None:
+        args.keep.mkdir(parents=True)
+    folder = args.keep or Path(tempfile.mkdtemp(prefix="trials-bench-"))
     started = time.perf_counter()
     try:
         if args.model_from is not None:
@@ -196,7 +200,8 @@ def main() -> None:
             strip(db, blobs, args.pictures / "trial-strip.png")
         db.dispose()
     finally:
-        shutil.rmtree(folder, ignore_errors=True)
+        if args.keep is None:
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 if __name__ == "__main__":
