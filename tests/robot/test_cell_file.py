@@ -70,7 +70,7 @@ def test_the_paper_cell_geometry() -> None:
     # neighbouring bins one inner width (or height) and one board apart; the bottom floor above the shelf's foot
     a1, a2, b1 = cell.shelf.bin("A1"), cell.shelf.bin("A2"), cell.shelf.bin("B1")
     assert a2.pose.xyz_mm[1] - a1.pose.xyz_mm[1] == pytest.approx(200.0 + 12.0)
-    assert b1.pose.xyz_mm[2] - a1.pose.xyz_mm[2] == pytest.approx(160.0 + 12.0)
+    assert b1.pose.xyz_mm[2] - a1.pose.xyz_mm[2] == pytest.approx(230.0 + 12.0)
     assert a1.pose.xyz_mm[2] == pytest.approx(cell.shelf.pose.xyz_mm[2] + 60.0) and a1.inner_mm == (220.0, 200.0, 230.0)
     with pytest.raises(KeyError, match="no bin 'C1'"):
         cell.shelf.bin("C1")
