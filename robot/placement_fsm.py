@@ -60,7 +60,7 @@ class PlacementCell(Protocol):
     def suck(self, plan: object) -> None: ...  # approach, vacuum on, press, lift
     def suction_attached(self) -> bool: ...  # the filtered "well attached" now
     def release_suction(self) -> None: ...  # vacuum off and back off after a suction that did not hold
-    def present(self) -> None: ...  # put the object down free of the clutter, its brand name where it can be seen
+    def present(self) -> str: ...  # put the object down free of the clutter, brand name where it can be seen; how
 
 
 @dataclass(frozen=True)
@@ -190,7 +190,11 @@ def _check_suction(ctx: TrialContext) -> Next:
 
 
 def _present(ctx: TrialContext) -> Next:
-    return _moving(ctx, ctx.cell.present, Next("perceive", "put down free of the clutter"))
+    try:
+        how = ctx.cell.present()
+    except MotionFailed as e:
+        return ctx.fail(f"motion: {e}")
+    return Next("perceive", how)
 
 
 def placement_machine(method: Method) -> StateMachine[TrialContext]:

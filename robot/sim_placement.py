@@ -435,12 +435,13 @@ class SimPlacementCell:
         except ArmError as e:
             raise MotionFailed(str(e)) from e
 
-    def present(self) -> None:
+    def present(self) -> str:
         try:
             if self.brand_seen_in_clutter:
                 self._put_down()
-            else:
-                self._turn_up()
+                return "brand name seen: set down in the uncluttered tote"
+            self._turn_up()
+            return "brand name unseen: held up cup-up for the UR5"
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
 

@@ -118,7 +118,7 @@ def run(
         str | None, typer.Option(help="Run the trials on a Dask cluster, e.g. tcp://host:8786.")
     ] = None,
     keyframes: Annotated[bool, typer.Option(help="Render the key frames of every trial.")] = True,
-    retry: Annotated[bool, typer.Option(help="Retry failed items once at the end of the run.")] = True,
+    retry: Annotated[bool, typer.Option(help="Retry failed items in the tote once, at the scene's end.")] = True,
 ) -> None:
     """Run the placement trials of a method on every object of a benchmark (one trial each), storing each as it
     ends; a re-run continues the run and never repeats a finished trial."""

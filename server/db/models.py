@@ -313,7 +313,7 @@ class Trial(Base):
     ``traces`` sensor rows by name (first column the time in s); ``seconds`` wall-clock seconds per state;
     ``final_T_world_obj`` where the object ended (4 × 4, mm, the cell's world frame), ``final_place`` where it was
     judged to be; ``keyframes`` blob digests of PNG key frames by moment. ``retry`` marks the retry of a failed item
-    at the end of a run, kept apart from first attempts.
+    at the end of its scene, kept apart from first attempts.
     """
 
     __tablename__ = "trials"

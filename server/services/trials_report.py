@@ -313,7 +313,7 @@ def format_table(t: TrialsTable) -> str:
     if retried:
         out += [
             "",
-            "Retries at the end of a run (not in the rates): failed first attempts, retried, placed by the retry",
+            "Retries at the end of each scene (not in the rates): failed first attempts, retried, placed by the retry",
         ]
         for r in retried:
             out.append(

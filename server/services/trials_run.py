@@ -37,7 +37,7 @@ from robot.sim_trial_run import TrialSpec, run_scene
 from robot.trial_record import Method, TrialRecord
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.models import Product, Scene, Trial, TrialRun, User
+from server.db.models import Product, Scene, TrialRun, User
 from server.services.errors import InvalidInput
 from server.services.robot_cell import cell_catalog, scene_cell_objects
 from server.services.trials_store import benchmark_dataset, finish_run, finished, open_run, store_trial
@@ -244,30 +244,10 @@ def _results(
         yield futures[future], future.result()
 
 
-def _scene_done(job: SceneJob, done: set[tuple[int, int, bool]], failed: set[tuple[int, int]], retry: bool) -> bool:
-    """Every object's first attempt is stored and, with retries, every failed one that ended in the tote has its
-    retry stored."""
-    for spec in job.specs:
-        if (job.scene_id, spec.instance, False) not in done:
-            return False
-        if retry and (job.scene_id, spec.instance) in failed and (job.scene_id, spec.instance, True) not in done:
-            return False
-    return True
-
-
-def _stored_failures(session: Session, run_id: int) -> set[tuple[int, int]]:
-    """(scene id, instance) of the run's attempted first trials that did not place their object and left it in the
-    cluttered tote (the ones a scene retries)."""
-    rows = session.execute(
-        select(Trial.scene_id, Trial.instance).where(
-            Trial.run_id == run_id,
-            Trial.retry.is_(False),
-            Trial.attempted.is_(True),
-            Trial.succeeded.is_(False),
-            Trial.final_place == "tote",
-        )
-    ).all()
-    return {(int(s), int(i)) for s, i in rows}
+def _scene_done(job: SceneJob, done: set[tuple[int, int, bool]]) -> bool:
+    """A scene's trials (first attempts and retries) are stored in one transaction when it ends: it is done when
+    its first attempts are there."""
+    return all((job.scene_id, spec.instance, False) in done for spec in job.specs)
 
 
 def run_trials(
@@ -298,9 +278,9 @@ def run_trials(
         run_id = run.id
         jobs = plan_jobs(session, request, bins)
         done = finished(session, run_id)
-        failed = _stored_failures(session, run_id)
+        already_finished = run.finished_at is not None
         session.commit()
-    todo = [j for j in jobs if not _scene_done(j, done, failed, request.retry)]
+    todo = [j for j in jobs if not _scene_done(j, done)]
     total = sum(len(j.specs) for j in jobs)
     config = WorkerConfig(
         db.url,
@@ -333,9 +313,10 @@ def run_trials(
             if progress is not None:
                 placed = sum(r.succeeded for r in records)
                 progress(first_done, total, f"{job.scene}: {placed} of {len(job.specs)} placed")
-    with db.write_session() as session:
-        finish_run(session, run_id)
-        session.commit()
+    if todo or not already_finished:
+        with db.write_session() as session:
+            finish_run(session, run_id)
+            session.commit()
     return TrialsRunReport(
         run_id, counts["ran"], counts["skipped"], counts["retried"], counts["placed"], time.perf_counter() - started
     )

@@ -26,7 +26,7 @@ from server.db.engine import Database
 from server.db.models import Scene
 from server.services.errors import InvalidInput
 from server.services.robot_cell import scene_cell_objects
-from server.services.trials_run import TrialWorker, WorkerConfig
+from server.services.trials_run import TrialsRequest, TrialWorker, WorkerConfig
 from server.services.trials_store import benchmark_dataset
 
 log = logging.getLogger(__name__)
@@ -54,6 +54,7 @@ def run_task(
 ) -> TaskResult:
     """Carry out the work order in ``task_file`` with ``method``; a bad file is :class:`InvalidInput` naming the
     file's field (its JSON path)."""
+    TrialsRequest("", method, (), perception, model_id, object_model_id, seed).check()  # the options a run takes
     config = WorkerConfig(db.url, str(blobs.root), "", perception, model_id, object_model_id, False)
     worker = TrialWorker(config)
     bins = [b.name for b in worker.description.shelf.bins]

@@ -87,8 +87,9 @@ class ScriptedCell:
     def release_suction(self) -> None:
         self._do("release_suction")
 
-    def present(self) -> None:
+    def present(self) -> str:
         self._do("present")
+        return "put down in the uncluttered tote"
 
 
 def _run(cell: ScriptedCell, method: Method, limits: Limits | None = None) -> tuple[TrialContext, list[str]]:

@@ -34,7 +34,7 @@ def test_the_report_in_every_format(textpnp: Run, trials: None, tmp_path: Path) 
     assert "Table III: placement trials on benchmark 'bench', truth perception" in text
     single = next(line for line in text.splitlines() if line.startswith("Single-1"))
     assert single.split()[:8] == ["Single-1", "2", "1.00", "[0.34,", "1.00]", "0.50", "[0.09,", "0.91]"]
-    assert "Retries at the end of a run" in text
+    assert "Retries at the end of each scene" in text
 
     data = json.loads(textpnp("trials", "report", "--benchmark", "bench", "--format", "json").stdout)
     assert data["runs"]["baseline"]["seed"] == 2 and len(data["rows"]) == 12

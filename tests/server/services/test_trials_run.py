@@ -84,8 +84,10 @@ def test_an_interrupted_run_resumes_with_exactly_one_trial_per_object(database: 
     assert len(firsts) == len(set(firsts))
     assert [t for t in trials if t[0] == first[0][0]] == first  # what was stored before stays as it was
     assert report.skipped == len([t for t in first if not t[2]])
-    again = run_trials(database, blobs, request, None)  # a finished run has nothing left to do
+    replayed: list[str] = []
+    again = run_trials(database, blobs, request, None, lambda d, t, w: replayed.append(w))
     assert (again.ran, again.retried) == (0, 0) and _trials(database) == trials
+    assert replayed == []  # a finished run has nothing left to do: no scene is simulated again
 
 
 def test_the_same_seed_gives_the_same_trials(tmp_path: Path, database: Database, blobs: BlobStore) -> None:
@@ -136,6 +138,10 @@ def test_a_work_order_places_its_items_and_reports_where_everything_ended(
     assert bins["B2"] == ["demo-juno"] and sum(len(c) for c in bins.values()) == 1
     assert result.report["tote"]["contents"] == ["demo-iris"]  # not ordered: still in the tote
     assert result.report["work_order"] == [{"instance": 1, "bin": "B2", "placed": True, "failure": None}]
+    with pytest.raises(InvalidInput, match="model_id"):
+        run_task(database, blobs, task, Method.baseline, perception="fcn")
+    with pytest.raises(InvalidInput, match="seed"):
+        run_task(database, blobs, task, Method.baseline, seed=-1)
     task.write_text(json.dumps({**order, "work_order": [{"item": "demo-nothere", "bin": "B2"}]}))
     with pytest.raises(InvalidInput, match="demo-nothere"):
         run_task(database, blobs, task, Method.baseline)
