@@ -16,6 +16,7 @@ from typing import Annotated, Any
 
 import typer
 
+from robot.trial_record import Method
 from server.blobs import atomic_write
 from server.cli import common
 from server.services.trials_report import default_perception, format_table, to_csv, to_json, trials_table
@@ -30,11 +31,6 @@ class Perception(enum.StrEnum):
 
     truth = "truth"
     fcn = "fcn"
-
-
-class MethodChoice(enum.StrEnum):
-    baseline = "baseline"
-    active = "active"
 
 
 class ReportFormat(enum.StrEnum):
@@ -103,7 +99,7 @@ def _subsets(values: list[str]) -> tuple[Any, ...]:
 @app.command()
 def run(
     benchmark: Annotated[str, typer.Option(help="The benchmark dataset (`textpnp benchmark build`).")],
-    method: Annotated[MethodChoice, typer.Option(help="baseline: the UR5 alone; active: the UR3's suction first.")],
+    method: Annotated[Method, typer.Option(help="baseline: the UR5 alone; active: the UR3's suction first.")],
     subset: Annotated[list[str], typer.Option(help="Only these subsets (repeatable), e.g. clutter-7.")] = [],  # noqa: B006
     perception: Annotated[Perception, typer.Option(help="truth: the scene's own labels; fcn: the trained nets.")] = (
         Perception.truth
@@ -124,7 +120,6 @@ def run(
     ends; a re-run continues the run and never repeats a finished trial."""
     from tqdm import tqdm
 
-    from robot.trial_record import Method
     from server.services.trials_run import TrialsRequest, run_trials
 
     common.checked_name(benchmark, "--benchmark")
@@ -132,7 +127,7 @@ def run(
         raise common.fail("--workers, --scheduler: choose one (the cluster has its own workers)")
     request = TrialsRequest(
         benchmark,
-        Method(method.value),
+        method,
         _subsets(subset),
         perception.value,
         model,
@@ -182,7 +177,7 @@ def run(
 def task(
     file: Annotated[Path, typer.Argument(help="The work order (JSON): a benchmark scene and items with target bins.")],
     out: Annotated[Path, typer.Option(help="Where to write the item-location report (JSON).")],
-    method: Annotated[MethodChoice, typer.Option(help="baseline or active.")] = MethodChoice.active,
+    method: Annotated[Method, typer.Option(help="baseline or active.")] = Method.active,
     perception: Annotated[Perception, typer.Option(help="truth or fcn.")] = Perception.truth,
     model: Annotated[int | None, typer.Option(help="The brand-name model's id (fcn).")] = None,
     object_model: Annotated[int | None, typer.Option(help="The object model's id (fcn, active).")] = None,
@@ -193,7 +188,6 @@ def task(
     from tqdm import tqdm
 
     from robot.task_file import write_report
-    from robot.trial_record import Method
     from server.services.trials_task import run_task
 
     if not file.is_file():
@@ -217,7 +211,7 @@ def task(
             db,
             common.blobs(s),
             file,
-            Method(method.value),
+            method,
             perception=perception.value,
             model_id=model,
             object_model_id=object_model,
