@@ -5,7 +5,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -51,6 +51,40 @@ class Settings(BaseSettings):
     login_window_minutes: float = Field(default=15.0, gt=0, description="The window of those limits, minutes (429).")
     host: str = "127.0.0.1"
     port: int = 8000
+    jobs_in_process: bool | None = Field(
+        default=None,
+        description="Run queued jobs inside the API process too (None: yes on SQLite, no on PostgreSQL, where "
+        "`textpnp worker` processes run them).",
+    )
+    job_concurrency: int = Field(
+        default=1, ge=0, le=64, description="Jobs one worker process (or the API, when it runs jobs) runs at once."
+    )
+    job_heartbeat_s: float = Field(
+        default=2.0, gt=0, description="How often a job worker reports a running job alive, s."
+    )
+    job_stale_s: float = Field(
+        default=20.0,
+        gt=0,
+        description="A running job whose worker sent no heartbeat for this long is failed or resumed, s.",
+    )
+    job_poll_s: float = Field(default=1.0, gt=0, description="How often an idle job worker looks for queued jobs, s.")
+    job_max_attempts: int = Field(default=3, ge=1, description="Claims of one job before its worker deaths fail it.")
+
+    @model_validator(mode="after")
+    def _heartbeats_fit(self) -> Settings:
+        if self.job_stale_s < 2 * self.job_heartbeat_s:
+            raise ValueError(
+                f"job_stale_s ({self.job_stale_s}) must be at least twice job_heartbeat_s ({self.job_heartbeat_s}): "
+                "a live worker would be taken for dead"
+            )
+        return self
+
+    @property
+    def runs_jobs_in_process(self) -> bool:
+        """Whether the API process runs queued jobs itself (the one-command demo on SQLite does)."""
+        if self.jobs_in_process is not None:
+            return self.jobs_in_process
+        return self.resolved_database_url.startswith("sqlite")
 
     @property
     def resolved_database_url(self) -> str:

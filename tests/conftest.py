@@ -143,7 +143,11 @@ def tokens(fresh_db: FreshDb) -> Tokens:
 
 @pytest.fixture
 def settings(tmp_path: Path, db_url: str) -> Settings:
-    return Settings(data_dir=tmp_path / "data", database_url=db_url, max_upload_mb=4)
+    # jobs run in the app's own worker on both databases, picked up at once (the cross-process workers have their
+    # own tests: tests/server/test_job_worker*.py)
+    return Settings(
+        data_dir=tmp_path / "data", database_url=db_url, max_upload_mb=4, jobs_in_process=True, job_poll_s=0.1
+    )
 
 
 @pytest.fixture

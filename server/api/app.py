@@ -21,7 +21,7 @@ from server.api.limits import BodySizeLimit, PointBudget
 from server.api.routes import datasets, exports, jobs, labels, prelabel, products, scenes, trials, users, views
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.services.jobs import fail_interrupted_jobs
+from server.job_worker import JobWorker
 from server.settings import Settings, get_settings
 
 log = logging.getLogger(__name__)
@@ -35,10 +35,12 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        with database.write_session() as session:
-            interrupted = fail_interrupted_jobs(session)
-        if interrupted:
-            log.warning("marked %d job(s) failed: interrupted by a server restart", interrupted)
+        # Jobs run in job workers; this process runs them too on SQLite (the one-command demo) and in any case
+        # reaps the jobs of workers that died, so no job stays "running" for ever.
+        threads = settings.job_concurrency if settings.runs_jobs_in_process else 0
+        worker = JobWorker(database, app.state.blobs, settings, threads, role="api")
+        worker.reap()
+        app.state.jobs = worker.start()
         # Everything loaded so far (numpy, torch, shapely, SQLAlchemy's mappers: ~300,000 objects) lives as long
         # as the process; out of the collector's sight, a request that allocates many containers (a 100,000-point
         # polygon is 100,000 lists) no longer pays full collections over all of it: parsing that body took
@@ -46,6 +48,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
         gc.collect()
         gc.freeze()
         yield
+        worker.stop(drain=5.0)
         if db is None:
             database.dispose()
 

@@ -96,23 +96,30 @@ def upgrade(s: Settings) -> None:
     log.info("database at revision %s", migrate.current(s.resolved_database_url))
 
 
-def serve(s: Settings, host: str, port: int) -> None:
+def serve(s: Settings, host: str, port: int, workers: int = 1) -> None:
+    """Serve the API on ``host:port`` with ``workers`` processes (each builds its app from the environment's
+    settings, so several need everything in TEXTPNP_* variables, as ``common.settings()`` reads them)."""
     import uvicorn
 
     from server.api.app import create_app
 
-    log.info("serving on http://%s:%d/", host, port)
+    log.info("serving on http://%s:%d/ with %d API worker(s)", host, port, workers)
+    if workers > 1 and s.resolved_database_url.startswith("sqlite"):
+        log.warning("%d API workers on SQLite share one writer: use PostgreSQL to scale (see README)", workers)
     # X-Forwarded-For is believed only from the proxies named: by default from none (uvicorn would believe any
     # process on 127.0.0.1, which lets it pick the address the login throttle counts)
     proxies = s.forwarded_allow_ips
-    uvicorn.run(
-        create_app(s),
-        host=host,
-        port=port,
-        log_level="info",
-        proxy_headers=proxies is not None,
-        forwarded_allow_ips=proxies,
-    )
+    options: dict[str, Any] = {
+        "host": host,
+        "port": port,
+        "log_level": "info",
+        "proxy_headers": proxies is not None,
+        "forwarded_allow_ips": proxies,
+    }
+    if workers > 1:  # uvicorn starts each worker from an import string
+        uvicorn.run("server.api.app:create_app", factory=True, workers=workers, **options)
+    else:
+        uvicorn.run(create_app(s), **options)
 
 
 def dask_client(scheduler: str | None, option: str = "--scheduler") -> Any:

@@ -18,6 +18,7 @@ from server.cli.synth import app as synth_app
 from server.cli.trials import app as trials_app
 from server.cli.users import app as users_app
 from server.cli.views import app as views_app
+from server.cli.worker import worker
 
 app = typer.Typer(
     help="textpnp: datasets and labels for robot pick-and-place with semantic labels.", no_args_is_help=True
@@ -34,6 +35,7 @@ app.add_typer(benchmark_app, name="benchmark")
 app.add_typer(capture_app, name="capture")
 app.add_typer(robot_app, name="robot")
 app.add_typer(trials_app, name="trials")
+app.command()(worker)
 
 
 @app.callback()
@@ -49,11 +51,23 @@ def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Debug lo
 def serve(
     host: Annotated[str | None, typer.Option(help="Interface to listen on.")] = None,
     port: Annotated[int | None, typer.Option(help="TCP port.")] = None,
+    workers: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            max=64,
+            help="API processes sharing the port (PostgreSQL: every request's state is in the database; on "
+            "SQLite more than one only adds processes queueing for its one writer).",
+        ),
+    ] = 1,
 ) -> None:
-    """Migrate the database, then serve the API and the web UI."""
+    """Migrate the database, then serve the API and the web UI.
+
+    On SQLite the server also runs queued jobs itself; on PostgreSQL start `textpnp worker` processes for them
+    (TEXTPNP_JOBS_IN_PROCESS=true makes the server run them too)."""
     settings = common.settings()
     common.run(common.upgrade, settings)
-    common.serve(settings, host or settings.host, port or settings.port)
+    common.serve(settings, host or settings.host, port or settings.port, workers)
 
 
 @app.command()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sqlite3
 import threading
 from collections.abc import Iterator
@@ -87,7 +88,15 @@ class Database:
             self.read_engine = _sqlite_engine(url, "BEGIN")
             self.write_engine = _sqlite_engine(url, "BEGIN IMMEDIATE", threading.Lock())
         else:
-            self.read_engine = create_engine(url, pool_size=10, max_overflow=30, pool_pre_ping=True, **JSON_OPTIONS)
+            # application_name: pg_stat_activity tells which process (API worker, job worker) holds a connection
+            self.read_engine = create_engine(
+                url,
+                pool_size=10,
+                max_overflow=30,
+                pool_pre_ping=True,
+                connect_args={"application_name": f"textpnp:{os.getpid()}"},
+                **JSON_OPTIONS,
+            )
             self.write_engine = self.read_engine
         self._read = sessionmaker(self.read_engine, expire_on_commit=False)
         self._write = sessionmaker(self.write_engine, expire_on_commit=False)

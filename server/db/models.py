@@ -208,10 +208,14 @@ class LabelRevision(Base):
 
 
 class Job(Base):
-    """Long work (export, synthesis, training) with its progress in [0, 1]."""
+    """Long work (export, training, pre-labelling) with its progress in [0, 1].
+
+    Queued by the API, claimed and run by a job worker (``worker``: host:pid:name) that sends heartbeats
+    (``heartbeat_at``) while it runs; ``attempts`` counts claims (a resumable job is claimed again after its worker
+    died)."""
 
     __tablename__ = "jobs"
-    __table_args__ = AUTOINCREMENT
+    __table_args__ = (Index("ix_jobs_status_id", "status", "id"), AUTOINCREMENT)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     kind: Mapped[str] = mapped_column(String(64))
@@ -225,6 +229,10 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
     finished_at: Mapped[datetime | None] = mapped_column(default=None)
+    worker: Mapped[str | None] = mapped_column(String(200), default=None)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(default=None)
+    started_at: Mapped[datetime | None] = mapped_column(default=None)
+    attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
 
 class PrelabelModel(Base):

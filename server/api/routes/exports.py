@@ -3,15 +3,15 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import FileResponse
 
-from labeling.formats.export import ExportCancelled
 from labeling.formats.model import categories_for
-from server.api.deps import BlobsDep, CurrentUser, Reader, SessionDep, SettingsDep
-from server.jobs_runner import Report, start_job
+from server.api.deps import CurrentUser, Reader, SessionDep, SettingsDep
+from server.api.routes.jobs import enqueue
+from server.job_kinds import export_request
 from server.schemas.exports import CategoryOut, ExportIn
 from server.schemas.jobs import JobOut
 from server.services import exports as svc
 from server.services import jobs
-from server.services.errors import Cancelled, Conflict
+from server.services.errors import Conflict
 
 router = APIRouter(prefix="/exports", tags=["exports"])
 
@@ -28,43 +28,10 @@ def categories(session: SessionDep, _: Reader) -> list[CategoryOut]:
 
 
 @router.post("", response_model=JobOut, status_code=202)
-def create_export(
-    data: ExportIn, request: Request, session: SessionDep, blobs: BlobsDep, settings: SettingsDep, user: CurrentUser
-) -> JobOut:
-    """Start an export job; follow it at ``/jobs/{id}`` and download the zip at ``/exports/{id}/download``."""
-    export = svc.ExportRequest(
-        format=data.format,
-        dataset_id=data.dataset_id,
-        subsets=tuple(data.subsets),
-        environment=data.environment,
-        statuses=tuple(data.statuses),
-        kinds=tuple(data.kinds),
-        products=tuple(data.products),
-        split=data.split,
-        kfold=data.kfold,
-        seed=data.seed,
-        include_failing_brandnames=data.include_failing_brandnames,
-    )
-    svc.check_request(session, export)  # a bad request is a 422 now, not a failed job later
-    job = jobs.create_job(session, "export", data.model_dump(mode="json"), user)
-    db = request.app.state.db
-    target = settings.data_dir / "exports" / f"export-{job.id}.zip"
-
-    def work(report: Report) -> dict[str, object]:
-        def progress(done: int, total: int) -> bool:
-            if done % 200 and done != total:
-                return True
-            return report(0.95 * done / total, f"views {done}/{total}")
-
-        with db.read_session() as read:
-            try:
-                manifest = svc.run_export(read, blobs, export, target, progress)
-            except ExportCancelled:
-                raise Cancelled() from None
-        return {"file": target.name, "manifest": manifest}
-
-    start_job(db, job.id, work)
-    return JobOut.model_validate(job)
+def create_export(data: ExportIn, request: Request, session: SessionDep, user: CurrentUser) -> JobOut:
+    """Queue an export job; follow it at ``/jobs/{id}`` and download the zip at ``/exports/{id}/download``."""
+    svc.check_request(session, export_request(data))  # a bad request is a 422 now, not a failed job later
+    return enqueue(request, session, "export", data.model_dump(mode="json"), user)
 
 
 @router.get("/{job_id}/download", response_class=FileResponse, responses={200: {"content": {"application/zip": {}}}})

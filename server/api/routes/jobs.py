@@ -1,14 +1,24 @@
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Any
+
+from fastapi import APIRouter, Request
 
 from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep
 from server.db.enums import JobStatus
+from server.db.models import User
 from server.schemas.common import Page
 from server.schemas.jobs import JobOut
 from server.services import jobs as svc
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+
+def enqueue(request: Request, session: SessionDep, kind: str, params: dict[str, Any], user: User) -> JobOut:
+    """Queue a job for the job workers (and wake this process's own, when it runs jobs)."""
+    job = svc.create_job(session, kind, params, user)
+    request.app.state.jobs.wake()
+    return JobOut.model_validate(job)
 
 
 @router.get("", response_model=Page[JobOut])

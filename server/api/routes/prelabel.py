@@ -7,12 +7,11 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, Request, Response, UploadFile
 
 from server.api.deps import BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep
+from server.api.routes.jobs import enqueue
 from server.db.enums import ModelKind, Role
-from server.jobs_runner import start_job
 from server.schemas.common import Page
 from server.schemas.jobs import JobOut
 from server.schemas.prelabel import ClickIn, ClickOut, ModelOut, RunIn, TrainIn
-from server.services import jobs
 from server.services import prelabel_models as models
 from server.services.click import click_segment
 from server.services.datasets import get_dataset
@@ -22,36 +21,23 @@ router = APIRouter(tags=["prelabel"])
 
 
 @router.post("/prelabel/train", response_model=JobOut, status_code=202)
-def train(data: TrainIn, request: Request, session: SessionDep, blobs: BlobsDep, user: CurrentUser) -> JobOut:
-    """Start training a pre-labeller (reviewer role); the job's result names the new model and its held-out IoU."""
-    from server.services.prelabel_train import TrainRequest, train_model
+def train(data: TrainIn, request: Request, session: SessionDep, user: CurrentUser) -> JobOut:
+    """Queue training a pre-labeller (reviewer role); the job's result names the new model and its held-out IoU."""
+    from server.services.prelabel_train import TrainRequest
 
     require_role(user, Role.reviewer, "training a pre-labeller")
     get_dataset(session, data.dataset_id)
-    train_request = TrainRequest(**data.model_dump())
-    train_request.check()
-    job = jobs.create_job(session, "prelabel-train", data.model_dump(mode="json"), user)
-    db, job_id, user_id = request.app.state.db, job.id, user.id
-    start_job(db, job_id, lambda report: train_model(db, blobs, train_request, user_id, report, job_id))
-    return JobOut.model_validate(job)
+    TrainRequest(**data.model_dump()).check()
+    return enqueue(request, session, "prelabel-train", data.model_dump(mode="json"), user)
 
 
 @router.post("/prelabel/run", response_model=JobOut, status_code=202)
-def run(data: RunIn, request: Request, session: SessionDep, blobs: BlobsDep, user: CurrentUser) -> JobOut:
-    """Start pre-labelling the dataset's views that have no labels of the model's kind (reviewer role)."""
-    from server.services.prelabel_run import prelabel_dataset
-
+def run(data: RunIn, request: Request, session: SessionDep, user: CurrentUser) -> JobOut:
+    """Queue pre-labelling the dataset's views that have no labels of the model's kind (reviewer role)."""
     require_role(user, Role.reviewer, "running the pre-labeller")
     get_dataset(session, data.dataset_id)
     models.get_model(session, data.model_id)
-    job = jobs.create_job(session, "prelabel-run", data.model_dump(mode="json"), user)
-    db, user_id = request.app.state.db, user.id
-    start_job(
-        db,
-        job.id,
-        lambda report: prelabel_dataset(db, blobs, data.dataset_id, data.model_id, user_id, report, data.limit),
-    )
-    return JobOut.model_validate(job)
+    return enqueue(request, session, "prelabel-run", data.model_dump(mode="json"), user)
 
 
 @router.get("/models", response_model=Page[ModelOut])

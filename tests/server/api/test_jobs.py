@@ -1,4 +1,4 @@
-"""Jobs: status, progress, result and cancellation through the API; restart marks running jobs failed."""
+"""Jobs: status, progress, result and cancellation through the API; a restart fails the jobs left running."""
 
 from __future__ import annotations
 
@@ -43,4 +43,4 @@ def test_restart_marks_interrupted_jobs_failed(settings: Settings, database: Dat
     with TestClient(create_app(settings, database)) as client:
         seen = client.get(f"/api/v1/jobs/{job.id}", headers={"Authorization": f"Bearer {tokens.admin}"}).json()
     assert seen["status"] == "failed"
-    assert seen["message"] == jobs.INTERRUPTED
+    assert seen["message"] == "its process stopped sending heartbeats (last never); cannot resume: start it again"

@@ -19,12 +19,13 @@ from tests.conftest import Api
 
 def _wait(api: Api, job_id: int, timeout_s: float = 120) -> dict[str, Any]:
     deadline = time.monotonic() + timeout_s
+    job: dict[str, Any] = {}
     while time.monotonic() < deadline:
-        job: dict[str, Any] = api.get(f"/api/v1/jobs/{job_id}").json()
+        job = api.get(f"/api/v1/jobs/{job_id}").json()
         if job["status"] in ("succeeded", "failed", "cancelled"):
             return job
         time.sleep(0.1)
-    raise AssertionError(f"job {job_id} did not finish")
+    raise AssertionError(f"job {job_id} did not finish in {timeout_s} s: {job}")
 
 
 def test_reviewer_trains_then_prelabels_through_jobs(
@@ -59,9 +60,9 @@ def test_reviewer_trains_then_prelabels_through_jobs(
 
 def test_training_job_can_be_cancelled(reviewer: Api, single_dataset: int) -> None:
     started = reviewer.post("/api/v1/prelabel/train", json={"dataset_id": single_dataset, "epochs": 400}).json()
-    deadline = time.monotonic() + 60
-    while reviewer.get(f"/api/v1/jobs/{started['id']}").json()["progress"] < 0.06:
-        assert time.monotonic() < deadline
+    deadline = time.monotonic() + 180  # training has begun (past loading the views) on a loaded machine too
+    while (seen := reviewer.get(f"/api/v1/jobs/{started['id']}").json())["progress"] < 0.03:
+        assert time.monotonic() < deadline, seen
         time.sleep(0.1)
     assert reviewer.post(f"/api/v1/jobs/{started['id']}/cancel").status_code == 200
     job = _wait(reviewer, started["id"])
