@@ -117,7 +117,11 @@ def serve(s: Settings, host: str, port: int, workers: int = 1) -> None:
         "forwarded_allow_ips": proxies,
     }
     if workers > 1:  # uvicorn starts each worker from an import string
-        uvicorn.run("server.api.app:create_app", factory=True, workers=workers, **options)
+        # a worker importing torch and the app on a busy machine can take longer than uvicorn's 5 s health check,
+        # which then kills and restarts it, for ever
+        uvicorn.run(
+            "server.api.app:create_app", factory=True, workers=workers, timeout_worker_healthcheck=60, **options
+        )
     else:
         uvicorn.run(create_app(s), **options)
 
