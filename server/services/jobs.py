@@ -31,16 +31,23 @@ def _now() -> datetime:
     return datetime.now(UTC)
 
 
-def create_job(session: Session, kind: str, params: dict[str, Any], user: User | None) -> Job:
+def create_job(
+    session: Session, kind: str, params: dict[str, Any], user: User | None, worker: str | None = None
+) -> Job:
+    """Queue a job for the job workers; with ``worker``, the caller runs it itself (the CLI): it is created
+    running and claimed by ``worker``, so that no job worker takes it meanwhile."""
+    now = _now()
     job = Job(
         kind=kind,
-        status=JobStatus.queued,
-        message=WAITING,
+        status=JobStatus.queued if worker is None else JobStatus.running,
+        message=WAITING if worker is None else f"run by {worker}",
         params=params,
         created_by_id=user.id if user else None,
-        created_at=_now(),
-        updated_at=_now(),
+        created_at=now,
+        updated_at=now,
     )
+    if worker is not None:
+        job.worker, job.heartbeat_at, job.started_at, job.attempts = worker, now, now, 1
     session.add(job)
     session.commit()
     return job
