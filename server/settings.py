@@ -68,6 +68,9 @@ class Settings(BaseSettings):
         description="A running job whose worker sent no heartbeat for this long is failed or resumed, s.",
     )
     job_poll_s: float = Field(default=1.0, gt=0, description="How often an idle job worker looks for queued jobs, s.")
+    max_open_jobs: int = Field(
+        default=20, ge=1, description="Queued or running jobs one user may have at once (429 beyond)."
+    )
     job_max_attempts: int = Field(default=3, ge=1, description="Claims of one job before its worker deaths fail it.")
 
     @model_validator(mode="after")

@@ -244,6 +244,11 @@ class Catalog:
 @pytest.fixture
 def catalog(admin: Api) -> Catalog:
     """One product, dataset, scene and 64 × 48 view, made through the API."""
+    return make_catalog(admin)
+
+
+def make_catalog(admin: Api) -> Catalog:
+    """Make one product, dataset, scene and 64 × 48 view through ``admin``'s API client."""
     product = admin.post(
         "/api/v1/products",
         json={

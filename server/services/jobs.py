@@ -15,12 +15,12 @@ from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
-from sqlalchemy import or_, select, update
+from sqlalchemy import func, or_, select, update
 from sqlalchemy.orm import Session
 
 from server.db.enums import FINISHED_JOB_STATUSES, JobStatus, Role
 from server.db.models import Job, User
-from server.services.errors import Conflict, InvalidInput, PermissionDenied
+from server.services.errors import Conflict, InvalidInput, PermissionDenied, TooManyRequests
 from server.services.queries import get_or_404, paginate
 from server.services.users import has_role
 
@@ -32,10 +32,27 @@ def _now() -> datetime:
 
 
 def create_job(
-    session: Session, kind: str, params: dict[str, Any], user: User | None, worker: str | None = None
+    session: Session,
+    kind: str,
+    params: dict[str, Any],
+    user: User | None,
+    worker: str | None = None,
+    max_open: int | None = None,
 ) -> Job:
     """Queue a job for the job workers; with ``worker``, the caller runs it itself (the CLI): it is created
-    running and claimed by ``worker``, so that no job worker takes it meanwhile."""
+    running and claimed by ``worker``, so that no job worker takes it meanwhile. With ``max_open``, a user who
+    already has that many queued or running jobs is refused (:class:`TooManyRequests`): one person cannot fill
+    the queue for everyone."""
+    if max_open is not None and user is not None:
+        open_jobs = session.scalar(
+            select(func.count(Job.id)).where(
+                Job.created_by_id == user.id, Job.status.in_([JobStatus.queued, JobStatus.running])
+            )
+        )
+        if (open_jobs or 0) >= max_open:
+            raise TooManyRequests(
+                f"you have {open_jobs} jobs queued or running (at most {max_open}): wait for one to finish", 30
+            )
     now = _now()
     job = Job(
         kind=kind,

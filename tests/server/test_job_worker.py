@@ -128,6 +128,7 @@ def _running_on(database: Database, job_id: int, worker: WorkerProcess, progress
     return job
 
 
+@pytest.mark.sqlite_only  # the claim query is the only part that differs: tests/server/services/test_job_queue.py
 def test_a_killed_workers_training_is_failed_by_another_process(
     database: Database, blobs: BlobStore, fast_settings: Settings, single_dataset: int, start_worker: Any
 ) -> None:
@@ -146,6 +147,7 @@ def test_a_killed_workers_training_is_failed_by_another_process(
     assert time.monotonic() - killed_at >= 0.5  # not before its heartbeats could have stopped
 
 
+@pytest.mark.sqlite_only
 def test_a_dead_workers_prelabel_run_resumes_on_a_live_worker_where_it_stopped(
     database: Database,
     blobs: BlobStore,
@@ -203,6 +205,7 @@ def test_a_cancel_through_the_api_stops_a_job_in_a_worker_process(
     assert "stopped" in worker.output()
 
 
+@pytest.mark.sqlite_only
 def test_the_worker_refuses_an_unknown_kind(textpnp: Any) -> None:
     done = textpnp("worker", "--kind", "exprot", check=False)
     assert done.returncode == 1

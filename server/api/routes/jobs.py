@@ -15,8 +15,9 @@ router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 
 def enqueue(request: Request, session: SessionDep, kind: str, params: dict[str, Any], user: User) -> JobOut:
-    """Queue a job for the job workers (and wake this process's own, when it runs jobs)."""
-    job = svc.create_job(session, kind, params, user)
+    """Queue a job for the job workers (and wake this process's own, when it runs jobs); 429 past the user's
+    ``max_open_jobs``."""
+    job = svc.create_job(session, kind, params, user, max_open=request.app.state.settings.max_open_jobs)
     worker = getattr(request.app.state, "jobs", None)  # absent when the app runs without its lifespan
     if worker is not None:
         worker.wake()

@@ -9,7 +9,7 @@ from server.db.engine import Database
 from server.db.enums import JobStatus
 from server.services import jobs
 from server.settings import Settings
-from tests.conftest import Api
+from tests.conftest import Api, make_catalog
 
 
 def test_job_progress_and_result(admin: Api, database: Database) -> None:
@@ -44,3 +44,20 @@ def test_restart_marks_interrupted_jobs_failed(settings: Settings, database: Dat
         seen = client.get(f"/api/v1/jobs/{job.id}", headers={"Authorization": f"Bearer {tokens.admin}"}).json()
     assert seen["status"] == "failed"
     assert seen["message"] == "its process stopped sending heartbeats (last never); cannot resume: start it again"
+
+
+def test_one_user_cannot_fill_the_queue(settings: Settings, database: Database, tokens) -> None:  # type: ignore[no-untyped-def]
+    limited = settings.model_copy(update={"max_open_jobs": 2, "jobs_in_process": False})  # nothing runs them
+    with TestClient(create_app(limited, database)) as client:
+        catalog = make_catalog(Api(client, tokens.admin))
+        rita = {"Authorization": f"Bearer {tokens.reviewer}"}
+        body = {"format": "coco", "dataset_id": catalog.dataset_id, "statuses": []}
+        first, second = (client.post("/api/v1/exports", json=body, headers=rita) for _ in range(2))
+        assert (first.status_code, second.status_code) == (202, 202), first.text
+        third = client.post("/api/v1/exports", json=body, headers=rita)
+        assert third.status_code == 429 and "at most 2" in third.json()["detail"]
+        assert third.headers["Retry-After"] == "30"
+        assert client.post(f"/api/v1/jobs/{first.json()['id']}/cancel", headers=rita).status_code == 200
+        assert client.post("/api/v1/exports", json=body, headers=rita).status_code == 202  # a slot again
+        admin = {"Authorization": f"Bearer {tokens.admin}"}
+        assert client.post("/api/v1/exports", json=body, headers=admin).status_code == 202  # counted per user
