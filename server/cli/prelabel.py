@@ -2,6 +2,7 @@
 
 Training and pre-labelling run here, in this process, as jobs recorded in the catalog (so the web UI sees them
 and their progress) with a progress bar; Ctrl-C cancels the job and keeps what a run already stored.
+``prelabel run --scheduler`` has a Dask cluster predict while this process stores the drafts.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from tqdm import tqdm
 from server.cli import common
 from server.db.engine import Database
 from server.db.enums import JobStatus, ModelKind
-from server.jobs_runner import run_job
+from server.jobs_runner import run_job, worker_name
 from server.services import jobs
 from server.services.datasets import dataset_by_name
 from server.services.prelabel_models import import_model, list_models
@@ -37,9 +38,10 @@ def _dataset_id(db: Database, name: str) -> int:
 
 def _as_job(db: Database, kind: str, params: dict[str, Any], work: Callable[[int, int, Any], dict[str, Any]]) -> Any:
     """Record a job, run ``work(job_id, user_id, report)`` under a progress bar, fail the command if it failed."""
+    worker = worker_name("cli")
     with db.write_session() as session:
         user = common.admin_user(session)
-        job = jobs.create_job(session, kind, params, user)
+        job = jobs.create_job(session, kind, params, user, worker=worker)  # ours: no job worker takes it
         job_id, user_id = job.id, user.id
     bar = tqdm(
         total=1000, desc=kind, unit="‰", bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining} {postfix}"
@@ -50,7 +52,9 @@ def _as_job(db: Database, kind: str, params: dict[str, Any], work: Callable[[int
         bar.set_postfix_str(message, refresh=True)
 
     try:
-        status, result = run_job(db, job_id, lambda report: work(job_id, user_id, report), progress)
+        status, result = run_job(
+            db, job_id, lambda report: work(job_id, user_id, report), progress, worker=worker, claimed=True
+        )
     except KeyboardInterrupt:
         bar.close()
         raise common.fail(f"job {job_id} cancelled") from None
@@ -123,6 +127,13 @@ def run_(
     dataset: Annotated[str, typer.Option(help="Dataset to pre-label.")],
     model: Annotated[int, typer.Option(help="Model id (see `textpnp prelabel models`).")],
     limit: Annotated[int | None, typer.Option(help="Pre-label at most this many views.")] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            help="Predict on a Dask cluster, e.g. tcp://host:8786 (its workers read the blob dir at the same "
+            "path: docs/prelabel-cluster.md); the drafts are stored here."
+        ),
+    ] = None,
 ) -> None:
     """Store the model's predictions as draft labels on every view without labels of its kind (resumable)."""
     from server.services.prelabel_run import prelabel_dataset
@@ -131,14 +142,19 @@ def run_(
     common.upgrade(s)
     db, blobs = common.database(s), common.blobs(s)
     dataset_id = _dataset_id(db, dataset)
-    params = {"dataset": dataset, "dataset_id": dataset_id, "model_id": model, "limit": limit}
-    result = _as_job(
-        db,
-        "prelabel-run",
-        params,
-        lambda _, user, report: prelabel_dataset(db, blobs, dataset_id, model, user, report, limit),
-    )
-    db.dispose()
+    client = common.dask_client(scheduler)
+    params = {"dataset": dataset, "dataset_id": dataset_id, "model_id": model, "limit": limit, "scheduler": scheduler}
+    try:
+        result = _as_job(
+            db,
+            "prelabel-run",
+            params,
+            lambda _, user, report: prelabel_dataset(db, blobs, dataset_id, model, user, report, limit, client),
+        )
+    finally:
+        db.dispose()
+        if client is not None:
+            client.close()
     dropped = result.get("labels_dropped", 0)
     refused = f"; {dropped} refused by the label checks (see the log)" if dropped else ""
     typer.echo(
