@@ -6,8 +6,15 @@ database test on PostgreSQL too; ``.ci/run`` starts such a server.
 
 from __future__ import annotations
 
-import io
 import os
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # The suite runs in as many processes as the machine has cores (pytest -n): one thread each for torch's and
+    # OpenMP's pools, or their spinning threads crowd each other out (a 25 s training took 500 s oversubscribed).
+    # Set before anything imports torch; the textpnp processes the tests start inherit it.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import io
 import shutil
 import subprocess
 import sys

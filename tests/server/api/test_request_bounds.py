@@ -5,7 +5,7 @@ checked"): a polygon of 100,000 vertices is refused in ≤ 50 ms and a label of 
 The suite's run checks the behaviour under that load (refusals that name the field and the limit, every save
 stored); the timings depend on nothing else running on the machine and tests never assert timings in the suite's
 run, so they are asserted by the ``timing`` test, left out of the default run (``addopts`` in pyproject.toml) and
-run on its own: ``pytest -m timing -s tests/server/api/test_request_bounds.py``. Each figure is
+run on its own: ``pytest -n 0 -m timing -s tests/server/api/test_request_bounds.py``. Each figure is
 the client's wall time of the whole request (upload, parsing, validation, the write, the answer). The refusals
 and the big saves are judged by their median over several tries, so that one scheduler hiccup of a shared CI
 machine does not decide; the small saves by their 99th percentile, as the issue states.
