@@ -27,7 +27,13 @@ def get_database(request: Request) -> Database:
 
 
 def get_session(request: Request) -> Iterator[Session]:
-    """A read session for safe methods, a write session (SQLite: BEGIN IMMEDIATE) otherwise."""
+    """A read session for safe methods, a write session (SQLite: BEGIN IMMEDIATE) otherwise.
+
+    Closed when the route function returns (``scope="function"``), not after the answer has been sent: a write
+    request that read after its commit (the saved labels it answers with) holds SQLite's write lock until its
+    session ends, and with the default scope every other writer waited while that answer travelled to a slow
+    client. Under 50 annotators the server stood still. Everything that depends on the session is
+    function-scoped too (a request-scoped dependency cannot depend on a function-scoped one)."""
     session = get_database(request).session(write=request.method not in SAFE_METHODS)
     try:
         yield session
@@ -46,7 +52,7 @@ def get_app_settings(request: Request) -> Settings:
     return settings
 
 
-SessionDep = Annotated[Session, Depends(get_session)]
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 BlobsDep = Annotated[BlobStore, Depends(get_blobs)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
@@ -76,7 +82,7 @@ def optional_user(request: Request, session: SessionDep) -> User | None:
     return row.user
 
 
-def current_user(user: Annotated[User | None, Depends(optional_user)]) -> User:
+def current_user(user: Annotated[User | None, Depends(optional_user, scope="function")]) -> User:
     if user is None:
         raise HTTPException(
             401,
@@ -86,7 +92,9 @@ def current_user(user: Annotated[User | None, Depends(optional_user)]) -> User:
     return user
 
 
-def reader(user: Annotated[User | None, Depends(optional_user)], settings: SettingsDep) -> User | None:
+def reader(
+    user: Annotated[User | None, Depends(optional_user, scope="function")], settings: SettingsDep
+) -> User | None:
     """Who reads: anyone when ``TEXTPNP_PUBLIC_READ=1``, else an authenticated user."""
     if user is None and not settings.public_read:
         raise HTTPException(
@@ -97,19 +105,19 @@ def reader(user: Annotated[User | None, Depends(optional_user)], settings: Setti
     return user
 
 
-def admin_user(user: Annotated[User, Depends(current_user)]) -> User:
+def admin_user(user: Annotated[User, Depends(current_user, scope="function")]) -> User:
     require_role(user, Role.admin, "this action")
     return user
 
 
-def reviewer_user(user: Annotated[User, Depends(current_user)]) -> User:
+def reviewer_user(user: Annotated[User, Depends(current_user, scope="function")]) -> User:
     require_role(user, Role.reviewer, "this action")
     return user
 
 
-CurrentUser = Annotated[User, Depends(current_user)]
-AdminUser = Annotated[User, Depends(admin_user)]
-Reader = Annotated[User | None, Depends(reader)]
+CurrentUser = Annotated[User, Depends(current_user, scope="function")]
+AdminUser = Annotated[User, Depends(admin_user, scope="function")]
+Reader = Annotated[User | None, Depends(reader, scope="function")]
 
 Offset = Annotated[int, Query(ge=0, description="Items to skip.")]
 Limit = Annotated[int, Query(ge=1, le=MAX_PAGE, description="Items per page.")]
