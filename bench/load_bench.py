@@ -21,7 +21,10 @@ lost writes; the jobs' progress; then the targets, and whether each is met: ``au
 ``page_p99_ms`` ≤ 200 (the HTML pages: ``grid`` and ``open``), ``errors`` 0, ``lost_writes`` 0. Targets on 2 cores.
 
     python bench/load_bench.py [--duration 90] [--ramp 15] [--annotators 50] [--reviewers 5] [--scenes 50]
-        [--views 6] [--api-workers 4] [--backends postgresql,sqlite] [--postgres-url URL] [--keep DIR]
+        [--views 6] [--api-workers 4] [--no-jobs] [--backends postgresql,sqlite] [--postgres-url URL] [--keep DIR]
+
+Processes are started in the bench's session (see ``Processes``); the load generator shares the cores with the
+server, and ``locust_cpu_s`` says how much of them it took. Docs: docs/load.md.
 """
 
 from __future__ import annotations
@@ -382,18 +385,20 @@ def run_backend(backend: Backend, args: argparse.Namespace, procs: Processes) ->
     try:
         # steps enough to outlast the run even on a quiet machine (the seed's training timed one under load);
         # whatever is left when the load stops is cancelled
-        steps = max(100, math.ceil(4 * total_s / max(seeded.train_s_per_step, 0.05)))
-        train = http.post(
-            "/api/v1/prelabel/train",
-            json={"dataset_id": seeded.dataset_id, "kind": "object", "steps": steps, "name": f"load-{name}"},
-        )
-        run = http.post("/api/v1/prelabel/run", json={"dataset_id": seeded.dataset_id, "model_id": seeded.model_id})
-        job_ids = {
-            "train": int(train.raise_for_status().json()["id"]),
-            "prelabel": int(run.raise_for_status().json()["id"]),
-        }
-        log.info("%s: queued training (%d steps) as job %d, pre-label run as job %d", name, steps,
-                 job_ids["train"], job_ids["prelabel"])  # fmt: skip
+        job_ids: dict[str, int] = {}
+        if args.jobs:
+            steps = max(100, math.ceil(4 * total_s / max(seeded.train_s_per_step, 0.05)))
+            train = http.post(
+                "/api/v1/prelabel/train",
+                json={"dataset_id": seeded.dataset_id, "kind": "object", "steps": steps, "name": f"load-{name}"},
+            )
+            run = http.post("/api/v1/prelabel/run", json={"dataset_id": seeded.dataset_id, "model_id": seeded.model_id})
+            job_ids["train"] = int(train.raise_for_status().json()["id"])
+            job_ids["prelabel"] = int(run.raise_for_status().json()["id"])
+            log.info("%s: queued training (%d steps) as job %d, pre-label run as job %d", name, steps,
+                     job_ids["train"], job_ids["prelabel"])  # fmt: skip
+        else:
+            log.info("%s: no jobs (--no-jobs)", name)
         locust_argv = [
             sys.executable, "-m", "locust", "-f", str(LOCUSTFILE), "--headless",
             "-u", str(users), "-r", f"{users / max(args.ramp, 1):.3f}", "-t", f"{total_s}s",
@@ -404,6 +409,7 @@ def run_backend(backend: Backend, args: argparse.Namespace, procs: Processes) ->
         started = time.monotonic()
         locust = procs.start(f"{name} locust", locust_argv, dict(os.environ), folder / "locust.log")
         next_report = started + PROGRESS_S
+        last_done, still_s, warned = -1, 0.0, False
         while locust.poll() is None:
             time.sleep(0.5)
             now = time.monotonic()
@@ -416,17 +422,25 @@ def run_backend(backend: Backend, args: argparse.Namespace, procs: Processes) ->
                 done, failed = _locust_totals(csv_prefix)
                 states = {k: _job_state(http, v) for k, v in job_ids.items()}
                 shown = ", ".join(f"{k} {s['status']} {100 * float(s['progress']):.0f} %" for k, s in states.items())
+                shown = shown or "no jobs"
                 phase = "ramp" if now - started < args.ramp else "measuring"
                 log.info("%s: %3.0f/%d s (%s), %d requests, %d failed; %s; load %.1f", name, now - started,
                          total_s, phase, done, failed, shown, os.getloadavg()[0])  # fmt: skip
+                still_s = still_s + PROGRESS_S if done == last_done and phase == "measuring" else 0.0
+                last_done = done
+                if still_s >= 20 and not warned:
+                    warned = True
+                    hint = f"`py-spy dump --subprocesses --pid {server.pid}` shows where"
+                    log.warning("%s: no request finished for %.0f s: the server may be stuck (%s)", name, still_s, hint)
         procs.stop(locust, grace_s=30)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         locust_cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
         load = (os.getloadavg()[0], os.getloadavg()[1])
         jobs = {k: _job_state(http, v) for k, v in job_ids.items()}
-        for job_id in job_ids.values():  # a training runs to its end on SIGTERM: cancel what still runs
-            with contextlib.suppress(httpx.HTTPError):
-                http.post(f"/api/v1/jobs/{job_id}/cancel", timeout=5)
+        for key, job_id in job_ids.items():  # a training runs to its end on SIGTERM: cancel what still runs
+            if jobs[key]["status"] in ("queued", "running"):
+                with contextlib.suppress(httpx.HTTPError):
+                    http.post(f"/api/v1/jobs/{job_id}/cancel", timeout=5)
     finally:
         http.close()
     for worker in workers:
@@ -529,6 +543,12 @@ def main() -> None:
     parser.add_argument("--train-steps", type=int, default=30, help="steps of the model trained before the load")
     parser.add_argument("--api-workers", type=int, default=4, help="API processes on PostgreSQL")
     parser.add_argument("--job-workers", type=int, default=1, help="`textpnp worker --concurrency 2` processes")
+    parser.add_argument(
+        "--jobs",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="queue the training and the pre-label run when the load starts (--no-jobs: the load alone)",
+    )
     parser.add_argument("--backends", default="postgresql,sqlite")
     parser.add_argument("--postgres-url", default=None, help="a PostgreSQL server to create the bench's database in")
     parser.add_argument("--seed", type=int, default=0)

@@ -265,7 +265,8 @@ def test_backup_while_writing_restores_one_moment_exactly(
     assert restored_store.items() <= source_store.items()
     named = {d for v in restored["views"] for d in (v["colour_blob"], v["depth_blob"]) if d}
     assert named <= set(restored_store.values())
-    assert set(restored_store.values()) - named  # blobs newer than the snapshot came along, unreferenced
+    # blobs written after the snapshot may come along too, unreferenced: harmless, and whether any were depends on
+    # how the writer's thread and the backup interleaved, so it is not asserted
     assert sum(p.stat().st_size for p in target.resolved_blob_dir.rglob("*") if p.is_file()) == manifest.blob_bytes
 
     # the restored database serves on: a new label gets an id never handed out before
