@@ -35,7 +35,7 @@ from catalog_seed import PAPER, VIEWS_PER_SCENE, ImagePool, colour_png, seed
 from labeling.formats.model import categories_for
 from labeling.geometry import RotatedRect, min_area_rect
 from labeling.masks import polygon_rle, rle_mask
-from labeling.metrics.brandname import rle_rect
+from labeling.rle_rects import rle_rects
 from labeling.vocabulary import Environment, LabelKind, LabelStatus, ProductShape, Subset
 from server.blobs import BlobStore
 from server.db import migrate
@@ -233,7 +233,7 @@ def _decoded_rect(rle: dict[str, Any]) -> RotatedRect | None:
 def _rect_fits(rles: list[dict[str, Any]]) -> None:
     """Table II's rectangle fits alone, from the runs (what it uses) and from decoded masks, in the same run."""
     start = time.perf_counter()
-    from_runs = [rle_rect(r) for r in rles]
+    from_runs = rle_rects(rles)
     runs_s = time.perf_counter() - start
     start = time.perf_counter()
     decoded = [_decoded_rect(r) for r in rles]

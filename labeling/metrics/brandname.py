@@ -26,9 +26,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pycocotools.mask as mask_utils
 
-from labeling.geometry import RotatedRect, delta_theta, min_area_rect
+from labeling.geometry import RotatedRect, delta_theta
 from labeling.masks import RLE
-from labeling.rle_runs import hull_points
+from labeling.rle_rects import rle_rects
 
 SUBSET_ORDER = ("single-1", "duplicated-2", "multiple-2", "clutter-3", "clutter-5", "clutter-7")
 
@@ -65,11 +65,10 @@ class SubsetRow:
 
 def rle_rect(rle: RLE) -> RotatedRect | None:
     """Rotated rectangle (pixels, origin top-left; long-side angle in degrees counter-clockwise on screen, in
-    [-90, 90)) of an RLE mask's pixel squares, fitted to the hull of its runs' end pixels
-    (:func:`labeling.rle_runs.hull_points`) without decoding the mask; None for an empty mask. Table II fits ground
-    truth and predictions with this one function."""
-    points = hull_points(rle)
-    return min_area_rect(points) if len(points) else None
+    [-90, 90)) of an RLE mask's pixel squares, fitted from its runs without decoding the mask
+    (:func:`labeling.rle_rects.rle_rects`); None for an empty mask. Table II fits ground truth and predictions with
+    this one fit, many at a time."""
+    return rle_rects([rle])[0]
 
 
 def _f_score(truth: set[str], predicted: set[str]) -> float:
@@ -82,14 +81,17 @@ def _f_score(truth: set[str], predicted: set[str]) -> float:
     return 2 * precision * recall / (precision + recall)
 
 
-def match_view(case: ViewCase) -> list[tuple[float, float | None]]:
-    """(IoU, Δθ) per ground-truth brand name; Δθ is None when unmatched or IoU < 0.5."""
-    out: list[tuple[float, float | None]] = []
+Match = tuple[float, Instance | None, Instance | None]  # IoU, and the (truth, prediction) pair when IoU ≥ 0.5
+
+
+def _matches(case: ViewCase) -> list[Match]:
+    """Each ground-truth brand name's IoU with the prediction it is matched to (greedily by IoU, same product)."""
+    out: list[Match] = []
     for product in sorted({t.product for t in case.truth}):
         truth = [t for t in case.truth if t.product == product]
         preds = [p for p in case.predicted if p.product == product]
         if not preds:
-            out.extend((0.0, None) for _ in truth)
+            out.extend((0.0, None, None) for _ in truth)
             continue
         ious = np.asarray(mask_utils.iou([p.rle for p in preds], [t.rle for t in truth], [0] * len(truth)))
         ious = ious.reshape(len(preds), len(truth))
@@ -101,20 +103,41 @@ def match_view(case: ViewCase) -> list[tuple[float, float | None]]:
                 continue
             used_p.add(pi)
             used_t.add(ti)
-            dtheta = None
-            if ious[pi, ti] >= 0.5:  # Δθ is reported for these only; rectangles of RLE masks cost a decode
-                t_rect, p_rect = rle_rect(truth[ti].rle), rle_rect(preds[pi].rle)  # fitted the same way
-                dtheta = delta_theta(t_rect.angle_deg, p_rect.angle_deg) if t_rect and p_rect else None
-            out.append((float(ious[pi, ti]), dtheta))
-        out.extend((0.0, None) for ti in range(len(truth)) if ti not in used_t)
+            iou = float(ious[pi, ti])
+            out.append((iou, truth[ti], preds[pi]) if iou >= 0.5 else (iou, None, None))
+        out.extend((0.0, None, None) for ti in range(len(truth)) if ti not in used_t)
     return out
+
+
+def _with_dtheta(per_case: list[list[Match]]) -> list[list[tuple[float, float | None]]]:
+    """(IoU, Δθ) per match; Δθ is reported for IoU ≥ 0.5 only, both rectangles fitted in one batch."""
+    pairs = [(t, p) for ms in per_case for _, t, p in ms if t is not None and p is not None]
+    rects = iter(rle_rects([i.rle for pair in pairs for i in pair]))
+    out = []
+    for ms in per_case:
+        row: list[tuple[float, float | None]] = []
+        for iou, t, p in ms:
+            dtheta = None
+            if t is not None and p is not None:
+                t_rect, p_rect = next(rects), next(rects)
+                dtheta = delta_theta(t_rect.angle_deg, p_rect.angle_deg) if t_rect and p_rect else None
+            row.append((iou, dtheta))
+        out.append(row)
+    return out
+
+
+def match_view(case: ViewCase) -> list[tuple[float, float | None]]:
+    """(IoU, Δθ) per ground-truth brand name; Δθ is None when unmatched or IoU < 0.5."""
+    return _with_dtheta([_matches(case)])[0]
 
 
 def table2(cases: Iterable[ViewCase]) -> list[SubsetRow]:
     """One row per subset present (in the paper's order, others after), plus an ``all`` row."""
+    listed = list(cases)
+    matched = _with_dtheta([_matches(case) for case in listed])
     groups: dict[str, list[tuple[ViewCase, list[tuple[float, float | None]]]]] = {}
-    for case in cases:
-        groups.setdefault(case.subset, []).append((case, match_view(case)))
+    for case, ms in zip(listed, matched, strict=True):
+        groups.setdefault(case.subset, []).append((case, ms))
     order = [s for s in SUBSET_ORDER if s in groups] + sorted(s for s in groups if s not in SUBSET_ORDER)
     rows = [_row(name, groups[name]) for name in order]
     if len(rows) > 1:
