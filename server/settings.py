@@ -56,6 +56,9 @@ class Settings(BaseSettings):
         description="Run queued jobs inside the API process too (None: yes on SQLite, no on PostgreSQL, where "
         "`textpnp worker` processes run them).",
     )
+    api_threads: int = Field(
+        default=40, ge=1, le=1000, description="Requests one API process works on at once (its worker threads)."
+    )
     job_concurrency: int = Field(
         default=1, ge=0, le=64, description="Jobs one worker process (or the API, when it runs jobs) runs at once."
     )

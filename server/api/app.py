@@ -8,6 +8,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
+import anyio.to_thread
 import swagger_ui_bundle
 from fastapi import APIRouter, FastAPI
 from fastapi.staticfiles import StaticFiles
@@ -35,6 +36,8 @@ def create_app(settings: Settings | None = None, db: Database | None = None) -> 
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # sync routes run in anyio's worker threads: how many requests one process works on at once
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.api_threads
         # Jobs run in job workers; this process runs them too on SQLite (the one-command demo) and in any case
         # reaps the jobs of workers that died, so no job stays "running" for ever.
         threads = settings.job_concurrency if settings.runs_jobs_in_process else 0

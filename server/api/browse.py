@@ -10,7 +10,7 @@ from fastapi.responses import HTMLResponse, Response
 from labeling.criteria import BRANDNAME_MAX_ABS_READING_DEG, BRANDNAME_MIN_VISIBLE_FRACTION
 from labeling.geometry import NEAR_SQUARE_RATIO
 from labeling.vocabulary import Environment, LabelKind, Subset
-from server.api.deps import SessionDep, SettingsDep
+from server.api.deps import SessionDep, SessionRoute, SettingsDep
 from server.api.pages import page_json, page_user, templates, to_login
 from server.db.enums import ReviewStatus, Role
 from server.services import benchmark as benchmark_svc
@@ -21,7 +21,7 @@ from server.services import scenes as scene_svc
 from server.services import views as view_svc
 from server.services.users import has_role
 
-router = APIRouter(include_in_schema=False)
+router = APIRouter(include_in_schema=False, route_class=SessionRoute)
 PAGE = 120
 STATES = {
     "unlabelled": {"label_status": "none"},

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import functools
+import inspect
+from collections.abc import AsyncIterator, Callable
 from datetime import UTC, datetime, timedelta
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Depends, HTTPException, Query, Request
+from fastapi.routing import APIRoute
 from sqlalchemy.orm import Session
 
 from server.blobs import BlobStore
@@ -26,20 +29,53 @@ def get_database(request: Request) -> Database:
     return db
 
 
-def get_session(request: Request) -> Iterator[Session]:
+async def get_session(request: Request) -> AsyncIterator[Session]:
     """A read session for safe methods, a write session (SQLite: BEGIN IMMEDIATE) otherwise.
 
     Closed when the route function returns (``scope="function"``), not after the answer has been sent: a write
     request that read after its commit (the saved labels it answers with) holds SQLite's write lock until its
     session ends, and with the default scope every other writer waited while that answer travelled to a slow
     client. Under 50 annotators the server stood still. Everything that depends on the session is
-    function-scoped too (a request-scoped dependency cannot depend on a function-scoped one)."""
-    session = get_database(request).session(write=request.method not in SAFE_METHODS)
+    function-scoped too (a request-scoped dependency cannot depend on a function-scoped one).
+
+    An ``async`` generator, so that it is closed on the event loop the moment the route returns: a sync one is
+    closed in a worker thread, and a request holding the write lock then waited for a free thread while every
+    thread waited for the lock (the load bench's SQLite standstill). Creating and closing a session do not wait on
+    anything (a rollback takes no lock)."""
+    database = get_database(request)
+    session = database.session(write=request.method not in SAFE_METHODS)
+    session.info["database"] = database
     try:
         yield session
     finally:
         session.rollback()
         session.close()
+
+
+class SessionRoute(APIRoute):
+    """A route whose sync endpoint ends its session's read-only transaction as it returns, in its own thread.
+
+    A write request that reads after its commit (the saved labels it answers with) holds SQLite's write lock;
+    FastAPI then serialises the answer in another worker thread and only after that closes the session. With
+    every thread taken by writers waiting for the lock, the holder waited for a thread for ever."""
+
+    def __init__(self, path: str, endpoint: Callable[..., Any], **kwargs: Any) -> None:
+        if not inspect.iscoroutinefunction(endpoint):
+            endpoint = _ending_read_only(endpoint)
+        super().__init__(path, endpoint, **kwargs)
+
+
+def _ending_read_only(endpoint: Callable[..., Any]) -> Callable[..., Any]:
+    @functools.wraps(endpoint)  # FastAPI reads the endpoint's signature and annotations through __wrapped__
+    def run(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return endpoint(*args, **kwargs)
+        finally:
+            for value in kwargs.values():
+                if isinstance(value, Session) and isinstance(db := value.info.get("database"), Database):
+                    db.end_read_only(value)
+
+    return run
 
 
 def get_blobs(request: Request) -> BlobStore:
@@ -74,15 +110,19 @@ def optional_user(request: Request, session: SessionDep) -> User | None:
     if token is None:
         return None
     row = token_row(session, token)
-    now = datetime.now(UTC)
-    # Recorded on writes only, in the request's own write transaction: a read recording it would need a write
-    # session of its own and could wait behind a long writer (a training job) for the SQLite write lock.
-    if request.method not in SAFE_METHODS and use_needs_recording(row, now):
-        record_token_use(session, row.id, now)  # committed with the request's own write
-    return row.user
+    user = row.user
+    if request.method not in SAFE_METHODS:
+        # A write request's lookup began its write transaction (SQLite: the write lock). It ends here, before the
+        # route runs in another worker thread: holding the lock across that hop let every thread wait for it
+        # while the holder waited for a thread. The token's last use (10-minute resolution) goes with it.
+        now = datetime.now(UTC)
+        if use_needs_recording(row, now):
+            record_token_use(session, row.id, now)
+        session.commit()
+    return user
 
 
-def current_user(user: Annotated[User | None, Depends(optional_user, scope="function")]) -> User:
+async def current_user(user: Annotated[User | None, Depends(optional_user, scope="function")]) -> User:
     if user is None:
         raise HTTPException(
             401,
@@ -92,7 +132,7 @@ def current_user(user: Annotated[User | None, Depends(optional_user, scope="func
     return user
 
 
-def reader(
+async def reader(
     user: Annotated[User | None, Depends(optional_user, scope="function")], settings: SettingsDep
 ) -> User | None:
     """Who reads: anyone when ``TEXTPNP_PUBLIC_READ=1``, else an authenticated user."""
@@ -105,12 +145,12 @@ def reader(
     return user
 
 
-def admin_user(user: Annotated[User, Depends(current_user, scope="function")]) -> User:
+async def admin_user(user: Annotated[User, Depends(current_user, scope="function")]) -> User:
     require_role(user, Role.admin, "this action")
     return user
 
 
-def reviewer_user(user: Annotated[User, Depends(current_user, scope="function")]) -> User:
+async def reviewer_user(user: Annotated[User, Depends(current_user, scope="function")]) -> User:
     require_role(user, Role.reviewer, "this action")
     return user
 

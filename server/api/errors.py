@@ -9,9 +9,10 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
-from sqlalchemy.exc import DataError
+from sqlalchemy.exc import DataError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from server.db.engine import DatabaseBusy
 from server.schemas.common import ConflictBody, ErrorBody
 from server.services.errors import (
     Conflict,
@@ -125,6 +126,19 @@ def install(app: FastAPI) -> None:
         if "out of range" not in str(exc.orig):
             raise exc
         return JSONResponse(body(OUT_OF_RANGE, [{"field": "number", "message": OUT_OF_RANGE}]), status_code=422)
+
+    # SQLite's write lock waited for past its busy timeout, in this process (our queue) or behind another
+    # process (SQLite's own "database is locked"): the request changed nothing and may be sent again.
+    @app.exception_handler(DatabaseBusy)
+    async def _busy(_request: Request, exc: DatabaseBusy) -> JSONResponse:
+        return JSONResponse(body(str(exc)), status_code=503, headers={"Retry-After": "1"})
+
+    @app.exception_handler(OperationalError)
+    async def _locked(_request: Request, exc: OperationalError) -> JSONResponse:
+        if "database is locked" not in str(exc.orig):
+            raise exc
+        message = "the database is busy: another process held its write lock too long; try again"
+        return JSONResponse(body(message), status_code=503, headers={"Retry-After": "1"})
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(_request: Request, exc: StarletteHTTPException) -> JSONResponse:

@@ -13,7 +13,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 import web
-from server.api.deps import SESSION_COOKIE, SessionDep, SettingsDep, client_address, login_limits
+from server.api.deps import SESSION_COOKIE, SessionDep, SessionRoute, SettingsDep, client_address, login_limits
 from server.api.routes.users import set_session_cookie
 from server.db.models import User
 from server.services import datasets as dataset_svc
@@ -21,7 +21,7 @@ from server.services import trials_report, trials_store
 from server.services import users as user_svc
 from server.services.errors import InvalidInput, TooManyRequests, Unauthenticated
 
-router = APIRouter(include_in_schema=False)
+router = APIRouter(include_in_schema=False, route_class=SessionRoute)
 templates = Jinja2Templates(directory=Path(web.__file__).parent / "templates")
 
 

@@ -33,6 +33,13 @@ def worker(
             "machine keep answering while it trains (0: as the shell started it).",
         ),
     ] = 10,
+    idle: Annotated[
+        bool,
+        typer.Option(
+            help="Run at the kernel's idle priority (SCHED_IDLE, Linux): jobs take only the CPU time that "
+            "nothing else on the machine wants, and an API request preempts them at once.",
+        ),
+    ] = True,
 ) -> None:
     """Run queued jobs (exports, training, pre-labelling) until stopped.
 
@@ -45,8 +52,7 @@ def worker(
     if unknown:
         raise common.fail(f"--kind: unknown job kind(s) {', '.join(unknown)}; known: {', '.join(sorted(KINDS))}")
     common.run(common.upgrade, s)
-    if nice:
-        os.nice(nice)
+    _lower_priority(nice, idle)
     db = common.database(s)
     job_worker = JobWorker(db, common.blobs(s), s, concurrency, role="worker", kinds=kind).start()
     stopped = threading.Event()
@@ -65,3 +71,16 @@ def worker(
     job_worker.stop(drain=None)
     db.dispose()
     typer.echo(f"job worker {job_worker.name} stopped")
+
+
+def _lower_priority(nice: int, idle: bool) -> None:
+    """Before any thread starts (threads inherit both). A nice value weighs this process against the others of
+    its session only (the kernel's autogroup shares CPU between sessions first), and under it a woken API request
+    can still wait a slice; SCHED_IDLE is preempted by any normal task at once."""
+    if nice:
+        os.nice(nice)
+    if idle:
+        if not hasattr(os, "SCHED_IDLE"):
+            log.warning("--idle: this system has no SCHED_IDLE; running at nice %d only", nice)
+            return
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))

@@ -26,6 +26,10 @@ def _json_dumps(value: Any) -> str:
 JSON_OPTIONS: dict[str, Any] = {"json_serializer": _json_dumps, "json_deserializer": orjson.loads}
 
 
+class DatabaseBusy(Exception):
+    """A writer waited longer than the busy timeout for the SQLite write lock (the API answers 503)."""
+
+
 def _sqlite_engine(url: str, begin: str, lock: threading.Lock | None = None) -> Engine:
     engine = create_engine(
         url,
@@ -52,7 +56,10 @@ def _sqlite_engine(url: str, begin: str, lock: threading.Lock | None = None) -> 
         # growing sleeps, which turns 20 concurrent writers into second-long tails. The busy timeout stays as
         # the fallback against other processes.
         if lock is not None:
-            lock.acquire()
+            if not lock.acquire(timeout=SQLITE_BUSY_TIMEOUT_MS / 1000):
+                raise DatabaseBusy(
+                    f"the database is busy: another writer held it for {SQLITE_BUSY_TIMEOUT_MS / 1000:.0f} s; try again"
+                )
             connection.info["holds_write_lock"] = True
         # A write transaction takes SQLite's lock up front: a deferred one that reads then writes can fail
         # with SQLITE_BUSY at once (lock upgrade deadlock) instead of waiting for the busy timeout.
@@ -61,6 +68,14 @@ def _sqlite_engine(url: str, begin: str, lock: threading.Lock | None = None) -> 
         except BaseException:
             _release(connection)
             raise
+        connection.info["wrote"] = False
+
+    @event.listens_for(engine, "before_cursor_execute")
+    def _on_execute(connection: Any, _cursor: Any, statement: str, *_args: Any) -> None:
+        # Anything but a plain SELECT counts as a write (a CTE, a PRAGMA): ending such a transaction early is
+        # for :meth:`Database.end_read_only` to refuse.
+        if statement.lstrip()[:6].upper() != "SELECT":
+            connection.info["wrote"] = True
 
     def _release(connection: Any) -> None:
         if lock is not None and connection.info.pop("holds_write_lock", False):
@@ -100,6 +115,16 @@ class Database:
             self.write_engine = self.read_engine
         self._read = sessionmaker(self.read_engine, expire_on_commit=False)
         self._write = sessionmaker(self.write_engine, expire_on_commit=False)
+
+    def end_read_only(self, session: Session) -> None:
+        """Commit ``session``'s transaction if it has only read so far (SQLite: releases the write lock that a
+        write session's reads after its last commit took); nothing otherwise. Called when a route returns, before
+        its answer is serialised in another worker thread."""
+        if not self.is_sqlite or not session.in_transaction() or session.new or session.dirty or session.deleted:
+            return
+        connection = session.connection()
+        if connection.engine is self.write_engine and not connection.info.get("wrote", True):
+            session.commit()
 
     def session(self, *, write: bool) -> Session:
         return (self._write if write else self._read)()

@@ -311,8 +311,9 @@ def save_label_changes(session: Session, view_id: int, data: LabelChanges, user:
         if not _delete(session, label, user, gone.revision):
             raise _conflict_label(session, label.id, f"label {label.id} was changed by someone else")
         deleted.append(gone.id)
+    session.flush()
+    out = labels_out(session, [*created, *updated])  # before the commit: read in the same transaction
     session.commit()
-    out = labels_out(session, [*created, *updated])
     return LabelSetChanged(
         view_id=view_id,
         labels_revision=revision,

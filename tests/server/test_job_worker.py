@@ -68,7 +68,7 @@ def start_worker(tmp_path: Path, fast_settings: Settings) -> Iterator[Callable[.
         log = tmp_path / f"worker-{len(started)}.log"
         with log.open("w") as out:
             proc = subprocess.Popen(
-                [str(TEXTPNP), "worker", "--nice", "0", *args],
+                [str(TEXTPNP), "worker", "--nice", "0", *(() if "--idle" in args else ("--no-idle",)), *args],
                 env=env,
                 stdout=out,
                 stderr=subprocess.STDOUT,
@@ -206,6 +206,13 @@ def test_a_cancel_through_the_api_stops_a_job_in_a_worker_process(
 
 
 @pytest.mark.sqlite_only
+@pytest.mark.sqlite_only
+def test_a_worker_runs_at_idle_priority_unless_told_not_to(start_worker: Any) -> None:
+    idle, normal = start_worker("--idle"), start_worker()
+    assert os.sched_getscheduler(idle.proc.pid) == os.SCHED_IDLE
+    assert os.sched_getscheduler(normal.proc.pid) == os.SCHED_OTHER
+
+
 def test_the_worker_refuses_an_unknown_kind(textpnp: Any) -> None:
     done = textpnp("worker", "--kind", "exprot", check=False)
     assert done.returncode == 1

@@ -2,14 +2,14 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from server.api.deps import AdminUser, Limit, Offset, Reader, SessionDep
+from server.api.deps import AdminUser, Limit, Offset, Reader, SessionDep, SessionRoute
 from server.schemas.benchmark import BenchmarkSubsetOut
 from server.schemas.common import Page
 from server.schemas.datasets import DatasetCreate, DatasetOut, DatasetStats, DatasetUpdate
 from server.services import benchmark as benchmark_svc
 from server.services import datasets as svc
 
-router = APIRouter(prefix="/datasets", tags=["datasets"])
+router = APIRouter(prefix="/datasets", tags=["datasets"], route_class=SessionRoute)
 
 
 @router.get("", response_model=Page[DatasetOut])

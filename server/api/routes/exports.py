@@ -4,7 +4,7 @@ from fastapi import APIRouter, Request
 from fastapi.responses import FileResponse
 
 from labeling.formats.model import categories_for
-from server.api.deps import CurrentUser, Reader, SessionDep, SettingsDep
+from server.api.deps import CurrentUser, Reader, SessionDep, SessionRoute, SettingsDep
 from server.api.routes.jobs import enqueue
 from server.job_kinds import export_request
 from server.schemas.exports import CategoryOut, ExportIn
@@ -13,7 +13,7 @@ from server.services import exports as svc
 from server.services import jobs
 from server.services.errors import Conflict
 
-router = APIRouter(prefix="/exports", tags=["exports"])
+router = APIRouter(prefix="/exports", tags=["exports"], route_class=SessionRoute)
 
 
 @router.get("/categories", response_model=list[CategoryOut])

@@ -4,14 +4,14 @@ from typing import Any
 
 from fastapi import APIRouter, Request
 
-from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep
+from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep, SessionRoute
 from server.db.enums import JobStatus
 from server.db.models import User
 from server.schemas.common import Page
 from server.schemas.jobs import JobOut
 from server.services import jobs as svc
 
-router = APIRouter(prefix="/jobs", tags=["jobs"])
+router = APIRouter(prefix="/jobs", tags=["jobs"], route_class=SessionRoute)
 
 
 def enqueue(request: Request, session: SessionDep, kind: str, params: dict[str, Any], user: User) -> JobOut:

@@ -5,13 +5,13 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 
 from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
-from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep
+from server.api.deps import CurrentUser, Limit, Offset, Reader, SessionDep, SessionRoute
 from server.schemas.common import Page
 from server.schemas.labels import LabelCreate, LabelHistoryEntry, LabelOut, LabelUpdate, LabelWriteOut
 from server.services import labels as svc
 from server.services.validation import polygons_checked_first
 
-router = APIRouter(prefix="/labels", tags=["labels"])
+router = APIRouter(prefix="/labels", tags=["labels"], route_class=SessionRoute)
 
 
 def _written(session: SessionDep, label_id: int, view_revision: int) -> LabelWriteOut:

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Form, Request, Response, UploadFile
 
-from server.api.deps import BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep
+from server.api.deps import BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SessionRoute
 from server.api.routes.jobs import enqueue
 from server.db.enums import ModelKind, Role
 from server.schemas.common import Page
@@ -17,7 +17,7 @@ from server.services.click import click_segment
 from server.services.datasets import get_dataset
 from server.services.users import require_role
 
-router = APIRouter(tags=["prelabel"])
+router = APIRouter(tags=["prelabel"], route_class=SessionRoute)
 
 
 @router.post("/prelabel/train", response_model=JobOut, status_code=202)

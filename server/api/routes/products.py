@@ -4,12 +4,12 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Query, UploadFile
 
-from server.api.deps import AdminUser, BlobsDep, Limit, Offset, Reader, SessionDep
+from server.api.deps import AdminUser, BlobsDep, Limit, Offset, Reader, SessionDep, SessionRoute
 from server.schemas.common import Page
 from server.schemas.products import ProductCreate, ProductOut, ProductUpdate
 from server.services import products as svc
 
-router = APIRouter(prefix="/products", tags=["products"])
+router = APIRouter(prefix="/products", tags=["products"], route_class=SessionRoute)
 
 
 @router.get("", response_model=Page[ProductOut])

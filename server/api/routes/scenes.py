@@ -3,12 +3,12 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from labeling.vocabulary import Environment, Subset
-from server.api.deps import AdminUser, CurrentUser, Limit, Offset, Reader, SessionDep
+from server.api.deps import AdminUser, CurrentUser, Limit, Offset, Reader, SessionDep, SessionRoute
 from server.schemas.common import Page
 from server.schemas.scenes import SceneCreate, SceneOut, SceneUpdate
 from server.services import scenes as svc
 
-router = APIRouter(prefix="/scenes", tags=["scenes"])
+router = APIRouter(prefix="/scenes", tags=["scenes"], route_class=SessionRoute)
 
 
 @router.get("", response_model=Page[SceneOut])

@@ -8,13 +8,13 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Query, Request, Response
 
 from labeling.vocabulary import Subset
-from server.api.deps import BlobsDep, Limit, Offset, Reader, SessionDep
+from server.api.deps import BlobsDep, Limit, Offset, Reader, SessionDep, SessionRoute
 from server.schemas.common import INT32_MAX, Page
 from server.schemas.trials import TrialDetailOut, TrialOut, TrialRunOut, TrialsTableOut
 from server.services import trials_report as report_svc
 from server.services import trials_store as svc
 
-router = APIRouter(prefix="/trials", tags=["trials"])
+router = APIRouter(prefix="/trials", tags=["trials"], route_class=SessionRoute)
 
 Benchmark = Annotated[str, Query(min_length=1, max_length=128, description="A benchmark dataset's name.")]
 Perception = Literal["truth", "fcn"]

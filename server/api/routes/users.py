@@ -13,6 +13,7 @@ from server.api.deps import (
     Limit,
     Offset,
     SessionDep,
+    SessionRoute,
     SettingsDep,
     client_address,
     credentials,
@@ -32,7 +33,7 @@ from server.schemas.users import (
 )
 from server.services import users as svc
 
-router = APIRouter(tags=["users"])
+router = APIRouter(tags=["users"], route_class=SessionRoute)
 
 
 class LoginIn(BaseModel):

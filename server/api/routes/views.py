@@ -7,7 +7,17 @@ from fastapi import APIRouter, File, Form, Request, Response, UploadFile
 from pydantic import ValidationError
 
 from labeling.vocabulary import Environment, LabelKind, Subset, ViewStatus
-from server.api.deps import AdminUser, BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SettingsDep
+from server.api.deps import (
+    AdminUser,
+    BlobsDep,
+    CurrentUser,
+    Limit,
+    Offset,
+    Reader,
+    SessionDep,
+    SessionRoute,
+    SettingsDep,
+)
 from server.api.errors import clean_message, field_path
 from server.db.enums import ReviewStatus
 from server.schemas.common import Page
@@ -19,7 +29,7 @@ from server.services.errors import InvalidInput
 from server.services.review import review_view
 from server.services.validation import polygons_checked_first
 
-router = APIRouter(prefix="/views", tags=["views"])
+router = APIRouter(prefix="/views", tags=["views"], route_class=SessionRoute)
 
 
 def _image_response(request: Request, data: bytes, media: str, etag: str) -> Response:
