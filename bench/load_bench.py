@@ -5,7 +5,8 @@
    and ``--reviewers`` reviewers with views of their own, pre-labeller drafts on the reviewers' views, a pool of
    views without object labels for a pre-label run, and a small object model (``--train-steps``).
    Without ``--postgres-url`` a throw-away cluster is started with ``scripts/pg-temp``.
-2. PostgreSQL: ``textpnp serve --workers 4`` and ``textpnp worker --concurrency 2`` (``--nice 10``, its default);
+2. PostgreSQL: ``textpnp serve --workers 4`` and ``textpnp worker --concurrency 2`` (at SCHED_IDLE, its default;
+   ``--no-idle``: at ``--nice 10`` only; ``--api-threads N`` sets ``TEXTPNP_API_THREADS`` of every API process);
    SQLite: one ``textpnp serve`` process that runs the jobs itself (two at once). When the load starts, a training
    job (``POST /api/v1/prelabel/train``, steps enough to outlast the run) and a pre-label run (``POST
    /api/v1/prelabel/run`` over the pool) are queued.
@@ -21,7 +22,8 @@ lost writes; the jobs' progress; then the targets, and whether each is met: ``au
 ``page_p99_ms`` ≤ 200 (the HTML pages: ``grid`` and ``open``), ``errors`` 0, ``lost_writes`` 0. Targets on 2 cores.
 
     python bench/load_bench.py [--duration 90] [--ramp 15] [--annotators 50] [--reviewers 5] [--scenes 50]
-        [--views 6] [--api-workers 4] [--no-jobs] [--backends postgresql,sqlite] [--postgres-url URL] [--keep DIR]
+        [--views 6] [--api-workers 4] [--api-threads 0] [--no-idle] [--no-jobs] [--backends postgresql,sqlite]
+        [--postgres-url URL] [--keep DIR]
 
 Processes are started in the bench's session (see ``Processes``); the load generator shares the cores with the
 server, and ``locust_cpu_s`` says how much of them it took. Docs: docs/load.md.
@@ -362,6 +364,8 @@ def run_backend(backend: Backend, args: argparse.Namespace, procs: Processes) ->
     base = f"http://127.0.0.1:{port}"
     sqlite = name == "sqlite"
     extra = {"TEXTPNP_JOB_CONCURRENCY": "2"} if sqlite else {"TEXTPNP_JOBS_IN_PROCESS": "false"}
+    if args.api_threads:
+        extra["TEXTPNP_API_THREADS"] = str(args.api_threads)
     env = _env(folder, backend.url, extra)
     serve_log = folder / "serve.log"
     argv = [_textpnp(), "serve", "--port", str(port), "--workers", str(backend.api_workers)]
@@ -369,7 +373,7 @@ def run_backend(backend: Backend, args: argparse.Namespace, procs: Processes) ->
     workers = [
         procs.start(
             f"{name} worker {k}",
-            [_textpnp(), "worker", "--concurrency", "2", "--nice", "10"],
+            [_textpnp(), "worker", "--concurrency", "2", "--nice", "10", "--idle" if args.idle else "--no-idle"],
             env,
             folder / f"worker{k}.log",
         )
@@ -543,6 +547,10 @@ def main() -> None:
     parser.add_argument("--train-steps", type=int, default=30, help="steps of the model trained before the load")
     parser.add_argument("--api-workers", type=int, default=4, help="API processes on PostgreSQL")
     parser.add_argument("--job-workers", type=int, default=1, help="`textpnp worker --concurrency 2` processes")
+    parser.add_argument("--api-threads", type=int, default=0, help="TEXTPNP_API_THREADS (0: the default, 40)")
+    parser.add_argument(
+        "--idle", action=argparse.BooleanOptionalAction, default=True, help="job workers at SCHED_IDLE (the default)"
+    )
     parser.add_argument(
         "--jobs",
         action=argparse.BooleanOptionalAction,

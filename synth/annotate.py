@@ -1,5 +1,6 @@
 """Automatic labels from the code pass: per instance object, brand-name and barcode masks, BOP-style visible
-fractions (visible pixels over the silhouette rendered alone on an enlarged canvas), polygons and the criterion."""
+fractions (visible pixels over the silhouette rendered alone on an enlarged canvas; for brand names also
+discounted for the face's tilt away from the camera, :func:`seen_share`), polygons and the criterion."""
 
 from __future__ import annotations
 
@@ -115,12 +116,27 @@ def annotate(
                 continue
             whole = full[instance][kind]
             fraction = min(1.0, pixels / whole) if whole else 0.0
+            if kind == "brandname":
+                fraction *= seen_share(renderer.facing_cos(instance, cam))
             rect = mask_rotated_rect(mask) if kind == "brandname" else None
             angle = rect.angle_deg if rect else None
             reading = renderer.reading_deg(instance, cam) if kind == "brandname" else None
             ok = kind != "brandname" or (reading is not None and meets_brandname_criterion(reading, fraction))
             labels.append(AutoLabel(kind, instance, parts, pixels, fraction, angle, ok, reading))
     return labels
+
+
+def seen_share(facing_cos: float | None) -> float:
+    """The share of a brand name's face the camera sees for the tilt alone: ``cos`` of the angle between the
+    face's normal and the line of sight (0 edge-on or turned away; 1 for a product without a brand region).
+
+    The brand-name paper labels a brand name "only if ... at least approximately 50% or more of the brandname is
+    visible" (Sec. IV-2). A brand name whole in the image but seen almost edge-on — the side face of a box
+    leaning in a clutter, a few pixels high — is not half visible to anyone who labels it; the BOP-style fraction
+    (visible pixels over the silhouette alone) counts only what other objects hide. A brand name's visible fraction
+    is therefore that fraction times this share: what the camera sees of it, against seeing it whole and head-on.
+    """
+    return 1.0 if facing_cos is None else max(0.0, min(1.0, facing_cos))
 
 
 def label_records(

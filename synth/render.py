@@ -70,8 +70,9 @@ class SceneRenderer:
         self._placed = {p.instance: p for p in placed}
         self._tote_node = self.code.add(tote_mesh(tote_mm, rgb=(0.0, 0.0, 0.0)))  # code 0: occludes, labels nothing
         self._corners: dict[int, NDArray[np.float64]] = {}
-        # each brand name's centre and reading direction (the texture's +u at the centre), world frame, mm
-        self._baselines: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        # each brand name's centre, reading direction (the texture's +u at the centre) and outward normal, world
+        # frame, mm
+        self._baselines: dict[int, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = {}
         for p in placed:
             look, code = product_meshes(p)
             self._look_nodes[p.instance] = self.look.add(look, pose=p.T_world_obj)
@@ -86,7 +87,8 @@ class SceneRenderer:
         self._corners[instance] = bounding_corners(p.shape, p.size_mm) @ R.T + t
         if p.brand_region:
             centre = R @ brand_centre(p.shape, p.size_mm, p.brand_region) + t
-            self._baselines[instance] = (centre, R @ brand_axes(p.shape, p.brand_region)[1])
+            n, u, _ = brand_axes(p.shape, p.brand_region)
+            self._baselines[instance] = (centre, R @ u, R @ n)
 
     def set_pose(self, instance: int, T_world_obj: NDArray[np.float64]) -> None:
         """Move a placed product to ``T_world_obj`` (mm, world frame): what a robot cell does between views. The
@@ -133,7 +135,7 @@ class SceneRenderer:
         from the image's +x axis with y up. None when the product has no brand region or it is behind the camera."""
         if instance not in self._baselines:
             return None
-        centre, u = self._baselines[instance]
+        centre, u, _ = self._baselines[instance]
         T_cam_world = np.linalg.inv(cam.T_world_cam)
         ends = np.stack([centre, centre + READING_STEP_MM * u]) @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
         if np.any(ends[:, 2] <= 1.0):
@@ -141,6 +143,17 @@ class SceneRenderer:
         x = cam.fx * ends[:, 0] / ends[:, 2]
         y = cam.fy * ends[:, 1] / ends[:, 2]
         return wrap_reading(math.degrees(math.atan2(-(y[1] - y[0]), x[1] - x[0])))
+
+    def facing_cos(self, instance: int, cam: Camera) -> float | None:
+        """How squarely the instance's brand name faces ``cam``: the cosine of the angle between its outward normal
+        at its centre and the line from there to the camera centre (1 head-on, 0 edge-on, below 0 facing away).
+        None when the product has no brand region."""
+        if instance not in self._baselines:
+            return None
+        centre, _, n = self._baselines[instance]
+        to_camera = cam.T_world_cam[:3, 3] - centre
+        distance = float(np.linalg.norm(to_camera))
+        return float(n @ to_camera / distance) if distance > 0 else 0.0
 
     def render_alone(self, instances: Sequence[int], cam: Camera) -> dict[int, NDArray[np.uint8]]:
         """Each instance's code pass with everything else hidden, on the enlarged canvas (BOP-style: what the

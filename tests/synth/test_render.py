@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from labeling.criteria import is_visible_brandname
 from synth.annotate import annotate, masks_of
 from synth.camera import Camera
-from synth.poses import brand_rotation, half_height, resting_pose
+from synth.poses import brand_centre, brand_rotation, half_height, resting_pose
 from synth.products import PX_PER_MM, DemoProduct, demo_product
 from synth.render import Placed, SceneRenderer, disjoint_groups
 from synth.scene import ProductShape, SceneSpec, sample_scene
@@ -295,3 +296,27 @@ def test_brand_names_read_in_the_direction_the_text_was_turned(shape_index: int)
         assert brand.angle_deg is not None
         assert abs((brand.reading_deg - brand.angle_deg + 90.0) % 180.0 - 90.0) < 3.0
         assert brand.meets_criterion is (abs(yaw) <= 45.0)  # upside down (180°) fails although it lies level
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 30.0, 70.0])
+def test_a_brand_name_turned_away_from_the_camera_counts_as_partly_seen(aurora: DemoProduct, tilt_deg: float) -> None:
+    """The paper's "50% or more of the brandname is visible" read as what the camera sees of the face: the
+    BOP fraction (nothing hides it here: 1) times the cosine of the face's tilt from the line of sight."""
+    p = placed(aurora)
+    a = np.radians(tilt_deg)
+    # turned about the world x axis through the brand's centre, which stays where it was: near the optical axis
+    centre = p.T_world_obj[:3, :3] @ brand_centre(p.shape, p.size_mm, p.brand_region) + p.T_world_obj[:3, 3]
+    turn = np.eye(4)
+    turn[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+    turn[:3, 3] = centre - turn[:3, :3] @ centre
+    T = turn @ p.T_world_obj
+    T[2, 3] += 60.0  # lifted clear of the floor: only the view matters
+    renderer = SceneRenderer([Placed(1, p.shape, p.size_mm, p.faces, p.brand_region, p.barcode_region, T)], TOTE)
+    cam = straight_down(CAMERA_HEIGHT)
+    labels = {lb.kind: lb for lb in annotate(renderer, cam, renderer.render(cam).code, [1])}
+    facing = renderer.facing_cos(1, cam)
+    renderer.close()
+    assert facing == pytest.approx(np.cos(a), abs=0.05)
+    assert labels["brandname"].visible_fraction == pytest.approx(np.cos(a), abs=0.05)
+    assert labels["object"].visible_fraction == pytest.approx(1.0, abs=0.01)
+    assert is_visible_brandname(labels["brandname"].visible_fraction) is (tilt_deg < 60)
