@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -43,14 +43,12 @@ class BrandView:
     """One training view as the factored model learns from it: grayscale at network scale (``uint8``), an
     instance map at the same scale (``uint8``: 0 background, i + 1 the pixels of ``instances[i]``), and per instance
     its upright colour patches (``uint8`` ``(1 + PATCH_JITTER, PATCH_H, PATCH_W, 3)``: the exact one, then jittered
-    ones), cut from the full-resolution view; ``negatives``, patches of the same size where no brand name is
-    (the classifier's "not a brand name")."""
+    ones), cut from the full-resolution view."""
 
     gray: NDArray[np.uint8]
     ids: NDArray[np.uint8]
     instances: tuple[BrandInstance, ...]
     patches: tuple[NDArray[np.uint8], ...]
-    negatives: NDArray[np.uint8] = field(default_factory=lambda: np.zeros((0, PATCH_H, PATCH_W, 3), np.uint8))
 
 
 def upright(reading_deg: float, k: int) -> bool:
@@ -179,48 +177,7 @@ def brand_view(colour: NDArray[np.uint8], labels: Sequence[LabelledBrand], scale
                 ]
             )
         )
-    negatives = _negative_patches(colour, masks, rng)
-    return BrandView(small, instance_map(masks, size), tuple(instances), tuple(patches), negatives)
-
-
-NEGATIVES_PER_VIEW = 2  # "not a brand name" patches per training view
-NEGATIVE_TRIES = 20
-
-
-def _negative_patches(
-    colour: NDArray[np.uint8], masks: Sequence[NDArray[np.bool_]], rng: np.random.Generator
-) -> NDArray[np.uint8]:
-    """Patches that touch no brand name: half of them beside a brand name (one to two of its heights across it,
-    on its own product's surface, where a false candidate is likeliest), the rest anywhere; each a rectangle of
-    a brand name's proportions (about 3 : 1 to 6 : 1) read at any angle."""
-    height, width = colour.shape[:2]
-    brands = np.zeros((height, width), bool)
-    for mask in masks:
-        brands |= mask
-    rects = [r for m in masks if (r := mask_rotated_rect(m)) is not None]
-    out: list[NDArray[np.uint8]] = []
-    for n in range(NEGATIVES_PER_VIEW * NEGATIVE_TRIES):
-        if len(out) == NEGATIVES_PER_VIEW:
-            break
-        length = float(rng.uniform(40, 200))
-        across = length / float(rng.uniform(3, 6))
-        reading = float(rng.uniform(-180, 180))
-        if rects and n % 2 == 0:
-            rect = rects[int(rng.integers(len(rects)))]
-            side = math.radians(rect.angle_deg + 90)
-            shift = float(rng.choice([-1, 1])) * float(rng.uniform(1.0, 2.0)) * max(rect.height, 8.0)
-            centre = (rect.cx + shift * math.cos(side), rect.cy - shift * math.sin(side))
-            length, across, reading = rect.width, max(rect.height, 8.0), rect.angle_deg + float(rng.choice([0, 180]))
-        else:
-            centre = (float(rng.uniform(0, width)), float(rng.uniform(0, height)))
-        transform = patch_transform(centre, length, across, reading, None)
-        corners = transform[:, :2] @ np.array([[0, PATCH_W, PATCH_W, 0], [0, 0, PATCH_H, PATCH_H]]) + transform[:, 2:]
-        footprint = np.zeros((height, width), np.uint8)
-        cv2.fillConvexPoly(footprint, np.round(corners.T).astype(np.int32), 1)
-        if not footprint.any() or (brands & footprint.astype(bool)).any():
-            continue
-        out.append(upright_patch(colour, transform))
-    return np.stack(out) if out else np.zeros((0, PATCH_H, PATCH_W, 3), np.uint8)
+    return BrandView(small, instance_map(masks, size), tuple(instances), tuple(patches))
 
 
 def _sides(long_px: float, short_px: float, long_deg: float, reading_deg: float) -> tuple[float, float]:

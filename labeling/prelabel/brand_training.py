@@ -51,16 +51,12 @@ class BrandTrainOptions:
     bf16: bool = True
     prefetch: int = 2  # decoding threads of a streamed source
     device: str = "cpu"  # a torch device, e.g. cuda; the trained model comes back on the CPU
-    negatives: bool = True  # the views' "not a brand name" patches, for a config that ``rejects``
-
-
-NOT_A_BRAND = -1  # a batch's class of a negative patch; the classifier's last class
 
 
 @dataclass(frozen=True)
 class Batch:
     """One step's inputs: windows ``(N, 1, S, S)`` gray ``uint8`` and targets ``(N, 1, S, S)`` ``uint8``; patches
-    ``(M, h, w, 3)`` ``uint8`` and their classes ``(M,)``, :data:`NOT_A_BRAND` for the views' negatives."""
+    ``(M, h, w, 3)`` ``uint8`` and their classes ``(M,)``."""
 
     windows: NDArray[np.uint8]
     targets: NDArray[np.uint8]
@@ -108,9 +104,6 @@ def batches(source: ViewSource, options: BrandTrainOptions) -> Iterator[Batch]:
             for instance, choices in zip(view.instances, view.patches, strict=True):
                 patches.append(choices[int(rng.integers(len(choices)))])
                 classes.append(instance.cls)
-            if options.negatives:
-                patches.extend(view.negatives)
-                classes.extend([NOT_A_BRAND] * len(view.negatives))
         yield Batch(
             np.stack(windows)[:, None],
             np.stack(targets)[:, None],
@@ -180,15 +173,13 @@ def train_brand_model(
     for step, batch in enumerate(batches(source, options), start=1):
         x = _jitter(gray_tensor(batch.windows), augment, 0.3).to(device)
         y = torch.from_numpy(batch.targets).float().to(device)
-        keep = batch.classes != NOT_A_BRAND if not config.rejects else np.ones(len(batch.classes), bool)
-        classes = np.where(batch.classes == NOT_A_BRAND, len(config.classes), batch.classes)[keep]
-        patches = _jitter(patch_tensor(batch.patches[keep]), augment, 0.15).to(device) if keep.any() else None
+        patches = _jitter(patch_tensor(batch.patches), augment, 0.15).to(device) if len(batch.classes) else None
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=use_bf16):
             seg_logits = model.segmenter(x)
             cls_logits = model.classifier(patches) if patches is not None else None
         loss = _segmenter_loss(seg_logits.float(), y)
         if cls_logits is not None:
-            loss = loss + F.cross_entropy(cls_logits.float(), torch.from_numpy(classes).to(device))
+            loss = loss + F.cross_entropy(cls_logits.float(), torch.from_numpy(batch.classes).to(device))
         optimiser.zero_grad(set_to_none=True)
         loss.backward()  # type: ignore[no-untyped-call]
         optimiser.step()

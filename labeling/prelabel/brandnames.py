@@ -153,8 +153,6 @@ def _segment_factored(model: BrandModel, colour: NDArray[np.uint8]) -> list[Bran
     out = []
     for (mask, score, k, rect, reading), p in zip(kept, probs, strict=True):
         cls = int(p.argmax())
-        if cls == len(classes):  # the classifier's "not a brand name"
-            continue
         out.append(BrandMask(cls + 1, classes[cls], mask, score * float(p[cls]), rect, k, reading))
     return out
 

@@ -24,8 +24,7 @@ class NetConfig:
     ``kind`` is ``object`` or ``brandname``; ``scale`` is the factor from view pixels to network pixels
     (0.25: a 640 × 480 view is seen at 160 × 120); ``classes`` names the brand-name net's products: the output
     maps after the first (background) one, or with ``classifier_base`` > 0 the classes of the factored model's
-    patch classifier (:class:`BrandModel`, whose segmenter has one output map); ``rejects`` gives that classifier
-    one more class after them, "not a brand name", and candidates it names so are dropped.
+    patch classifier (:class:`BrandModel`, whose segmenter has one output map).
     """
 
     kind: str
@@ -37,7 +36,6 @@ class NetConfig:
     uses_depth: bool = False
     classes: tuple[str, ...] = ()
     classifier_base: int = 0
-    rejects: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -122,7 +120,7 @@ class BrandModel(nn.Module):
         super().__init__()
         self.config = config
         self.segmenter = UNet(config)
-        self.classifier = PatchClassifier(len(config.classes) + int(config.rejects), config.classifier_base)
+        self.classifier = PatchClassifier(len(config.classes), config.classifier_base)
 
     def forward(self, x: Tensor) -> Tensor:
         """The segmenter's logits ``(N, 1, h, w)``."""

@@ -236,7 +236,7 @@ def train_model(
     else:
         config = NetConfig(
             "brandname", 1, 1, base=BRAND_BASE, levels=BRAND_LEVELS, scale=BRAND_SCALE, classes=slugs,
-            classifier_base=BRAND_CLASSIFIER_BASE, rejects=True,
+            classifier_base=BRAND_CLASSIFIER_BASE,
         )  # fmt: skip
     try:
         if config.kind == "brandname":

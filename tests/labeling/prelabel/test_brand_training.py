@@ -3,26 +3,12 @@ batches from any source, and a tiny model that learns words and their products."
 
 from __future__ import annotations
 
-import copy
-from dataclasses import replace
-
 import cv2
 import numpy as np
 import pytest
-import torch
 
 from labeling.masks import iou, polygon_mask
-from labeling.prelabel.brand_crops import (
-    NEGATIVES_PER_VIEW,
-    PATCH_H,
-    PATCH_W,
-    BrandInstance,
-    BrandView,
-    LabelledBrand,
-    brand_view,
-    upright,
-    window,
-)
+from labeling.prelabel.brand_crops import BrandInstance, BrandView, LabelledBrand, brand_view, upright, window
 from labeling.prelabel.brand_training import BrandTrainOptions, batches, train_brand_model
 from labeling.prelabel.brandnames import segment_brandnames
 from labeling.prelabel.nets import BrandModel, NetConfig
@@ -159,30 +145,3 @@ def test_training_refuses_what_it_cannot_train() -> None:
 
 def _toy_views() -> list[BrandView]:
     return [brand_view(image, labels, 1.0, seed=i) for i, (image, labels) in enumerate(_toy_set(2, 1))]
-
-
-def test_negative_patches_show_no_brand_name() -> None:
-    for i, (image, labels) in enumerate(_toy_set(12, 4)):
-        view = brand_view(image, labels, 1.0, seed=i)
-        assert view.negatives.shape == (NEGATIVES_PER_VIEW, PATCH_H, PATCH_W, 3)
-        # the words sit on red or blue faces; the gray view around them is all a negative may show
-        spread = view.negatives.max(axis=3).astype(int) - view.negatives.min(axis=3).astype(int)
-        assert spread.max() < 40, i
-
-
-def test_a_rejecting_model_drops_what_its_classifier_calls_no_brand_name() -> None:
-    config = replace(CONFIG, rejects=True)
-    model = train_brand_model(config, _toy_views(), BrandTrainOptions(steps=2, window_px=64, prefetch=0)).model
-    assert isinstance(model, BrandModel)
-    assert model.classifier.head.out_features == len(config.classes) + 1  # the products, then "not a brand name"
-    image, _ = _view([(0, 0, 10, 10)])
-    for cls, named in ((0, ["red"]), (len(config.classes), [])):
-        forced = copy.deepcopy(model)  # a fresh copy: inference caches a fused copy of each net
-        with torch.no_grad():
-            segmenter_bias, classifier_bias = forced.segmenter.head.bias, forced.classifier.head.bias
-            assert segmenter_bias is not None
-            segmenter_bias.fill_(20.0)  # every pixel an upright brand name: one candidate, the whole view
-            forced.classifier.head.weight.zero_()
-            classifier_bias.fill_(0.0)
-            classifier_bias[cls] = 10.0
-        assert [m.product for m in segment_brandnames(forced, image)] == named
