@@ -24,19 +24,10 @@ def rle_counts(rle: RLE) -> Ints:
     counts = rle["counts"]
     if isinstance(counts, list):
         return np.asarray(counts, dtype=np.int64)
-    raw = counts.encode("ascii") if isinstance(counts, str) else bytes(counts)
-    chunks = np.frombuffer(raw, dtype=np.uint8).astype(np.int64) - 48
+    chunks = np.frombuffer(_raw(counts), dtype=np.uint8).astype(np.int64) - 48
     if chunks.size == 0:
         return np.zeros(0, np.int64)
-    last = (chunks & 0x20) == 0  # a chunk without the continuation bit ends its count
-    group = np.concatenate([[0], np.cumsum(last)[:-1]])
-    starts = np.flatnonzero(np.concatenate([[True], last[:-1]]))
-    position = np.arange(chunks.size) - starts[group]
-    values = np.zeros(int(group[-1]) + 1, np.int64)
-    np.add.at(values, group, (chunks & 0x1F) << (5 * position))
-    ends = np.flatnonzero(last)
-    negative = (chunks[ends] & 0x10) != 0
-    values[negative] -= np.int64(1) << (5 * (position[ends[negative]] + 1))
+    values, _ = _chunk_values(chunks, (chunks & 0x20) == 0)
     # counts from the third on are differences to the count two before: a running sum along each parity
     out = values.copy()
     out[1::2] = np.cumsum(values[1::2])
@@ -88,14 +79,7 @@ def runs_many(rles: Sequence[RLE]) -> tuple[Ints, Ints]:
             chunk_owner = np.repeat(np.asarray(packed, np.int64), lengths)
             last = (chunks & 0x20) == 0
             last[np.cumsum(lengths)[lengths > 0] - 1] = True  # a string's end ends its count, even a malformed one
-            group = np.concatenate([[0], np.cumsum(last)[:-1]])
-            starts = np.flatnonzero(np.concatenate([[True], last[:-1]]))
-            position = np.arange(chunks.size) - starts[group]
-            values = np.zeros(int(group[-1]) + 1, np.int64)
-            np.add.at(values, group, (chunks & 0x1F) << (5 * position))
-            ends = np.flatnonzero(last)
-            negative = (chunks[ends] & 0x10) != 0
-            values[negative] -= np.int64(1) << (5 * (position[ends[negative]] + 1))
+            values, ends = _chunk_values(chunks, last)
             owner = chunk_owner[ends]
             pieces.append((_undelta(values, owner), owner))
     for i, r in enumerate(rles):
@@ -110,6 +94,20 @@ def runs_many(rles: Sequence[RLE]) -> tuple[Ints, Ints]:
         order = np.argsort(owner, kind="stable")
         counts, owner = counts[order], owner[order]
     return counts, owner
+
+
+def _chunk_values(chunks: Ints, last: NDArray[np.bool_]) -> tuple[Ints, Ints]:
+    """The signed values of 5-bit chunks (``last``: the chunks without a continuation bit, which end a value),
+    before pycocotools' differences are undone; and the index of each value's last chunk."""
+    group = np.concatenate([[0], np.cumsum(last)[:-1]])
+    starts = np.flatnonzero(np.concatenate([[True], last[:-1]]))
+    position = np.arange(chunks.size) - starts[group]
+    values = np.zeros(int(group[-1]) + 1, np.int64)
+    np.add.at(values, group, (chunks & 0x1F) << (5 * position))
+    ends = np.flatnonzero(last)
+    negative = (chunks[ends] & 0x10) != 0
+    values[negative] -= np.int64(1) << (5 * (position[ends[negative]] + 1))
+    return values, ends
 
 
 def _raw(counts: str | bytes) -> bytes:
