@@ -64,6 +64,14 @@ def report(
     with common.session(write=False) as session:
         chosen = perception.value if perception else common.run(default_perception, session, benchmark)
         table = common.run(trials_table, session, benchmark, perception=chosen, model_id=model_id, seed=seed)
+    if not any(table.runs.values()):
+        wanted = ", ".join(
+            f"{name} {value}" for name, value in (("model", model_id), ("seed", seed)) if value is not None
+        )
+        raise common.fail(
+            f"no trial run of {benchmark} with {chosen} perception{f' ({wanted})' if wanted else ''}: "
+            "`textpnp trials run` makes one"
+        )
     if output_format is ReportFormat.json:
         text = json.dumps(to_json(table), indent=2) + "\n"
     elif output_format is ReportFormat.csv:

@@ -51,8 +51,7 @@ def test_the_report_in_every_format(textpnp: Run, trials: None, tmp_path: Path) 
     assert [r["row"] for r in rows][:4] == ["Single-1", "Duplicated-2", "Multiple-2", "Clutter-3"]
     assert rows[0]["baseline_place_successes"] == "1" and rows[0]["active_place_rate"] == ""
 
-    fcn = textpnp("trials", "report", "--benchmark", "bench", "--perception", "fcn").stdout
-    assert "baseline: no run" in fcn and "active:   no run" in fcn
+    assert "active:   no run" in textpnp("trials", "report", "--benchmark", "bench", "--seed", "1").stdout
 
 
 def test_report_errors_name_the_option(textpnp: Run, trials: None, tmp_path: Path) -> None:
@@ -66,5 +65,9 @@ def test_report_errors_name_the_option(textpnp: Run, trials: None, tmp_path: Pat
     assert seed.returncode == 1 and "--seed: a seed ≥ 0, got -1" in seed.stderr
     name = textpnp("trials", "report", "--benchmark", "../x", check=False)
     assert name.returncode == 1 and "--benchmark" in name.stderr
+    fcn = textpnp("trials", "report", "--benchmark", "bench", "--perception", "fcn", check=False)
+    assert fcn.returncode == 1 and "no trial run of bench with fcn perception: `textpnp trials run`" in fcn.stderr
+    unseeded = textpnp("trials", "report", "--benchmark", "bench", "--seed", "9", "--model-id", "3", check=False)
+    assert unseeded.returncode == 1 and "with truth perception (model 3, seed 9)" in unseeded.stderr
     folder = textpnp("trials", "report", "--benchmark", "bench", "--out", str(tmp_path), check=False)
     assert folder.returncode == 1 and "--out: cannot write" in folder.stderr
