@@ -305,7 +305,9 @@ def test_a_brand_name_turned_away_from_the_camera_counts_as_partly_seen(aurora: 
     p = placed(aurora)
     a = np.radians(tilt_deg)
     # turned about the world x axis through the brand's centre, which stays where it was: near the optical axis
-    centre = p.T_world_obj[:3, :3] @ brand_centre(p.shape, p.size_mm, p.brand_region) + p.T_world_obj[:3, 3]
+    assert p.brand_region is not None
+    R, t = p.T_world_obj[:3, :3], p.T_world_obj[:3, 3]
+    centre = np.asarray(R @ brand_centre(p.shape, p.size_mm, p.brand_region)) + t
     turn = np.eye(4)
     turn[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
     turn[:3, 3] = centre - turn[:3, :3] @ centre
