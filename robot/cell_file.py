@@ -23,6 +23,10 @@ from dataclasses import fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
 from capture.backends import arm_host, camera_spec
 from capture.hardware import Intrinsics
 from robot.cell_spec import (
@@ -197,6 +201,31 @@ def _box(t: _Table) -> BoxSpec:
     return spec
 
 
+def _outer_corners(box: BoxSpec) -> NDArray[np.float64]:
+    """The 8 corners of a tote's outer walls and floor, world frame (mm)."""
+    (length, width, height), wall = box.inner_mm, box.wall_mm
+    half = np.array([length / 2 + wall, width / 2 + wall])
+    local = np.array([[sx * half[0], sy * half[1], z] for sx in (-1, 1) for sy in (-1, 1) for z in (-wall, height)])
+    T = box.pose.T
+    corners: NDArray[np.float64] = local @ T[:3, :3].T + T[:3, 3]
+    return corners
+
+
+def _apart(totes: dict[str, BoxSpec]) -> None:
+    """Refuse totes whose walls overlap: their footprints (the outer walls' hull seen from above) share floor and
+    their heights meet. Walls that only touch are allowed."""
+    (a_role, a), (b_role, b) = totes.items()
+    ca, cb = _outer_corners(a), _outer_corners(b)
+    if ca[:, 2].max() <= cb[:, 2].min() or cb[:, 2].max() <= ca[:, 2].min():
+        return
+    shared = shapely.MultiPoint(ca[:, :2]).convex_hull.intersection(shapely.MultiPoint(cb[:, :2]).convex_hull).area
+    if shared > 1.0:  # mm², above rounding
+        raise ValueError(
+            f"totes: {a_role} and {b_role} overlap ({shared:,.0f} mm² of floor under both, outer walls included); "
+            "move one of their poses"
+        )
+
+
 def _shelf(t: _Table) -> ShelfSpec:
     d = ShelfSpec(Pose())
     spec = ShelfSpec(
@@ -259,6 +288,7 @@ def parse_cell(document: dict[str, Any]) -> CellDescription:
     _roles(totes_t, TOTE_ROLES)
     totes = {role: _box(totes_t.table(role)) for role in TOTE_ROLES}
     totes_t.done()
+    _apart(totes)
     c = top.table("camera")
     i = c.table("intrinsics")
     fx, fy = (i.number(k, positive=True) for k in ("fx", "fy"))

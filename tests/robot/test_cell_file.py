@@ -137,6 +137,11 @@ BAD = [
     ("camera.backend", "kinect", r"^camera\.backend: 'sim' or a real backend \(expected realsense"),
     ("totes.uncluttered.inner_mm", [400.0, 0.0, 150.0], r"^totes\.uncluttered\.inner_mm\[1\]: must be > 0"),
     ("totes.cluttered.wall_mm", True, r"^totes\.cluttered\.wall_mm: a finite number, got True"),
+    (
+        "totes.uncluttered.pose.xyz",
+        [300.0, 0.0, 0.0],
+        r"^totes: cluttered and uncluttered overlap \(5,056 mm² of floor under both",  # 16 mm × 316 mm
+    ),
     ("shelf.pose.xyz[0]", "far", r"^shelf\.pose\.xyz\[0\]: a finite number"),
     ("shelf.pose", None, r"^shelf\.pose: missing"),
     ("shelf.rows", 0, r"^shelf\.rows: an integer in \[1, 26\]"),

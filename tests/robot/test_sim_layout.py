@@ -66,7 +66,7 @@ def _geom_pos_mm(model: mujoco.MjModel, name: str) -> np.ndarray:
 
 def test_a_tote_moved_in_the_cell_file_moves_in_the_simulation(tmp_path: Path) -> None:
     desc = default_cell()
-    moved_tote = dataclasses.replace(desc.totes["uncluttered"], pose=Pose((300.0, 60.0, 0.0), (0.0, 0.0, 30.0)))
+    moved_tote = dataclasses.replace(desc.totes["uncluttered"], pose=Pose((400.0, 60.0, 0.0), (0.0, 0.0, 30.0)))
     moved_shelf = dataclasses.replace(desc.shelf, pose=Pose((-420.0, 640.0, -8.0), (0.0, 0.0, 10.0)))
     moved = dataclasses.replace(desc, totes={**desc.totes, "uncluttered": moved_tote}, shelf=moved_shelf)
     path = tmp_path / "moved.toml"
@@ -75,7 +75,7 @@ def test_a_tote_moved_in_the_cell_file_moves_in_the_simulation(tmp_path: Path) -
     after = mujoco.MjModel.from_xml_string(build_mjcf(SimCellLayout.from_cell(load_cell(path)), []))
     # the tote's floor board: centred under its floor's centre, turned 30° about z
     np.testing.assert_allclose(_geom_pos_mm(before, "uncluttered_tote_0"), [330.0, 0.0, -4.0], atol=1e-6)
-    np.testing.assert_allclose(_geom_pos_mm(after, "uncluttered_tote_0"), [300.0, 60.0, -4.0], atol=1e-6)
+    np.testing.assert_allclose(_geom_pos_mm(after, "uncluttered_tote_0"), [400.0, 60.0, -4.0], atol=1e-6)
     quat = np.asarray(after.geom("uncluttered_tote_0").quat)
     assert math.degrees(2 * math.atan2(quat[3], quat[0])) == pytest.approx(30.0)
     # the walls went with it: each wall's centre kept its place in the tote's frame (the MJCF has 6 digits: 1 µm)
