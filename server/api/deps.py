@@ -114,11 +114,15 @@ def optional_user(request: Request, session: SessionDep) -> User | None:
     if request.method not in SAFE_METHODS:
         # A write request's lookup began its write transaction (SQLite: the write lock). It ends here, before the
         # route runs in another worker thread: holding the lock across that hop let every thread wait for it
-        # while the holder waited for a thread. The token's last use (10-minute resolution) goes with it.
+        # while the holder waited for a thread. The token's last use (10-minute resolution) is committed with it.
+        # On PostgreSQL a transaction that has only read holds no lock: it goes on into the route, which saves a
+        # COMMIT, a BEGIN and the pool's ping of a second connection checkout on every write (the autosave).
         now = datetime.now(UTC)
         if use_needs_recording(row, now):
             record_token_use(session, row.id, now)
-        session.commit()
+            session.commit()
+        else:
+            get_database(request).end_read_only(session)
     return user
 
 

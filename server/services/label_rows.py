@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, Protocol
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -14,7 +14,7 @@ from labeling.criteria import guess_reading_deg, meets_brandname_criterion, wrap
 from labeling.geometry import Parts, polygon_area, polygon_bbox, polygon_rotated_rect
 from labeling.vocabulary import LabelKind, LabelStatus
 from server.db.enums import HistoryAction, Role
-from server.db.models import Label, LabelRevision, Product, User, View
+from server.db.models import Label, LabelRevision, Product, User
 from server.schemas.labels import LabelFields, LabelOut
 from server.services.errors import InvalidInput, PermissionDenied
 from server.services.users import has_role
@@ -88,26 +88,32 @@ def check_products(session: Session, items: Sequence[tuple[str, int | None]]) ->
             raise InvalidInput(field, f"product {pid} does not exist")
 
 
-def _snapshot(label: Label) -> dict[str, Any]:
+def _snapshot(label: Any) -> dict[str, Any]:
     data = {name: getattr(label, name) for name in SNAPSHOT_FIELDS}
     for name in ("kind", "source", "status"):
         data[name] = data[name].value
     return data
 
 
+def history_row(
+    label: Any, action: HistoryAction, user: User, changed: Iterable[str], revision: int | None = None
+) -> dict[str, Any]:
+    """The history entry of ``label`` (a ``Label`` or a row of its columns) as it now is, at ``revision`` (default:
+    the label's): the column values of a ``label_revisions`` row."""
+    return {
+        "label_id": label.id,
+        "view_id": label.view_id,
+        "revision": label.revision if revision is None else revision,
+        "action": action,
+        "author_id": user.id,
+        "changed": sorted(changed),
+        "data": _snapshot(label),
+        "at": now(),
+    }
+
+
 def record(session: Session, label: Label, action: HistoryAction, user: User, changed: Iterable[str]) -> None:
-    session.add(
-        LabelRevision(
-            label_id=label.id,
-            view_id=label.view_id,
-            revision=label.revision,
-            action=action,
-            author_id=user.id,
-            changed=sorted(changed),
-            data=_snapshot(label),
-            at=now(),
-        )
-    )
+    session.add(LabelRevision(**history_row(label, action, user, changed)))
 
 
 def checked(data: LabelFields, width: int, height: int, user: User, field: str) -> tuple[Parts, dict[str, Any]]:
@@ -119,11 +125,22 @@ def checked(data: LabelFields, width: int, height: int, user: User, field: str) 
     return parts, geometry_fields(data.kind, parts, data.visible_fraction, data.reading_deg)
 
 
-def build_label(view: View, data: LabelFields, user: User, field: str) -> Label:
+class ViewSize(Protocol):
+    """What a label's checks and rows need of its view: a ``View``, or a row of its id, width and height."""
+
+    @property
+    def id(self) -> int: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+
+
+def build_label(view: ViewSize, data: LabelFields, user: User, field: str) -> Label:
     return label_row(view, data, user, *checked(data, view.width, view.height, user, field))
 
 
-def label_row(view: View, data: LabelFields, user: User, parts: Parts, geometry: dict[str, Any]) -> Label:
+def label_row(view: ViewSize, data: LabelFields, user: User, parts: Parts, geometry: dict[str, Any]) -> Label:
     at = now()
     return Label(
         view_id=view.id,
@@ -143,9 +160,9 @@ def label_row(view: View, data: LabelFields, user: User, parts: Parts, geometry:
     )
 
 
-def label_changes(label: Label, view: View, values: dict[str, Any], user: User, field: str = "") -> dict[str, Any]:
-    """The column values an update of ``label`` writes, with geometry recomputed when the polygon, kind, visible
-    fraction or reading direction changes.
+def label_changes(label: Any, view: ViewSize, values: dict[str, Any], user: User, field: str = "") -> dict[str, Any]:
+    """The column values an update of ``label`` (a ``Label`` or a row of its columns) writes, with geometry
+    recomputed when the polygon, kind, visible fraction or reading direction changes.
 
     A reading direction sent with the update (even the one stored) confirms it; without one, a confirmed reading
     stays and a guessed one is guessed again from the new long side. An annotator who changes what an accepted
@@ -186,10 +203,12 @@ def user_names(session: Session, ids: Iterable[int | None]) -> dict[int, str]:
     return dict(session.execute(select(User.id, User.name).where(User.id.in_(wanted))).all())
 
 
-def labels_out(session: Session, labels: Sequence[Any]) -> list[LabelOut]:
-    """Shape stored labels (``Label`` objects or rows of its columns) for the API. They were validated on the
-    way in, so they are not validated again (a view of 3,000 polygons would spend a quarter of a second on it)."""
-    names = user_names(session, (label.author_id for label in labels))
+def labels_out(session: Session, labels: Sequence[Any], names: dict[int, str] | None = None) -> list[LabelOut]:
+    """Shape stored labels (``Label`` objects or rows of its columns) for the API, their authors' names read
+    unless ``names`` (user id → name) holds them. They were validated on the way in, so they are not validated
+    again (a view of 3,000 polygons would spend a quarter of a second on it)."""
+    if names is None:
+        names = user_names(session, (label.author_id for label in labels))
     return [
         LabelOut.model_construct(
             id=label.id,

@@ -12,11 +12,13 @@ whose content changes returns to draft, see :func:`label_rows.label_changes`); r
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any
 
-from sqlalchemy import case, select, update
+from sqlalchemy import Table, bindparam, case, delete, insert, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.sql.dml import ReturningUpdate
 
 from labeling.vocabulary import LabelKind, LabelSource, LabelStatus
 from server.db.enums import HistoryAction, ReviewStatus, Role
@@ -37,6 +39,7 @@ from server.services.label_rows import (
     build_label,
     check_products,
     checked,
+    history_row,
     label_changes,
     label_row,
     now,
@@ -47,35 +50,87 @@ from server.services.label_rows import labels_out as labels_out  # the routes sh
 from server.services.queries import get_or_404, paginate
 from server.services.users import has_role
 
+LABELS: Table = Label.__table__  # type: ignore[assignment]
+VIEWS: Table = View.__table__  # type: ignore[assignment]
+REVISIONS: Table = LabelRevision.__table__  # type: ignore[assignment]
+USERS: Table = User.__table__  # type: ignore[assignment]
+
+
+def _resets_review(user: User | None) -> bool:
+    """Whether a change by ``user`` to an accepted view sends it back to review (not a reviewer's)."""
+    return user is not None and not has_role(user, Role.reviewer)
+
+
+def _bump_values(c: Any, resets_review: bool) -> dict[str, Any]:
+    """The SET of a view's label-set revision bump (``c``: the ``View`` entity or its table's columns), resetting
+    an accepted view's review with ``resets_review``."""
+    values: dict[str, Any] = {"labels_revision": c.labels_revision + 1}
+    if resets_review:
+        accepted = c.review_status == ReviewStatus.accepted
+        values["review_status"] = case((accepted, ReviewStatus.unreviewed), else_=c.review_status)
+        values["reviewed_by_id"] = case((accepted, None), else_=c.reviewed_by_id)
+    return values
+
 
 def _bump_view(session: Session, view_id: int, user: User | None = None, expected: int | None = None) -> int:
     """Increase a view's label-set revision, locking its row; with ``expected``, only if it still is that (else
-    0). A change by ``user`` without the reviewer role to an accepted view resets its review. One statement: the
-    editor's autosave comes through here every few seconds per annotator."""
-    values: dict[str, Any] = {"labels_revision": View.labels_revision + 1}
-    if user is not None and not has_role(user, Role.reviewer):
-        accepted = View.review_status == ReviewStatus.accepted
-        values["review_status"] = case((accepted, ReviewStatus.unreviewed), else_=View.review_status)
-        values["reviewed_by_id"] = case((accepted, None), else_=View.reviewed_by_id)
+    0). A change by ``user`` without the reviewer role to an accepted view resets its review. ORM-enabled: a view
+    loaded in the session follows. One statement."""
     stmt = update(View).where(View.id == view_id)
     if expected is not None:
         stmt = stmt.where(View.labels_revision == expected)
-    revision = session.execute(stmt.values(**values).returning(View.labels_revision)).scalar_one_or_none()
-    return int(revision or 0)
+    stmt = stmt.values(**_bump_values(View, _resets_review(user))).returning(View.labels_revision)
+    return int(session.execute(stmt).scalar_one_or_none() or 0)
+
+
+# The autosave's statements, built once on the tables with bound parameters: building an expression and its cache
+# key per request cost about as much CPU as running it. No ORM work either (no entity, no identity map).
+_SAVE_LABELS = (
+    select(*LABELS.c, USERS.c.name.label("author_name"))
+    .outerjoin(USERS, USERS.c.id == LABELS.c.author_id)
+    .where(LABELS.c.view_id == bindparam("view_id"), LABELS.c.id.in_(bindparam("ids", expanding=True)))
+)
+# The SET clause comes from the parameters' column names (the label's changes)
+_SAVE_UPDATE = (
+    update(LABELS)
+    .where(LABELS.c.id == bindparam("label_id"), LABELS.c.revision == bindparam("seen"))
+    .returning(*LABELS.c)
+)
+_SAVE_DELETE = delete(LABELS).where(LABELS.c.id == bindparam("label_id"), LABELS.c.revision == bindparam("seen"))
+_SAVE_HISTORY = insert(REVISIONS)
+
+
+@functools.cache
+def _save_bump(resets_review: bool) -> ReturningUpdate[tuple[int, int, int, int]]:
+    """:func:`_bump_view` for the autosave (parameters ``view_id``, ``seen``), answering the view's id, size and
+    new revision."""
+    c = VIEWS.c
+    return (
+        update(VIEWS)
+        .where(c.id == bindparam("view_id"), c.labels_revision == bindparam("seen"))
+        .values(**_bump_values(c, resets_review))
+        .returning(c.id, c.width, c.height, c.labels_revision)
+    )
+
+
+def _stale_view(session: Session, view_id: int, expected: int | None) -> NotFound | Conflict:
+    """Why a view's revision bump matched nothing: it does not exist, or a :class:`Conflict` with the current set
+    when ``expected`` is stale. Rolls back."""
+    current = session.get(View, view_id)
+    session.rollback()
+    if current is None:
+        return NotFound("view", view_id)
+    return Conflict(
+        f"view {view_id}'s labels are at revision {current.labels_revision}, not {expected}",
+        current=label_set(session, view_id),
+    )
 
 
 def _locked_view(session: Session, view_id: int, user: User, expected: int | None = None) -> int:
-    """:func:`_bump_view` that raises: a :class:`Conflict` with the current set when ``expected`` is stale."""
+    """:func:`_bump_view` that raises :func:`_stale_view`'s error."""
     revision = _bump_view(session, view_id, user, expected)
     if revision == 0:
-        current = session.get(View, view_id)
-        session.rollback()
-        if current is None:
-            raise NotFound("view", view_id)
-        raise Conflict(
-            f"view {view_id}'s labels are at revision {current.labels_revision}, not {expected}",
-            current=label_set(session, view_id),
-        )
+        raise _stale_view(session, view_id, expected)
     return revision
 
 
@@ -260,13 +315,22 @@ def save_label_changes(session: Session, view_id: int, data: LabelChanges, user:
 
     Only the changed labels are validated. Each update and deletion names the label's revision its author saw;
     a stale view or label revision raises :class:`Conflict` (with the view's current set) and applies nothing.
+
+    The editor's autosave, every few seconds per annotator: plain statements on the tables (no ORM work for the
+    labels it touches), the view's size read by the revision bump, the labels with their authors' names in one
+    SELECT, all history entries in one INSERT. For one label moved: the bump, the SELECT, the label's
+    UPDATE … RETURNING and the INSERT.
     """
-    view = get_or_404(session, View, view_id, "view")
-    revision = _locked_view(session, view_id, user, expected=data.labels_revision)
+    bump = _save_bump(_resets_review(user))
+    view = session.execute(bump, {"view_id": view_id, "seen": data.labels_revision}).one_or_none()
+    if view is None:
+        raise _stale_view(session, view_id, data.labels_revision)
     touched = [u.id for u in data.update] + [d.id for d in data.delete]
     if len(set(touched)) != len(touched):
         raise InvalidInput("update", "a label may be updated or deleted once per save")
-    rows = {lb.id: lb for lb in session.scalars(select(Label).where(Label.view_id == view_id, Label.id.in_(touched)))}
+    rows = {}
+    if touched:
+        rows = {r.id: r for r in session.execute(_SAVE_LABELS, {"view_id": view_id, "ids": touched})}
     check_products(
         session,
         [(f"create[{i}].product_id", c.product_id) for i, c in enumerate(data.create)]
@@ -277,7 +341,7 @@ def save_label_changes(session: Session, view_id: int, data: LabelChanges, user:
         ],
     )
 
-    def target(field: str, label_id: int, seen: int) -> Label:
+    def target(field: str, label_id: int, seen: int) -> Any:
         label = rows.get(label_id)
         if label is None:
             session.rollback()
@@ -293,27 +357,44 @@ def save_label_changes(session: Session, view_id: int, data: LabelChanges, user:
             )
         return label
 
-    created = [_new_label(session, view, item, user, f"create[{i}].") for i, item in enumerate(data.create)]
+    created = [build_label(view, item, user, f"create[{i}].") for i, item in enumerate(data.create)]
+    if created:
+        session.add_all(created)
+        session.flush()
+    history = [history_row(label, HistoryAction.create, user, SNAPSHOT_FIELDS) for label in created]
     updated = []
     for i, item in enumerate(data.update):
         label = target(f"update[{i}].id", item.id, item.revision)
         values = item.model_dump(exclude={"id", "revision"}, exclude_unset=True)
         changes = label_changes(label, view, values, user, f"update[{i}].")
-        if changes and not _apply(session, label, changes, user, item.revision):
-            raise _conflict_label(session, label.id, f"label {label.id} was changed by someone else")
+        if changes:
+            params = {**changes, "revision": item.revision + 1, "updated_at": now(), "label_id": label.id}
+            written = session.execute(_SAVE_UPDATE, {**params, "seen": item.revision}).one_or_none()
+            if written is None:
+                raise _conflict_label(session, label.id, f"label {label.id} was changed by someone else")
+            changed = [k for k in changes if k in SNAPSHOT_FIELDS]
+            history.append(history_row(written, HistoryAction.update, user, changed))
+            label = written
         updated.append(label)
     deleted = []
     for i, gone in enumerate(data.delete):
         label = target(f"delete[{i}].id", gone.id, gone.revision)
-        if not _delete(session, label, user, gone.revision):
+        # The row is as read (its revision is): its history entry takes the next revision, which no other writer
+        # can take, and the compare-and-set is the DELETE's own condition.
+        removed = session.execute(_SAVE_DELETE, {"label_id": gone.id, "seen": gone.revision})
+        if removed.rowcount == 0:  # type: ignore[attr-defined]
             raise _conflict_label(session, label.id, f"label {label.id} was changed by someone else")
+        history.append(history_row(label, HistoryAction.delete, user, [], revision=gone.revision + 1))
         deleted.append(gone.id)
-    session.flush()
-    out = labels_out(session, [*created, *updated])  # before the commit: read in the same transaction
+    if history:
+        session.execute(_SAVE_HISTORY, history)
+    names = {r.author_id: r.author_name for r in rows.values() if r.author_id is not None and r.author_name is not None}
+    names[user.id] = user.name  # the author of what it created
+    out = labels_out(session, [*created, *updated], names)
     session.commit()
     return LabelSetChanged(
         view_id=view_id,
-        labels_revision=revision,
+        labels_revision=view.labels_revision,
         created=out[: len(created)],
         updated=out[len(created) :],
         deleted=deleted,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import delete, select
+from sqlalchemy import bindparam, delete, select
 from sqlalchemy.orm import Session
 
 from server.db.enums import ROLE_RANK, Role, TokenKind
@@ -226,10 +226,14 @@ def logout(session: Session, token: str) -> None:
     session.commit()
 
 
+# Every authenticated request runs it: built once, not an expression and its cache key per request
+_TOKEN_BY_HASH = select(AuthToken).where(AuthToken.token_hash == bindparam("token_hash"))
+
+
 def token_row(session: Session, token: str) -> AuthToken:
-    """The stored token or session of secret ``token``; :class:`Unauthenticated` saying why when it is unknown
-    (or revoked), expired, or its user deactivated."""
-    row = session.scalar(select(AuthToken).where(AuthToken.token_hash == hash_token(token)))
+    """The stored token or session of secret ``token`` (its user loaded with it, one statement);
+    :class:`Unauthenticated` saying why when it is unknown (or revoked), expired, or its user deactivated."""
+    row = session.scalar(_TOKEN_BY_HASH, {"token_hash": hash_token(token)})
     if row is None:
         raise Unauthenticated("Authorization: unknown or revoked token")
     if is_expired(row):

@@ -23,14 +23,17 @@ _checked_first = threading.local()
 def polygons_checked_first(session: Session, polygons: Iterable[Any]) -> Iterator[None]:
     """Check ``polygons`` (as the request sent them) before the write transaction, not inside it.
 
-    The transaction that authentication began is ended first: on SQLite a write session holds the database's
+    The transaction that authentication began is ended first on SQLite: a write session holds the database's
     write lock from its first statement, and checking a label of thousands of vertices takes tens of
-    milliseconds that every other writer would wait. Each polygon is checked whole except against its image's
-    size (unknown until the view is read); inside the block, :func:`checked_polygon` finishes a polygon checked
-    here with the bounds alone. A polygon that fails here is checked again inside, which names the field as the
-    service knows it. Per thread: a sync route and its service run in one.
+    milliseconds that every other writer would wait. On PostgreSQL it goes on: a transaction that has only read
+    holds no lock, and ending it would cost a COMMIT, a BEGIN and a connection checkout's ping. Each polygon is
+    checked whole except against its image's size (unknown until the view is read); inside the block,
+    :func:`checked_polygon` finishes a polygon checked here with the bounds alone. A polygon that fails here is
+    checked again inside, which names the field as the service knows it. Per thread: a sync route and its
+    service run in one.
     """
-    session.commit()
+    if session.get_bind().dialect.name == "sqlite":
+        session.commit()
     limits = get_settings()
     memo: dict[int, tuple[object, Parts, float, float]] = {}
     for raw in polygons:

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
+from sqlalchemy import event
+
+from server.db.engine import Database
 from tests.conftest import Api, Catalog
 from tests.server.api.test_labels import RECT, make, tilted
 
@@ -109,3 +113,51 @@ def test_two_deletions_of_one_label_record_one_history_entry(annotator: Api, ann
     assert annotator2.delete(f"/api/v1/labels/{label['id']}", params={"revision": 1}).status_code == 404
     history = annotator.get(f"/api/v1/labels/{label['id']}/history").json()
     assert [(h["revision"], h["action"]) for h in history] == [(1, "create"), (2, "delete")]
+
+
+def test_an_autosave_of_one_label_costs_five_statements(
+    annotator: Api, annotator2: Api, catalog: Catalog, database: Database
+) -> None:
+    """The editor's autosave is the load target's request: the token's lookup, the view's revision bump (which
+    reads its size), the label with its author's name, the label's UPDATE … RETURNING and its history entry; on
+    PostgreSQL all in one transaction (the lookup is not committed apart: one BEGIN, one COMMIT, one checkout)."""
+    label = make(annotator2, catalog).json()
+    url = f"/api/v1/views/{catalog.view_id}/labels"
+    moved = {"id": label["id"], "revision": 1, "polygon": tilted(10)}
+    first = annotator.patch(
+        url, json={"labels_revision": _set(annotator, catalog)["labels_revision"], "update": [moved]}
+    )
+    assert first.status_code == 200, first.text  # and the token's first use is recorded: not counted below
+    statements: list[str] = []
+    begins: list[object] = []
+
+    def ours() -> bool:  # the request's, not the in-process job worker's polling
+        return threading.current_thread().name == "AnyIO worker thread"
+
+    def on_execute(_conn: object, _cursor: object, statement: str, *_args: object) -> None:
+        if ours() and not statement.lstrip().upper().startswith("BEGIN"):
+            statements.append(statement.split()[0])
+
+    def on_begin(conn: object) -> None:
+        if ours():
+            begins.append(conn)
+
+    engines = {database.read_engine, database.write_engine}
+    for engine in engines:
+        event.listen(engine, "before_cursor_execute", on_execute)
+        event.listen(engine, "begin", on_begin)
+    try:
+        moved = {"id": label["id"], "revision": 2, "polygon": tilted(20)}
+        answer = annotator.patch(url, json={"labels_revision": first.json()["labels_revision"], "update": [moved]})
+    finally:
+        for engine in engines:
+            event.remove(engine, "before_cursor_execute", on_execute)
+            event.remove(engine, "begin", on_begin)
+    assert answer.status_code == 200, answer.text
+    (out,) = answer.json()["updated"]
+    assert (out["revision"], out["author"]) == (3, "otto")  # the author's name came with the label
+    assert abs(out["angle_deg"] - 20) < 1e-6
+    assert statements == ["SELECT", "UPDATE", "SELECT", "UPDATE", "INSERT"]
+    assert len(begins) == (2 if database.is_sqlite else 1)  # SQLite: the lookup's write lock is released at once
+    history = annotator.get(f"/api/v1/labels/{label['id']}/history").json()
+    assert [(h["revision"], h["action"], h["author"]) for h in history][-1] == (3, "update", "anna")
