@@ -105,6 +105,13 @@ class ProductGeometry:
         along = abs(float(d[2]))
         return self.size_mm["height"] / 2 * along + self.size_mm["radius"] * math.sqrt(max(0.0, 1.0 - along**2))
 
+    def footprint_radius_mm(self) -> float:
+        """How far the product reaches from its centre along its longest dimension (mm): the room it needs on a
+        floor, whichever way it lies."""
+        if self.shape == "box":
+            return max(self.size_mm[k] for k in BOX_SIZES) / 2
+        return max(self.size_mm["radius"], self.size_mm["height"] / 2)
+
 
 @dataclass(frozen=True)
 class BoxPart:

@@ -64,6 +64,10 @@ class RouteArm:
     def joints(self, q: NDArray[np.float64]) -> None:
         self.arm.move_joints(q)
 
+    def path(self, poses: Sequence[NDArray[np.float64]]) -> None:
+        """Straight lines through ``poses`` (TCP, world, mm) in order, one planned motion."""
+        self.arm.move_path([self.flange(T) for T in poses])
+
 
 def up_to(T_world_tcp: NDArray[np.float64], z_mm: float) -> NDArray[np.float64]:
     """``T_world_tcp`` raised to world height ``z_mm`` (never lowered)."""

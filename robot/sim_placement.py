@@ -20,6 +20,7 @@ Units: millimetres, seconds (simulated); ``T_world_*`` in the cell's world frame
 
 from __future__ import annotations
 
+import contextlib
 import io
 import logging
 from collections.abc import Callable, Mapping
@@ -32,13 +33,22 @@ from numpy.typing import NDArray
 from capture.hardware import ArmError
 from robot.brand_pose import BrandPose, BrandPoseError, brand_pose
 from robot.cell_spec import CellDescription
-from robot.grasps import ProductGeometry, ShelfBin, TwoFingerGrasp, plan_two_finger, translation
+from robot.free_spot import set_down_spots
+from robot.grasps import ProductGeometry, ShelfBin, TwoFingerGrasp, plan_two_finger
 from robot.hardware import ToolError
 from robot.perception import BrandDetection, ObjectDetection, Perceiver, Perception
 from robot.pick import CellPlanner
 from robot.place_check import HoldMonitor, PlaceVerdict, judge_place
-from robot.place_route import Route, RouteArm, plan_route, run_carry, run_insert, run_lift, run_pick, run_retreat, up_to
+from robot.place_route import Route, RouteArm, plan_route, run_carry, run_insert, run_lift, run_pick, run_retreat
 from robot.placement_fsm import Found, MotionFailed
+from robot.present_moves import (
+    Moves,
+    NoPresentation,
+    first_clear,
+    put_down_candidates,
+    side_view_candidates,
+    turn_up_candidates,
+)
 from robot.reach import Tote, check_suction, check_two_finger
 from robot.sim_camera import CellCamera, looking_down
 from robot.sim_cell import SimCell
@@ -56,9 +66,6 @@ FRONT_INSET_MM = 15.0  # the brand face at least this far inside the opening
 BACK_WALL_GAP_MM = 8.0  # and the product's back this far from the bin's back wall
 RELEASE_GAP_MM = 40.0  # the gripper opens this much wider than the object (a bin wall beside it stays clear)
 PUT_DOWN_GAP_MM = 10.0  # the object's underside above the uncluttered tote's floor when the vacuum goes off
-PRESENT_AT_MM = (0.0, -30.0, 280.0)  # where the UR3 holds a turned object for the fixed camera and the UR5
-HAND_OVER_DROP_MM = 40.0  # how far the cup backs off (along its axis) once the UR5 holds the object
-TURN_AT_MM = (0.0, -150.0, 350.0)  # where the cup turns: high, the object swinging round the lip clear of the tote
 GRIP_FORCE = 0.5  # of the gripper's force range
 LIFT_MM = 150.0
 PRESS_MM = 3.0
@@ -155,6 +162,7 @@ class SimPlacementCell:
         self._width_mm = 0.0
         self._suction_height_mm = 0.0
         self._held_at: dict[str, NDArray[np.float64]] = {}
+        self._leave_hand_over: Moves | None = None
         m = cell.model
         self._tool_bodies = {
             tool: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body) for tool, body in TOOL_BODIES.items()
@@ -325,15 +333,14 @@ class SimPlacementCell:
         self._keyframe("lift")
 
     def _hand_over(self) -> None:
-        """The UR5 holds the object the UR3 presented: the cup lets go and the UR3 goes home."""
+        """The UR5 holds the object the UR3 presented: the cup lets go and the UR3 goes home (straight down off the
+        object first: a cup swinging home from under it would drag it out of the fingers)."""
         cell = self.cell
         cell.suction.vacuum_off()
         _stop(self.monitors["first_pick"], cell.time_s)
         cell.wait(0.2)
-        # straight down off the object first: a cup swinging home from under it would drag it out of the fingers
-        away = cell.T_world_tcp("suction") @ translation((0.0, 0.0, -HAND_OVER_DROP_MM))
-        cell.ur3.move_linear(cell.flange_for("suction", away))
-        cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
+        assert self._leave_hand_over is not None
+        self._leave_hand_over(RouteArm(cell.ur3, cell.layout.T_flange_cup))
         self.where = "gripper"
 
     def grasp_detected(self) -> bool:
@@ -436,58 +443,104 @@ class SimPlacementCell:
             raise MotionFailed(str(e)) from e
 
     def present(self) -> str:
+        """Put the object down free of the clutter where its brand name will be seen: set down in the uncluttered
+        tote when the brand name was seen in the clutter or is seen now, lifted clear of it (a brand name on top
+        that other objects hid), else turned cup-up (the brand name underneath)."""
         try:
             if self.brand_seen_in_clutter:
-                self._put_down()
-                return "brand name seen: set down in the uncluttered tote"
-            self._turn_up()
-            return "brand name unseen: held up cup-up for the UR5"
+                return f"brand name seen in the clutter: {self._put_down()} in the uncluttered tote"
+            if self._brands(self._look()[0]):
+                return f"brand name seen once lifted: {self._put_down()} in the uncluttered tote"
+            return f"brand name unseen: held up cup-up for the UR5, {self._turn_up()}"
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
 
-    def _cup_down(self, xyz: tuple[float, float, float]) -> NDArray[np.float64]:
-        T = np.diag([1.0, -1.0, -1.0, 1.0])
-        T[:3, 3] = xyz
-        return T
-
-    def _put_down(self) -> None:
-        """Fig. 3b: the object to the centre of the uncluttered tote, set down, the vacuum off; the camera that
-        sees that tote takes over."""
+    def _put_down(self) -> str:
+        """Fig. 3b: the object to the uncluttered tote (its centre, or the clearest spot when something lies
+        there), set down, the vacuum off; the camera that sees that tote takes over."""
         cell = self.cell
         spec = cell.layout.uncluttered_tote
         centre = spec.T_world_tote[:3, 3]
-        floor = float(centre[2])
-        above = self._cup_down((float(centre[0]), float(centre[1]), floor + self._suction_height_mm + LIFT_MM))
-        down = above @ translation((0.0, 0.0, LIFT_MM - PUT_DOWN_GAP_MM))
-        cell.ur3.move_linear(cell.flange_for("suction", up_to(cell.T_world_tcp("suction"), 300.0)))
-        cell.ur3.move_pose(cell.flange_for("suction", above))
-        cell.ur3.move_linear(cell.flange_for("suction", down))
+        above_tote = looking_down((float(centre[0]), float(centre[1]), float(centre[2])), 700.0)
+        self.camera.T_world_cam = above_tote
+        spots = set_down_spots(
+            self.camera.capture().depth,
+            self.camera.intrinsics,
+            above_tote,
+            spec.T_world_tote,
+            (float(spec.inner_mm[0]), float(spec.inner_mm[1])),
+            need_mm=self.catalog[self.slug].footprint_radius_mm(),
+        )
+        self.camera.T_world_cam = self.fixed_T_world_cam.copy()
+        home = np.asarray(cell.layout.ur3_home_joints, np.float64)
+        chosen = first_clear(
+            cell.ur3,
+            cell.layout.T_flange_cup,
+            put_down_candidates(cell.T_world_tcp("suction"), spots, self._suction_height_mm + PUT_DOWN_GAP_MM, home),
+        )
+        arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
+        chosen.approach(arm)
         cell.suction.vacuum_off()
         _stop(self.monitors["first_pick"], cell.time_s)
         cell.wait(0.3)
-        cell.ur3.move_linear(cell.flange_for("suction", above))
-        cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
+        chosen.leave(arm)
         cell.wait(0.2)
         self.where = "uncluttered"
-        self.camera.T_world_cam = looking_down((float(centre[0]), float(centre[1]), floor), 700.0)
+        self.camera.T_world_cam = above_tote
+        return chosen.what
 
-    def _turn_up(self) -> None:
+    def _turn_up(self) -> str:
         """Fig. 3c: the cup turned to point up where the fixed camera sees the object's underside, held there for
-        the UR5."""
+        the UR5; where the brand name is not seen there either, the object's four sides are shown in turn (a brand
+        name on a side), the first that shows it held for the UR5 (the way home is tried now and taken at the
+        hand-over)."""
         cell = self.cell
-        high = self._cup_down(TURN_AT_MM)
-        cell.ur3.move_linear(cell.flange_for("suction", high))  # straight toward the tote's centre and up
-        # turned about the cup's lip, high above the rim, in two quarter turns (a half turn has no unique axis)
-        quarter, half = high.copy(), high.copy()
-        quarter[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-        half[:3, :3] = np.eye(3)
-        cell.ur3.move_path([cell.flange_for("suction", quarter), cell.flange_for("suction", half)])
-        up = half.copy()
-        up[:3, 3] = PRESENT_AT_MM
-        cell.ur3.move_linear(cell.flange_for("suction", up))
-        cell.wait(0.3)
-        self.where = "air"
+        home = np.asarray(cell.layout.ur3_home_joints, np.float64)
+        arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
+        T_down = cell.T_world_tcp("suction")
         self.camera.T_world_cam = self.fixed_T_world_cam.copy()
+        self.where = "air"
+        chosen = first_clear(cell.ur3, cell.layout.T_flange_cup, turn_up_candidates(T_down, home))
+        chosen.approach(arm)
+        cell.wait(0.3)
+        self._leave_hand_over = chosen.leave
+        if self._brands(self._look()[0]):
+            return chosen.what
+        for name, candidates in side_view_candidates(cell.T_world_tcp("suction"), T_down, home):
+            try:
+                view = first_clear(cell.ur3, cell.layout.T_flange_cup, candidates)
+            except NoPresentation as e:
+                log.debug("side view %s: %s", name, e)
+                continue
+            view.approach(arm)
+            cell.wait(0.3)
+            self._leave_hand_over = view.leave
+            if self._brands(self._look()[0]):
+                return f"{chosen.what}, then {view.what} (the brand name on a side)"
+        return f"{chosen.what}; no side showed the brand name"
+
+    def tidy(self) -> None:
+        """After a trial that failed half way, what an operator's recovery does before the next: an object the
+        UR3 still holds up is let go over the cluttered tote, the gripper opens, both arms go home (by a joint move,
+        or put there where the links cannot pass)."""
+        cell = self.cell
+        if cell.suction.vacuum:
+            cell.suction.vacuum_off()
+            _stop(self.monitors["first_pick"], cell.time_s)
+            cell.wait(0.5)
+        if cell.held_by("gripper"):
+            with contextlib.suppress(ToolError):
+                cell.gripper.open()
+        for arm, home in ((cell.ur3, cell.layout.ur3_home_joints), (cell.ur5, cell.layout.ur5_home_joints)):
+            target = np.asarray(home, np.float64)
+            if np.allclose(arm.actual_joints(), target):
+                continue
+            try:
+                arm.move_joints(target)
+            except ArmError as e:
+                log.debug("tidy: %s: put home (%s)", arm.model.name, e)
+                arm.teleport(target)
+        cell.wait(0.3)
 
     # --- the record ---------------------------------------------------------------------------------------------
     def stage_held(self, stage: str) -> bool:

@@ -126,6 +126,7 @@ def run_loaded(
     ctx = TrialContext(sim, spec.method, limits or Limits())
     seconds: dict[str, float] = {"load": time.perf_counter() - started}
     transitions = run_machine(ctx, seconds)
+    sim.tidy()
     T_final = cell.object_poses()[sim.instance]
     verdict = sim.verdict or judge_place(T_final, catalog[slug], description, spec.bin_name)
     # "Pick Succ.: The picking stage is success if the robot can grasp the object without dropping it before

@@ -1,0 +1,235 @@
+"""The UR3's motions that present an object free of the clutter (the active method's Fig. 3b and 3c), each chosen
+among candidates by trying it whole on a twin of the arm before the real one moves.
+
+A fixed sequence of straight lines and joint moves fails for some of the places a suction pick leaves the arm in:
+turned cup-up right above the cluttered tote's near wall the wrist dips into the wall, and a half turn about one
+axis can pass the wrist through a singularity (joint 5 flips by 180°). So every presentation has candidates — where
+the cup turns, about which horizontal axis, how high the object is carried to the uncluttered tote — and the first
+whose every waypoint a twin of the arm can solve and clear (:class:`robot.arms.SimPathArm`'s checks: reach, joint
+limits, jumps, the links against the totes, the shelf and the table) is the one the arm makes. Both halves of a
+presentation — to the object's release and back home after it — are tried before the first half moves.
+
+Units: millimetres, radians; ``T_world_*`` TCP poses of the cup in the cell's world frame (the cluttered tote's
+floor centre, z up).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.hardware import ArmError
+from robot.arms import SimPathArm
+from robot.grasps import translation
+from robot.place_route import RouteArm
+
+# where the cup turns (world, mm): high, the object swinging round the lip clear of the tote; the paper's layout
+# has the UR3 behind the tote's -y wall, so the first candidates lean toward the tote's centre
+TURN_AT_MM: tuple[tuple[float, float, float], ...] = (
+    (0.0, -150.0, 350.0),
+    (0.0, -90.0, 380.0),
+    (0.0, -60.0, 420.0),
+    (60.0, -100.0, 400.0),
+    (-60.0, -100.0, 400.0),
+)
+# the cup's turn from pointing down to pointing up: about world x one way or the other, or about world y
+TURN_AXES: tuple[tuple[str, float], ...] = (("x", 1.0), ("x", -1.0), ("y", 1.0), ("y", -1.0))
+PRESENT_AT_MM = (0.0, -30.0, 280.0)  # where the UR3 holds a turned object for the fixed camera and the UR5
+HAND_OVER_DROP_MM = 40.0  # how far the cup backs off (along its axis) once the UR5 holds the object
+CARRY_Z_MM = (300.0, 360.0, 250.0)  # how high the object is lifted before the move to the uncluttered tote
+
+Moves = Callable[[RouteArm], None]
+
+
+class NoPresentation(ArmError):
+    """No candidate of a presentation could be made whole; the message says why the first ones failed."""
+
+
+@dataclass(frozen=True, eq=False)
+class Presentation:
+    """A presentation's two halves: ``approach`` (from where the arm stands to the object's release or hand-over)
+    and ``leave`` (from there home), and what the candidate was (``what``: for the state log)."""
+
+    approach: Moves
+    leave: Moves
+    what: str
+
+
+def first_clear(arm: SimPathArm, T_flange_tcp: NDArray[np.float64], candidates: Iterator[Presentation]) -> Presentation:
+    """The first of ``candidates`` a twin of ``arm`` makes whole (both halves), or :class:`NoPresentation` naming
+    the first distinct reasons the others failed."""
+    reasons: list[str] = []
+    tried = 0
+    for candidate in candidates:
+        tried += 1
+        twin = RouteArm(arm.twin(), T_flange_tcp)
+        try:
+            candidate.approach(twin)
+            candidate.leave(twin)
+        except ArmError as e:
+            reasons.append(str(e))
+            continue
+        return candidate
+    shown = "; ".join(list(dict.fromkeys(reasons))[:2]) or "no candidate"
+    raise NoPresentation(f"no clear path among {tried} candidates: {shown}")
+
+
+def cup_down(xyz: Sequence[float]) -> NDArray[np.float64]:
+    """A cup TCP pose at ``xyz`` (world, mm) pointing straight down (tool z along world −z, tool x along world x)."""
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[:3, 3] = xyz
+    return T
+
+
+def cup_down_like(T_world_tcp: NDArray[np.float64], xyz: Sequence[float]) -> NDArray[np.float64]:
+    """A cup TCP pose at ``xyz`` (world, mm) pointing straight down, turned about the vertical as ``T_world_tcp``
+    is (its x axis projected on the horizontal): a straight line from there turns the wrist as little as it can."""
+    T = cup_down(xyz)
+    x = np.array([T_world_tcp[0, 0], T_world_tcp[1, 0], 0.0])
+    if float(np.linalg.norm(x)) < 1e-6:  # pointing along x: its y axis says the heading
+        x = np.array([T_world_tcp[1, 1], -T_world_tcp[0, 1], 0.0])
+    x /= np.linalg.norm(x)
+    z = np.array([0.0, 0.0, -1.0])
+    T[:3, 0], T[:3, 1], T[:3, 2] = x, np.cross(z, x), z
+    return T
+
+
+def _turned(T: NDArray[np.float64], axis: str, sign: float, degrees: float) -> NDArray[np.float64]:
+    """``T`` rotated by ``sign · degrees`` about the world axis ``axis`` through its own origin."""
+    a = math.radians(sign * degrees)
+    c, s = math.cos(a), math.sin(a)
+    R = np.array([[1, 0, 0], [0, c, -s], [0, s, c]]) if axis == "x" else np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    out = T.copy()
+    out[:3, :3] = R @ T[:3, :3]
+    return out
+
+
+def _back_off_home(up: NDArray[np.float64], home_joints: NDArray[np.float64]) -> Moves:
+    """From the hand-over pose ``up``: straight down along the cup's axis off the object first (a cup swinging home
+    from under it would drag it out of the fingers), then home."""
+    away = up @ translation((0.0, 0.0, -HAND_OVER_DROP_MM))
+
+    def leave(arm: RouteArm) -> None:
+        arm.line(away)
+        arm.joints(home_joints)
+
+    return leave
+
+
+def _turn(high: NDArray[np.float64], turned: Sequence[NDArray[np.float64]], up: NDArray[np.float64]) -> Moves:
+    """Straight to ``high``, through the ``turned`` poses (straight lines; a single pose: a joint move), straight
+    to ``up``."""
+
+    def approach(arm: RouteArm) -> None:
+        arm.line(high)
+        if len(turned) == 1:
+            arm.pose(turned[0])
+        else:
+            arm.path(turned)
+        arm.line(up)
+
+    return approach
+
+
+def turn_up_candidates(
+    T_world_tcp: NDArray[np.float64],
+    home_joints: NDArray[np.float64],
+    turn_at_mm: Sequence[Sequence[float]] = TURN_AT_MM,
+    axes: Sequence[tuple[str, float]] = TURN_AXES,
+    present_at_mm: Sequence[float] = PRESENT_AT_MM,
+) -> Iterator[Presentation]:
+    """Fig. 3c: straight from the lift (the cup at ``T_world_tcp``) to a turn point, the cup turned up in two quarter
+    turns (a half turn has no unique axis), carried to ``present_at_mm`` where the fixed camera sees the object's
+    underside and the UR5 takes it; then the cup backs off along its axis and the arm goes home (``home_joints``,
+    rad). Where every straight turn passes the wrist through a singularity (joint 5 flips), a joint move turns it,
+    last."""
+
+    def at_present(T: NDArray[np.float64]) -> NDArray[np.float64]:
+        up = T.copy()
+        up[:3, 3] = present_at_mm
+        return up
+
+    for xyz in turn_at_mm:
+        high = cup_down_like(T_world_tcp, xyz)
+        where = ", ".join(f"{v:.0f}" for v in xyz)
+        for axis, sign in axes:
+            half = _turned(high, axis, sign, 180.0)
+            approach = _turn(high, [_turned(high, axis, sign, 90.0), half], at_present(half))
+            what = f"turned about {'+' if sign > 0 else '-'}{axis} at ({where}) mm"
+            yield Presentation(approach, _back_off_home(at_present(half), home_joints), what)
+    for xyz in turn_at_mm:
+        high = cup_down_like(T_world_tcp, xyz)
+        half = _turned(high, "x", 1.0, 180.0)
+        where = ", ".join(f"{v:.0f}" for v in xyz)
+        approach, leave = _turn(high, [half], at_present(half)), _back_off_home(at_present(half), home_joints)
+        yield Presentation(approach, leave, f"turned by a joint move at ({where}) mm")
+
+
+def put_down_candidates(
+    T_world_lift_tcp: NDArray[np.float64],
+    spots_mm: Sequence[Sequence[float]],
+    release_above_floor_mm: float,
+    home_joints: NDArray[np.float64],
+    carry_z_mm: Sequence[float] = CARRY_Z_MM,
+) -> Iterator[Presentation]:
+    """Fig. 3b: from the suction's lift (``T_world_lift_tcp``) straight up to a carry height, over a spot on the
+    uncluttered tote's floor (``spots_mm``: world x, y, floor z, best first), down until the cup is
+    ``release_above_floor_mm`` above that floor (the vacuum then goes off), back up and home."""
+    for spot in spots_mm:
+        x, y, floor = (float(v) for v in spot)
+        down = cup_down_like(T_world_lift_tcp, (x, y, floor + release_above_floor_mm))
+        for z in carry_z_mm:
+            lifted = T_world_lift_tcp.copy()
+            lifted[2, 3] = max(float(lifted[2, 3]), z)
+            above = cup_down_like(T_world_lift_tcp, (x, y, max(z, floor + release_above_floor_mm + 100.0)))
+
+            def approach(arm: RouteArm, lifted: NDArray[np.float64] = lifted, above: NDArray[np.float64] = above,
+                         down: NDArray[np.float64] = down) -> None:  # fmt: skip
+                arm.line(lifted)
+                arm.pose(above)
+                arm.line(down)
+
+            def leave(arm: RouteArm, above: NDArray[np.float64] = above) -> None:
+                arm.line(above)
+                arm.joints(home_joints)
+
+            yield Presentation(approach, leave, f"set down at ({x:.0f}, {y:.0f}) mm, carried at z = {z:.0f} mm")
+
+
+def side_view_candidates(
+    T_world_tcp: NDArray[np.float64],
+    T_world_down: NDArray[np.float64],
+    home_joints: NDArray[np.float64],
+    axes: Sequence[tuple[str, float]] = TURN_AXES,
+    present_at_mm: Sequence[float] = PRESENT_AT_MM,
+) -> Iterator[tuple[str, Iterator[Presentation]]]:
+    """The object's four sides shown to the fixed camera in turn (a brand name on a side is seen neither from above
+    nor from below): for each quarter turn of ``T_world_down`` (the cup pointing down as at the lift) about a
+    horizontal world axis, the candidates from where the cup is now (``T_world_tcp``): straight up to the turn
+    height, a joint move to the quarter-turned cup there, straight to ``present_at_mm``."""
+    height = max(float(T_world_tcp[2, 3]), TURN_AT_MM[0][2])
+    for axis, sign in axes:
+        name = f"a quarter turn about {'+' if sign > 0 else '-'}{axis}"
+
+        def candidates(axis: str = axis, sign: float = sign, name: str = name) -> Iterator[Presentation]:
+            for xyz in TURN_AT_MM:
+                high = _turned(cup_down_like(T_world_down, xyz), axis, sign, 90.0)
+                up = high.copy()
+                up[:3, 3] = present_at_mm
+                lifted = T_world_tcp.copy()
+                lifted[2, 3] = max(height, float(xyz[2]))
+
+                def approach(arm: RouteArm, lifted: NDArray[np.float64] = lifted, high: NDArray[np.float64] = high,
+                             up: NDArray[np.float64] = up) -> None:  # fmt: skip
+                    arm.line(lifted)
+                    arm.pose(high)
+                    arm.line(up)
+
+                where = ", ".join(f"{v:.0f}" for v in xyz)
+                yield Presentation(approach, _back_off_home(up, home_joints), f"{name} at ({where}) mm")
+
+        yield name, candidates()
