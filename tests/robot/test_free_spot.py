@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from capture.hardware import Intrinsics
 from robot.free_spot import floor_clearance, set_down_spots
@@ -15,7 +16,9 @@ INNER = (200.0, 300.0)
 CAMERA = looking_down((330.0, 0.0, 0.0), 700.0)
 
 
-def _depth_with_block(centre_world: tuple[float, float] | None, half_mm: float = 40.0, height_mm: float = 80.0):
+def _depth_with_block(
+    centre_world: tuple[float, float] | None, half_mm: float = 40.0, height_mm: float = 80.0
+) -> NDArray[np.uint16]:
     """A depth image of the tote's floor 700 mm below the camera, with a block standing at ``centre_world``."""
     h, w = INTRINSICS.height, INTRINSICS.width
     depth = np.full((h, w), 700.0)
@@ -35,13 +38,13 @@ def _depth_with_block(centre_world: tuple[float, float] | None, half_mm: float =
     return depth.astype(np.uint16)
 
 
-def test_an_empty_tote_gives_its_centre():
+def test_an_empty_tote_gives_its_centre() -> None:
     spots = set_down_spots(_depth_with_block(None), INTRINSICS, CAMERA, TOTE, INNER, need_mm=90.0)
     assert spots == [(330.0, 0.0, 0.0)]
     assert np.isinf(floor_clearance(_depth_with_block(None), INTRINSICS, CAMERA, TOTE, INNER)).all()
 
 
-def test_an_object_lying_in_the_centre_moves_the_spot_away_from_it():
+def test_an_object_lying_in_the_centre_moves_the_spot_away_from_it() -> None:
     depth = _depth_with_block((330.0, 0.0))
     spots = set_down_spots(depth, INTRINSICS, CAMERA, TOTE, INNER, need_mm=90.0)
     assert len(spots) == 2 and spots[1] == (330.0, 0.0, 0.0)  # the centre stays the last resort
@@ -53,6 +56,6 @@ def test_an_object_lying_in_the_centre_moves_the_spot_away_from_it():
     assert clearance[30, 20] == 0.0  # the block's own cells are occupied
 
 
-def test_an_object_off_centre_leaves_the_centre_free():
+def test_an_object_off_centre_leaves_the_centre_free() -> None:
     depth = _depth_with_block((330.0, 120.0), half_mm=20.0)
     assert set_down_spots(depth, INTRINSICS, CAMERA, TOTE, INNER, need_mm=60.0) == [(330.0, 0.0, 0.0)]
