@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, NamedTuple
 
-from sqlalchemy import Table, bindparam, case, delete, insert, select, update
+from sqlalchemy import Select, Table, and_, bindparam, case, delete, insert, select, update
 from sqlalchemy.orm import Session
 from sqlalchemy.sql.dml import ReturningUpdate
 
@@ -111,6 +112,52 @@ def _save_bump(resets_review: bool) -> ReturningUpdate[tuple[int, int, int, int]
         .values(**_bump_values(c, resets_review))
         .returning(c.id, c.width, c.height, c.labels_revision)
     )
+
+
+class _Bumped(NamedTuple):
+    id: int
+    width: int
+    height: int
+    labels_revision: int
+
+
+_BUMPED = ("id", "width", "height", "labels_revision")
+_LOGGED = ("action", "author_id", "changed", "data", "at")
+
+
+@functools.cache
+def _pg_save_bump_and_read(resets_review: bool) -> Select[Any]:
+    """PostgreSQL: :func:`_save_bump` and :data:`_SAVE_LABELS` in one statement (the bump a data-modifying CTE):
+    a row per label read, or one without a label, each with the view as ``bumped_*``; none when the revision is
+    stale. The SELECT sees the labels as the statement began; a writer that committed meanwhile bumped the
+    revision, so the bump then matches nothing (every label writer bumps it)."""
+    bumped = _save_bump(resets_review).cte("bumped")
+    on = and_(LABELS.c.view_id == bumped.c.id, LABELS.c.id.in_(bindparam("ids", expanding=True)))
+    return select(
+        *(bumped.c[name].label(f"bumped_{name}") for name in _BUMPED), *LABELS.c, USERS.c.name.label("author_name")
+    ).select_from(bumped.outerjoin(LABELS, on).outerjoin(USERS, USERS.c.id == LABELS.c.author_id))
+
+
+@functools.cache
+def _pg_save_update_logged(columns: tuple[str, ...]) -> Select[Any]:
+    """PostgreSQL: a label's :data:`_SAVE_UPDATE` of ``columns`` (parameters ``set_*``) and its history entry's
+    INSERT (parameters ``history_*``) in one statement; the entry is inserted only when the update matched."""
+    c, h = LABELS.c, REVISIONS.c
+    written = (
+        update(LABELS)
+        .where(c.id == bindparam("label_id"), c.revision == bindparam("seen"))
+        .values({name: bindparam(f"set_{name}", type_=c[name].type) for name in columns})
+        .returning(*c)
+        .cte("written")
+    )
+    entry = select(
+        written.c.id,
+        written.c.view_id,
+        written.c.revision,
+        *(bindparam(f"history_{n}", type_=h[n].type) for n in _LOGGED),
+    )
+    logged = insert(REVISIONS).from_select(["label_id", "view_id", "revision", *_LOGGED], entry).cte("logged")
+    return select(*written.c).add_cte(logged)
 
 
 def _stale_view(session: Session, view_id: int, expected: int | None) -> NotFound | Conflict:
@@ -316,21 +363,32 @@ def save_label_changes(session: Session, view_id: int, data: LabelChanges, user:
     Only the changed labels are validated. Each update and deletion names the label's revision its author saw;
     a stale view or label revision raises :class:`Conflict` (with the view's current set) and applies nothing.
 
-    The editor's autosave, every few seconds per annotator: plain statements on the tables (no ORM work for the
-    labels it touches), the view's size read by the revision bump, the labels with their authors' names in one
-    SELECT, all history entries in one INSERT. For one label moved: the bump, the SELECT, the label's
-    UPDATE … RETURNING and the INSERT.
+    The editor's autosave, every few seconds per annotator: plain statements on the tables built once (no ORM
+    work for the labels it touches), the view's size read by the revision bump, the labels with their authors'
+    names in one SELECT. For one label moved on SQLite: the bump, the SELECT, the label's UPDATE … RETURNING and
+    its history entry's INSERT (all entries in one at the end). On PostgreSQL two statements: the bump with the
+    SELECT, and the UPDATE with the INSERT (data-modifying CTEs; see :func:`_pg_save_bump_and_read`).
     """
-    bump = _save_bump(_resets_review(user))
-    view = session.execute(bump, {"view_id": view_id, "seen": data.labels_revision}).one_or_none()
-    if view is None:
-        raise _stale_view(session, view_id, data.labels_revision)
     touched = [u.id for u in data.update] + [d.id for d in data.delete]
+    pg = session.get_bind().dialect.name == "postgresql"
+    view: Any
+    if pg:
+        stmt = _pg_save_bump_and_read(_resets_review(user))
+        found = session.execute(stmt, {"view_id": view_id, "seen": data.labels_revision, "ids": touched}).all()
+        if not found:
+            raise _stale_view(session, view_id, data.labels_revision)
+        view = _Bumped(*(getattr(found[0], f"bumped_{name}") for name in _BUMPED))
+        rows = {r.id: r for r in found if r.id is not None}
+    else:
+        bump = _save_bump(_resets_review(user))
+        view = session.execute(bump, {"view_id": view_id, "seen": data.labels_revision}).one_or_none()
+        if view is None:
+            raise _stale_view(session, view_id, data.labels_revision)
+        rows = {}
+        if touched:
+            rows = {r.id: r for r in session.execute(_SAVE_LABELS, {"view_id": view_id, "ids": touched})}
     if len(set(touched)) != len(touched):
         raise InvalidInput("update", "a label may be updated or deleted once per save")
-    rows = {}
-    if touched:
-        rows = {r.id: r for r in session.execute(_SAVE_LABELS, {"view_id": view_id, "ids": touched})}
     check_products(
         session,
         [(f"create[{i}].product_id", c.product_id) for i, c in enumerate(data.create)]
@@ -368,12 +426,21 @@ def save_label_changes(session: Session, view_id: int, data: LabelChanges, user:
         values = item.model_dump(exclude={"id", "revision"}, exclude_unset=True)
         changes = label_changes(label, view, values, user, f"update[{i}].")
         if changes:
-            params = {**changes, "revision": item.revision + 1, "updated_at": now(), "label_id": label.id}
-            written = session.execute(_SAVE_UPDATE, {**params, "seen": item.revision}).one_or_none()
+            sets = {**changes, "revision": item.revision + 1, "updated_at": now()}
+            changed = [k for k in changes if k in SNAPSHOT_FIELDS]
+            if pg:
+                # the entry is the row as it will be: as read (its revision matched) with the changes
+                entry = history_row(SimpleNamespace(**{**label._mapping, **sets}), HistoryAction.update, user, changed)
+                params = {f"set_{k}": v for k, v in sets.items()} | {f"history_{k}": entry[k] for k in _LOGGED}
+                stmt = _pg_save_update_logged(tuple(sets))
+                written = session.execute(stmt, {**params, "label_id": label.id, "seen": item.revision}).one_or_none()
+            else:
+                params = {**sets, "label_id": label.id, "seen": item.revision}
+                written = session.execute(_SAVE_UPDATE, params).one_or_none()
+                if written is not None:
+                    history.append(history_row(written, HistoryAction.update, user, changed))
             if written is None:
                 raise _conflict_label(session, label.id, f"label {label.id} was changed by someone else")
-            changed = [k for k in changes if k in SNAPSHOT_FIELDS]
-            history.append(history_row(written, HistoryAction.update, user, changed))
             label = written
         updated.append(label)
     deleted = []

@@ -115,12 +115,13 @@ def test_two_deletions_of_one_label_record_one_history_entry(annotator: Api, ann
     assert [(h["revision"], h["action"]) for h in history] == [(1, "create"), (2, "delete")]
 
 
-def test_an_autosave_of_one_label_costs_five_statements(
+def test_an_autosave_of_one_label_costs_few_statements(
     annotator: Api, annotator2: Api, catalog: Catalog, database: Database
 ) -> None:
     """The editor's autosave is the load target's request: the token's lookup, the view's revision bump (which
-    reads its size), the label with its author's name, the label's UPDATE … RETURNING and its history entry; on
-    PostgreSQL all in one transaction (the lookup is not committed apart: one BEGIN, one COMMIT, one checkout)."""
+    reads its size), the label with its author's name, the label's UPDATE … RETURNING and its history entry. On
+    PostgreSQL the bump and the read are one statement, the update and the entry another, and all of it is one
+    transaction (the lookup is not committed apart: one BEGIN, one COMMIT, one connection checkout)."""
     label = make(annotator2, catalog).json()
     url = f"/api/v1/views/{catalog.view_id}/labels"
     moved = {"id": label["id"], "revision": 1, "polygon": tilted(10)}
@@ -157,7 +158,11 @@ def test_an_autosave_of_one_label_costs_five_statements(
     (out,) = answer.json()["updated"]
     assert (out["revision"], out["author"]) == (3, "otto")  # the author's name came with the label
     assert abs(out["angle_deg"] - 20) < 1e-6
-    assert statements == ["SELECT", "UPDATE", "SELECT", "UPDATE", "INSERT"]
-    assert len(begins) == (2 if database.is_sqlite else 1)  # SQLite: the lookup's write lock is released at once
+    if database.is_sqlite:
+        assert statements == ["SELECT", "UPDATE", "SELECT", "UPDATE", "INSERT"]
+        assert len(begins) == 2  # the lookup's transaction (the write lock) ends at once
+    else:
+        assert statements == ["SELECT", "WITH", "WITH"]
+        assert len(begins) == 1
     history = annotator.get(f"/api/v1/labels/{label['id']}/history").json()
     assert [(h["revision"], h["action"], h["author"]) for h in history][-1] == (3, "update", "anna")
