@@ -99,10 +99,14 @@ def cup_down_like(T_world_tcp: NDArray[np.float64], xyz: Sequence[float]) -> NDA
 
 
 def _turned(T: NDArray[np.float64], axis: str, sign: float, degrees: float) -> NDArray[np.float64]:
-    """``T`` rotated by ``sign · degrees`` about the world axis ``axis`` through its own origin."""
+    """``T`` rotated by ``sign · degrees`` about the world axis ``axis`` ("x", "y" or "z") through its own origin."""
     a = math.radians(sign * degrees)
     c, s = math.cos(a), math.sin(a)
-    R = np.array([[1, 0, 0], [0, c, -s], [0, s, c]]) if axis == "x" else np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    R = {
+        "x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+        "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+        "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]),
+    }[axis]
     out = T.copy()
     out[:3, :3] = R @ T[:3, :3]
     return out
@@ -200,24 +204,30 @@ def put_down_candidates(
             yield Presentation(approach, leave, f"set down at ({x:.0f}, {y:.0f}) mm, carried at z = {z:.0f} mm")
 
 
+# the sides shown in turn: the cup (pointing down as at the lift) first turned about the vertical by ``yaw``, then a
+# quarter turn about world y; the UR3 stands behind the tote's -y wall and cannot point its cup along ±y, so the
+# faces along ±y are brought round by the yaw first
+SIDE_VIEWS: tuple[tuple[float, float], ...] = ((0.0, 1.0), (0.0, -1.0), (90.0, 1.0), (90.0, -1.0))
+
+
 def side_view_candidates(
     T_world_tcp: NDArray[np.float64],
     T_world_down: NDArray[np.float64],
     home_joints: NDArray[np.float64],
-    axes: Sequence[tuple[str, float]] = TURN_AXES,
+    views: Sequence[tuple[float, float]] = SIDE_VIEWS,
     present_at_mm: Sequence[float] = PRESENT_AT_MM,
 ) -> Iterator[tuple[str, Iterator[Presentation]]]:
     """The object's four sides shown to the fixed camera in turn (a brand name on a side is seen neither from above
-    nor from below): for each quarter turn of ``T_world_down`` (the cup pointing down as at the lift) about a
-    horizontal world axis, the candidates from where the cup is now (``T_world_tcp``): straight up to the turn
-    height, a joint move to the quarter-turned cup there, straight to ``present_at_mm``."""
+    nor from below): for each of ``views`` (:data:`SIDE_VIEWS`) of ``T_world_down`` (the cup pointing down as at
+    the lift), the candidates from where the cup is now (``T_world_tcp``): straight up to the turn height, a joint
+    move to the turned cup there, straight to ``present_at_mm``."""
     height = max(float(T_world_tcp[2, 3]), TURN_AT_MM[0][2])
-    for axis, sign in axes:
-        name = f"a quarter turn about {'+' if sign > 0 else '-'}{axis}"
+    for yaw, sign in views:
+        name = f"turned {yaw:.0f}° about the vertical and a quarter turn about {'+' if sign > 0 else '-'}y"
 
-        def candidates(axis: str = axis, sign: float = sign, name: str = name) -> Iterator[Presentation]:
+        def candidates(yaw: float = yaw, sign: float = sign, name: str = name) -> Iterator[Presentation]:
             for xyz in TURN_AT_MM:
-                high = _turned(cup_down_like(T_world_down, xyz), axis, sign, 90.0)
+                high = _turned(_turned(cup_down_like(T_world_down, xyz), "z", 1.0, yaw), "y", sign, 90.0)
                 up = high.copy()
                 up[:3, 3] = present_at_mm
                 lifted = T_world_tcp.copy()

@@ -68,6 +68,11 @@ RELEASE_GAP_MM = 40.0  # the gripper opens this much wider than the object (a bi
 PUT_DOWN_GAP_MM = 10.0  # the object's underside above the uncluttered tote's floor when the vacuum goes off
 GRIP_FORCE = 0.5  # of the gripper's force range
 LIFT_MM = 150.0
+# how far from vertical a face the cup takes may lean in the clutter (the cup approaches along the face's normal):
+# the paper's rule wants "the surface normal … vertical to the tote", and most boxes in a pile of five or seven lie
+# 20–40° from level, with no face nearer to it (tests/robot/test_sim_trial_run.py measures the physics of a tilted
+# pick); 20° is the cell's default for a single pick
+CLUTTER_MAX_TILT_DEG = 40.0
 PRESS_MM = 3.0
 KEYFRAME_PX = (320, 240)
 
@@ -163,6 +168,8 @@ class SimPlacementCell:
         self._suction_height_mm = 0.0
         self._held_at: dict[str, NDArray[np.float64]] = {}
         self._leave_hand_over: Moves | None = None
+        self._suction_point: NDArray[np.float64] | None = None  # the planned suction point (world, mm)
+        self._failed_points: list[NDArray[np.float64]] = []  # where the cup did not attach in this trial
         m = cell.model
         self._tool_bodies = {
             tool: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body) for tool, body in TOOL_BODIES.items()
@@ -391,12 +398,18 @@ class SimPlacementCell:
             self.camera.intrinsics,
             seen.detection.mask,
             self.camera.T_world_cam,
-            self.planner.suction_params,
+            replace(self.planner.suction_params, max_tilt_deg=CLUTTER_MAX_TILT_DEG),
         )
         if not points:
             return Found(None, "no flat, level point away from the edges")
+        # a point where the cup did not attach is not tried again while others remain (the object may have moved
+        # a little since: "near" is within a cup's diameter)
+        spacing = 2 * self.cell.layout.cup_radius_mm
+        fresh = [
+            p for p in points if all(np.linalg.norm(p.T_world_point[:3, 3] - f) > spacing for f in self._failed_points)
+        ]
         reasons = []
-        for point in points:
+        for point in fresh or points:
             poses = suction_poses(point, lift_mm=LIFT_MM, press_mm=PRESS_MM)
             check = check_suction(
                 poses,
@@ -406,6 +419,7 @@ class SimPlacementCell:
                 self.cell.ur3.actual_joints(),
             )
             if check.ok:
+                self._suction_point = point.T_world_point[:3, 3].copy()
                 return Found(poses.turned(check.turned_deg), f"suction point at z = {point.T_world_point[2, 3]:.0f} mm")
             reasons.append(check.reason or "refused")
         return Found(None, "; ".join(dict.fromkeys(reasons[:3])))
@@ -435,6 +449,8 @@ class SimPlacementCell:
 
     def release_suction(self) -> None:
         cell = self.cell
+        if self._suction_point is not None:
+            self._failed_points.append(self._suction_point)
         cell.suction.vacuum_off()
         _stop(self.monitors["first_pick"], cell.time_s)
         try:

@@ -226,6 +226,10 @@ class SimSuction:
         self._noise = []
         self._noise_at = 0
 
+    def set_thresholds(self, thresholds: Mapping[str, SuctionThresholds]) -> None:
+        """Per-product thresholds from now on (product slug → thresholds; the defaults for any other)."""
+        self._thresholds = dict(thresholds)
+
     def expect(self, slug: str | None) -> None:
         """Use the thresholds of product ``slug`` (the default ones for None or an unknown slug)."""
         th = self._thresholds.get(slug, self._default) if slug is not None else self._default

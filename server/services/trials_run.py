@@ -11,6 +11,7 @@ Units: seconds; poses in millimetres in the cell's world frame.
 
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
 import threading
@@ -34,6 +35,8 @@ from robot.sim_cell import SimCell
 from robot.sim_layout import SimCellLayout
 from robot.sim_placement import png_keyframe
 from robot.sim_trial_run import TrialSpec, run_scene
+from robot.suction_calibration import calibrate_cylinders
+from robot.suction_signal import SuctionThresholds
 from robot.trial_record import Method, TrialRecord
 from server.blobs import BlobStore
 from server.db.engine import Database
@@ -154,6 +157,7 @@ class WorkerConfig:
     model_id: int | None
     object_model_id: int | None
     keyframes: bool
+    cylinder_thresholds: tuple[float, float] | None = None  # the suction's (on_tip, attached) on lying cylinders
 
 
 class TrialWorker:
@@ -168,6 +172,10 @@ class TrialWorker:
         self.fcn: Perceiver | None = None
         with self.db.read_session() as session:
             self.catalog = {slug: p.geometry for slug, p in cell_catalog(session, self.blobs).items()}
+        if config.cylinder_thresholds is not None:
+            on_tip, attached = config.cylinder_thresholds
+            cylinders = SuctionThresholds(on_tip=on_tip, attached=attached)
+            self.cell.suction.set_thresholds({s: cylinders for s, g in self.catalog.items() if g.shape == "cylinder"})
             if config.perception == "fcn":
                 from server.services.robot_perception import fcn_perceiver
 
@@ -250,6 +258,15 @@ def _scene_done(job: SceneJob, done: set[tuple[int, int, bool]]) -> bool:
     return all((job.scene_id, spec.instance, False) in done for spec in job.specs)
 
 
+@functools.cache
+def cylinder_thresholds() -> tuple[float, float] | None:
+    """The suction's (on_tip, attached) thresholds on lying cylinders in the paper's cell, calibrated once per
+    process from seeded picks apart from the trials (:mod:`robot.suction_calibration`); None: the defaults."""
+    cell = SimCell(SimCellLayout.from_cell(default_cell()), rng=np.random.default_rng(0))
+    found = calibrate_cylinders(cell).thresholds
+    return None if found is None else (found.on_tip, found.attached)
+
+
 def run_trials(
     db: Database,
     blobs: BlobStore,
@@ -290,6 +307,7 @@ def run_trials(
         request.model_id,
         request.object_model_id,
         request.keyframes,
+        cylinder_thresholds() if request.method is Method.active and todo else None,
     )
     counts = {"ran": 0, "placed": 0, "retried": 0, "skipped": sum(1 for key in done if not key[2])}
     first_done = counts["skipped"]
