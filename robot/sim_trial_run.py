@@ -158,21 +158,35 @@ def run_loaded(
         attempted=True,
         outcomes=outcomes,
         retry=spec.retry,
-        transitions=[replace(t, t_s=round(t.t_s - t0, 4)) for t in transitions],
+        transitions=[replace(t, t_s=max(0.0, round(t.t_s - t0, 4))) for t in transitions],
         traces=sim.traces_json(),
         seconds={k: round(v, 4) for k, v in seconds.items()},
         sim_seconds=round(cell.time_s - t0, 3),
         final_T_world_obj=T_final.tolist(),
         final_place=verdict.where,
-        failure=None if placed else _failure(ctx.failure, verdict.reason),
+        failure=None if placed else _failure(ctx.failure, verdict.reason, _lost(sim, ctx.entered, t0)),
         keyframes=dict(sim.keyframes),
     )
 
 
-def _failure(machine: str | None, judged: str | None) -> str | None:
-    """Why a trial failed: the machine's reason, with the judge's where the machine only knows the place failed."""
+def _lost(sim: SimPlacementCell, entered: Sequence[str], t0: float) -> str | None:
+    """Which hold monitor lost the object and when (s since the trial began), for a pick judged lost though the
+    machine went on to the next stage believing it held."""
+    for stage, tool, then in (("first_pick", "cup", "pick"), ("pick", "gripper", "place")):
+        if stage in entered and then in entered and not sim.stage_held(stage):
+            lost = sim.monitors[stage].lost_at_s
+            when = f" at t = {lost - t0:.2f} s" if lost is not None else ""
+            return f"the {tool} lost the object{when}"
+    return None
+
+
+def _failure(machine: str | None, judged: str | None, lost: str | None = None) -> str | None:
+    """Why a trial failed: the machine's reason, with the judge's where the machine only knows the place failed;
+    a pick the evidence judged lost leads (the machine may have gone on to a place it believed in)."""
     if machine is not None and machine.startswith("place: ") and judged:
-        return f"place: {judged}"
+        machine = f"place: {judged}"
+    if lost is not None:
+        return f"{lost}; then {machine or judged}" if (machine or judged) else lost
     return machine or judged
 
 

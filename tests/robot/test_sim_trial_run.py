@@ -109,7 +109,32 @@ def test_a_product_knocked_out_of_the_fingers_is_a_failed_pick(cell: SimCell, mo
     held = record.traces["held.pick"]
     assert held[0][1] == 1.0 and held[-1][1] == 0.0  # held at the lift, gone before the bin
     assert record.failure is not None
+    assert all(t.t_s >= 0.0 and str(t.t_s) != "-0.0" for t in record.transitions)
     assert DROP_MM > 0
+
+
+def test_a_pick_lost_while_the_gripper_still_feels_it_is_named_in_the_failure(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A sensor that believes it holds: the machine carries on to the place; the failure says the gripper lost the
+    object and when, before where it ended."""
+    start = SimPlacementCell._start
+
+    def start_then_shove(self: SimPlacementCell, stage: str) -> None:
+        start(self, stage)
+        if stage == "pick":
+            self.cell.watch(0.05, lambda: self.cell.push(self.instance, (0.0, 0.0, -400.0)))
+
+    monkeypatch.setattr(SimPlacementCell, "_start", start_then_shove)
+    monkeypatch.setattr(SimPlacementCell, "grasp_detected", lambda self: True)
+    record = run_trial(
+        cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.baseline, 1), default_cell(), _truth, GEOMETRY
+    )
+    assert record.outcomes[Stage.pick] is False
+    assert record.failure is not None and record.failure.startswith("the gripper lost the object at t = ")
+    assert "; then place: " in record.failure
+    lost_s = float(record.failure.split("t = ")[1].split(" s")[0])
+    assert 0.0 < lost_s < record.sim_seconds
 
 
 def test_a_place_out_of_reach_is_refused_before_the_arm_moves(cell: SimCell) -> None:
