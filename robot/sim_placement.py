@@ -333,6 +333,12 @@ class SimPlacementCell:
             self._keyframe("grasp")
             self._start("pick")
             if self.where == "air":
+                if not self.cell.gripper.object_detected:
+                    # the cup keeps its hold until the fingers feel the object: they open and back off the way
+                    # they came, and the machine (no object detected) tries again with the object still held up
+                    self.cell.gripper.open()
+                    arm.line(plan.route.T_world_pregrasp_tcp)
+                    return
                 self._hand_over()
             run_lift(arm, plan.route)
         except (ArmError, ToolError) as e:
@@ -547,16 +553,19 @@ class SimPlacementCell:
         if cell.held_by("gripper"):
             with contextlib.suppress(ToolError):
                 cell.gripper.open()
+        moved = False
         for arm, home in ((cell.ur3, cell.layout.ur3_home_joints), (cell.ur5, cell.layout.ur5_home_joints)):
             target = np.asarray(home, np.float64)
             if np.allclose(arm.actual_joints(), target):
                 continue
+            moved = True
             try:
                 arm.move_joints(target)
             except ArmError as e:
                 log.debug("tidy: %s: put home (%s)", arm.model.name, e)
                 arm.teleport(target)
-        cell.wait(0.3)
+        if moved:
+            cell.wait(0.3)
 
     # --- the record ---------------------------------------------------------------------------------------------
     def stage_held(self, stage: str) -> bool:

@@ -19,6 +19,7 @@ import typer
 from robot.trial_record import Method
 from server.blobs import atomic_write
 from server.cli import common
+from server.services.errors import ServiceError
 from server.services.trials_report import default_perception, format_table, to_csv, to_json, trials_table
 
 log = logging.getLogger(__name__)
@@ -72,6 +73,10 @@ def report(
             f"no trial run of {benchmark} with {chosen} perception{f' ({wanted})' if wanted else ''}: "
             "`textpnp trials run` makes one"
         )
+    seeds = {m.value: r.seed for m, r in table.runs.items() if r is not None}
+    if len(set(seeds.values())) > 1:
+        each = ", ".join(f"{method} seed {value}" for method, value in seeds.items())
+        typer.echo(f"warning: the newest runs differ in seed ({each}): pass --seed S to compare one seed", err=True)
     if output_format is ReportFormat.json:
         text = json.dumps(to_json(table), indent=2) + "\n"
     elif output_format is ReportFormat.csv:
@@ -81,6 +86,8 @@ def report(
     if out is None:
         typer.echo(text, nl=False)
         return
+    if not out.parent.is_dir():  # as `trials task --out` and `capture --out`: a mistyped folder is not made
+        raise common.fail(f"--out: the folder {out.parent} does not exist")
     try:
         atomic_write(out, text.encode(), durable=False)
     except OSError as exc:
@@ -161,7 +168,11 @@ def run(
         with db.read_session() as session:
             user = common.admin_user(session)
         executor = client.get_executor() if client is not None else None
-        report = common.run(run_trials, db, common.blobs(s), request, user, progress, executor)
+        try:
+            report = run_trials(db, common.blobs(s), request, user, progress, executor)
+        except ServiceError as exc:
+            bar.close()  # the bar's line ends before the error is printed on its own
+            raise common.fail(exc.message) from None
     except KeyboardInterrupt:
         bar.close()
         raise common.fail(

@@ -63,14 +63,21 @@ def run_task(
     except TaskFileError as exc:
         raise InvalidInput("task", str(exc)) from None
     with db.read_session() as session:
-        dataset = benchmark_dataset(session, order.benchmark)
-        objects = scene_cell_objects(session, blobs, dataset.name, order.scene)
+        # the file names the benchmark and its scene: a wrong one is the file's field, named with the file
+        try:
+            dataset = benchmark_dataset(session, order.benchmark)
+        except InvalidInput as exc:
+            raise InvalidInput("task", f"{task_file}: tote.benchmark: {exc.field_message}") from None
+        try:
+            objects = scene_cell_objects(session, blobs, dataset.name, order.scene)
+        except InvalidInput as exc:
+            raise InvalidInput("task", f"{task_file}: tote.scene: {exc.field_message}") from None
         scene = session.scalar(select(Scene).where(Scene.dataset_id == dataset.id, Scene.name == order.scene))
         subset = scene.subset.value if scene is not None and scene.subset is not None else "task"
     try:
         lines = resolve(order, [(o.instance, o.product.slug) for o in objects])
     except TaskFileError as exc:
-        raise InvalidInput("task", str(exc)) from None
+        raise InvalidInput("task", f"{task_file}: {exc}") from None
     cell = worker.cell
     camera = load_scene(cell, objects, np.random.default_rng([seed, 0]))
     records = []

@@ -10,11 +10,13 @@ from pathlib import Path
 
 import pytest
 
+from robot.trial_record import Method
 from server.blobs import BlobStore
 from server.db.engine import Database
 from server.db.enums import DatasetKind
 from server.schemas.datasets import DatasetCreate
 from server.services.datasets import create_dataset
+from server.services.trials_store import open_run
 from tests.conftest import Run
 from tests.server.services.test_trials_report import fill
 from tests.server.services.test_trials_store import build_bench
@@ -43,6 +45,10 @@ def test_the_report_in_every_format(textpnp: Run, trials: None, tmp_path: Path) 
     assert older["rows"][0]["cells"]["baseline"]["place"]["successes"] == 2
 
     out = tmp_path / "reports" / "table3.csv"
+    missing = textpnp("trials", "report", "--benchmark", "bench", "--out", str(out), check=False)
+    assert missing.returncode == 1 and f"--out: the folder {out.parent} does not exist" in missing.stderr
+    assert not out.parent.exists()  # a mistyped folder is not made
+    out.parent.mkdir()
     done = textpnp(
         "trials", "report", "--benchmark", "bench", "--perception", "truth", "--format", "csv", "--out", str(out)
     )
@@ -71,3 +77,14 @@ def test_report_errors_name_the_option(textpnp: Run, trials: None, tmp_path: Pat
     assert unseeded.returncode == 1 and "with truth perception (model 3, seed 9)" in unseeded.stderr
     folder = textpnp("trials", "report", "--benchmark", "bench", "--out", str(tmp_path), check=False)
     assert folder.returncode == 1 and "--out: cannot write" in folder.stderr
+
+
+def test_runs_of_different_seeds_are_warned_about(textpnp: Run, trials: None, database: Database) -> None:
+    same = textpnp("trials", "report", "--benchmark", "bench")
+    assert "warning" not in same.stderr  # the newest runs of both methods have seed 2
+    with database.write_session() as session:
+        open_run(session, "bench", Method.active, "truth", None, 5, None, None)
+        session.commit()
+    mixed = textpnp("trials", "report", "--benchmark", "bench")
+    assert mixed.returncode == 0
+    assert "warning: the newest runs differ in seed (baseline seed 2, active seed 5): pass --seed S" in mixed.stderr

@@ -72,6 +72,10 @@ def test_bad_run_options_are_one_line_errors(textpnp: Run, args: list[str], mess
     done = textpnp("trials", "run", "--benchmark", "simbench", *args, check=False)
     assert done.returncode != 0 and "Traceback" not in done.stderr
     assert message in done.stderr
+    if args[1] != "sideways":  # typer's own usage errors aside, the error is a line of its own (not after the bar)
+        assert any(
+            line.startswith("error: ") and message.removeprefix("error: ") in line for line in done.stderr.splitlines()
+        )
 
 
 def test_a_work_order_writes_the_item_location_report(

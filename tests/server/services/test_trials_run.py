@@ -5,6 +5,7 @@ trials, an APC work order's item-location report."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -144,4 +145,15 @@ def test_a_work_order_places_its_items_and_reports_where_everything_ended(
         run_task(database, blobs, task, Method.baseline, seed=-1)
     task.write_text(json.dumps({**order, "work_order": [{"item": "demo-nothere", "bin": "B2"}]}))
     with pytest.raises(InvalidInput, match="demo-nothere"):
+        run_task(database, blobs, task, Method.baseline)
+    # a work order naming what the catalog has not: the file and the field's JSON path, nothing run
+    for tote, field in (
+        ({"benchmark": "nobench", "scene": "clutter-3-000"}, "tote.benchmark: no dataset named 'nobench'"),
+        ({"benchmark": "simbench", "scene": "clutter-3-999"}, "tote.scene: simbench/clutter-3-999 does not exist"),
+    ):
+        task.write_text(json.dumps({**order, "tote": tote}))
+        with pytest.raises(InvalidInput, match=rf"task: {re.escape(str(task))}: {re.escape(field)}"):
+            run_task(database, blobs, task, Method.baseline)
+    task.write_text(json.dumps({**order, "work_order": [{"item": 7, "bin": "B2"}]}))
+    with pytest.raises(InvalidInput, match=rf"{re.escape(str(task))}: work_order\[0\]\.item: instance 7 is not in"):
         run_task(database, blobs, task, Method.baseline)
