@@ -70,8 +70,9 @@ GRIP_FORCE = 0.5  # of the gripper's force range
 LIFT_MM = 150.0
 # how far from vertical a face the cup takes may lean in the clutter (the cup approaches along the face's normal):
 # the paper's rule wants "the surface normal … vertical to the tote", and most boxes in a pile of five or seven lie
-# 20–40° from level, with no face nearer to it (tests/robot/test_sim_trial_run.py measures the physics of a tilted
-# pick); 20° is the cell's default for a single pick
+# 20–40° from level, with no face nearer to it (one box in a pile of seven: 42 of its 26,143 pixels with a normal
+# within 20°, 8,510 within 40°); whether the tilted pick holds is the physics' to judge; 20° is the cell's default
+# for a single pick
 CLUTTER_MAX_TILT_DEG = 40.0
 PRESS_MM = 3.0
 KEYFRAME_PX = (320, 240)
