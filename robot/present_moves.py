@@ -204,6 +204,29 @@ def put_down_candidates(
             yield Presentation(approach, leave, f"set down at ({x:.0f}, {y:.0f}) mm, carried at z = {z:.0f} mm")
 
 
+def set_down_after_turn_candidates(
+    T_world_down: NDArray[np.float64],
+    spots_mm: Sequence[Sequence[float]],
+    release_above_floor_mm: float,
+    home_joints: NDArray[np.float64],
+    turn_at_mm: Sequence[Sequence[float]] = TURN_AT_MM,
+) -> Iterator[Presentation]:
+    """Fig. 3b after a turned presentation showed nothing: a joint move back to the cup pointing down as at the lift
+    (``T_world_down``, so the object hangs as it lay) at a turn point, then the put-down of
+    :func:`put_down_candidates` from there. The cup covered part of the face it holds: set down and let go, that
+    face is seen again."""
+    for xyz in turn_at_mm:
+        back = cup_down_like(T_world_down, xyz)
+        where = ", ".join(f"{v:.0f}" for v in xyz)
+        for put in put_down_candidates(back, spots_mm, release_above_floor_mm, home_joints):
+
+            def approach(arm: RouteArm, back: NDArray[np.float64] = back, put: Presentation = put) -> None:
+                arm.pose(back)
+                put.approach(arm)
+
+            yield Presentation(approach, put.leave, f"turned back cup-down at ({where}) mm, {put.what}")
+
+
 # the sides shown in turn: the cup (pointing down as at the lift) first turned about the vertical by ``yaw``, then a
 # quarter turn about world y; the UR3 stands behind the tote's -y wall and cannot point its cup along ±y, so the
 # faces along ±y are brought round by the yaw first

@@ -234,6 +234,11 @@ def _suction(T_world_tool: NDArray[np.float64], tcp_mm: float, cup_radius_mm: fl
     # the lip seals on a circle (rays, see robot.sim_tools); what touches is a square pad inscribed in it: box-box
     # contacts give several points, so a held face stays flat on the cup
     half = cup_radius_mm / math.sqrt(2.0)
+    # condim 6: a sealed lip holds the surface all round, so the held object neither twists nor rolls on the cup
+    # until the torque passes about the normal force times the cup's diameter (torsional and rolling friction, in
+    # metres); a pad without it lets a lying cylinder roll off its top line at the first swing of the lift (a cup
+    # 3° off that line held 0 of 8 lifts, 7 of 8 with it; 20° off still 0 of 8: the press pushes the cylinder away)
+    lip = 2 * cup_radius_mm / MM
     return (
         f'<body name="ur3_target" mocap="true" {_posquat(T_world_tool)}/>'
         f'<body name="ur3_tool" {_posquat(T_world_tool)} gravcomp="1"><freejoint name="ur3_tool_free"/>'
@@ -242,7 +247,7 @@ def _suction(T_world_tool: NDArray[np.float64], tcp_mm: float, cup_radius_mm: fl
         f'<geom name="suction_bellows" type="cylinder" size="{cup_radius_mm / MM} {7.5 / MM}" '
         f'pos="0 0 {(shaft + 7.5) / MM}" rgba="0.1 0.1 0.1 1" mass="0.02" contype="0" conaffinity="0" group="1"/>'
         f'<geom name="suction_cup" type="box" size="{_v((half, half, 2.5))}" pos="0 0 {(tcp_mm - 2.5) / MM}" '
-        f'rgba="0.1 0.1 0.1 1" mass="0.02" friction="1.0 0.02 0.001" {tool}/>'
+        f'rgba="0.1 0.1 0.1 1" mass="0.02" friction="1.0 {lip} {lip}" condim="6" {tool}/>'
         "</body>"
     )
 

@@ -35,7 +35,7 @@ from robot.brand_pose import BrandPose, BrandPoseError, brand_pose
 from robot.cell_spec import CellDescription
 from robot.free_spot import set_down_spots
 from robot.grasps import ProductGeometry, ShelfBin, TwoFingerGrasp, plan_two_finger
-from robot.hardware import ToolError
+from robot.hardware import GripperError, ToolError
 from robot.perception import BrandDetection, ObjectDetection, Perceiver, Perception
 from robot.pick import CellPlanner
 from robot.place_check import HoldMonitor, PlaceVerdict, judge_place
@@ -46,6 +46,7 @@ from robot.present_moves import (
     NoPresentation,
     first_clear,
     put_down_candidates,
+    set_down_after_turn_candidates,
     side_view_candidates,
     turn_up_candidates,
 )
@@ -329,7 +330,12 @@ class SimPlacementCell:
             self.cell.gripper.activate()
             self.cell.gripper.open()
             run_pick(arm, plan.route)
-            self.cell.gripper.close(force=GRIP_FORCE)
+            try:
+                self.cell.gripper.close(force=GRIP_FORCE)
+            except GripperError as e:
+                # fingers still creeping at the timeout (an object turning between them) are not a failed
+                # motion: the gripper's object signal judges the grasp, as check_grasp does after any close
+                log.debug("close: %s", e)
             self._adopt(self.cell.held_by("gripper"))
             self._keyframe("grasp")
             self._start("pick")
@@ -474,13 +480,14 @@ class SimPlacementCell:
                 return f"brand name seen in the clutter: {self._put_down()} in the uncluttered tote"
             if self._brands(self._look()[0]):
                 return f"brand name seen once lifted: {self._put_down()} in the uncluttered tote"
-            return f"brand name unseen: held up cup-up for the UR5, {self._turn_up()}"
+            return f"brand name unseen: {self._turn_up()}"
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
 
-    def _put_down(self) -> str:
+    def _put_down(self, T_world_down: NDArray[np.float64] | None = None) -> str:
         """Fig. 3b: the object to the uncluttered tote (its centre, or the clearest spot when something lies
-        there), set down, the vacuum off; the camera that sees that tote takes over."""
+        there), set down, the vacuum off; the camera that sees that tote takes over. ``T_world_down``: the cup
+        pointing down as at the lift, when the object is held turned now (it is turned back first)."""
         cell = self.cell
         spec = cell.layout.uncluttered_tote
         centre = spec.T_world_tote[:3, 3]
@@ -496,11 +503,13 @@ class SimPlacementCell:
         )
         self.camera.T_world_cam = self.fixed_T_world_cam.copy()
         home = np.asarray(cell.layout.ur3_home_joints, np.float64)
-        chosen = first_clear(
-            cell.ur3,
-            cell.layout.T_flange_cup,
-            put_down_candidates(cell.T_world_tcp("suction"), spots, self._suction_height_mm + PUT_DOWN_GAP_MM, home),
+        release = self._suction_height_mm + PUT_DOWN_GAP_MM
+        candidates = (
+            put_down_candidates(cell.T_world_tcp("suction"), spots, release, home)
+            if T_world_down is None
+            else set_down_after_turn_candidates(T_world_down, spots, release, home)
         )
+        chosen = first_clear(cell.ur3, cell.layout.T_flange_cup, candidates)
         arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
         chosen.approach(arm)
         cell.suction.vacuum_off()
@@ -516,19 +525,24 @@ class SimPlacementCell:
         """Fig. 3c: the cup turned to point up where the fixed camera sees the object's underside, held there for
         the UR5; where the brand name is not seen there either, the object's four sides are shown in turn (a brand
         name on a side), the first that shows it held for the UR5 (the way home is tried now and taken at the
-        hand-over)."""
+        hand-over). Where no view shows it (the cup may cover it on the face it holds), or the cup cannot be turned
+        up at all, the object is set down in the uncluttered tote and looked at there."""
         cell = self.cell
         home = np.asarray(cell.layout.ur3_home_joints, np.float64)
         arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
         T_down = cell.T_world_tcp("suction")
         self.camera.T_world_cam = self.fixed_T_world_cam.copy()
         self.where = "air"
-        chosen = first_clear(cell.ur3, cell.layout.T_flange_cup, turn_up_candidates(T_down, home))
+        try:
+            chosen = first_clear(cell.ur3, cell.layout.T_flange_cup, turn_up_candidates(T_down, home))
+        except NoPresentation as e:
+            return f"not turned up ({e}): {self._put_down()} in the uncluttered tote"
         chosen.approach(arm)
         cell.wait(0.3)
         self._leave_hand_over = chosen.leave
+        held = f"held up cup-up for the UR5, {chosen.what}"
         if self._brands(self._look()[0]):
-            return chosen.what
+            return held
         for name, candidates in side_view_candidates(cell.T_world_tcp("suction"), T_down, home):
             try:
                 view = first_clear(cell.ur3, cell.layout.T_flange_cup, candidates)
@@ -539,8 +553,13 @@ class SimPlacementCell:
             cell.wait(0.3)
             self._leave_hand_over = view.leave
             if self._brands(self._look()[0]):
-                return f"{chosen.what}, then {view.what} (the brand name on a side)"
-        return f"{chosen.what}; no side showed the brand name"
+                return f"{held}, then {view.what} (the brand name on a side)"
+        try:
+            put = self._put_down(T_down)
+        except NoPresentation as e:
+            log.debug("set down after the views: %s", e)
+            return f"{held}; no side showed the brand name"
+        return f"{held}; no side showed the brand name: {put} in the uncluttered tote"
 
     def tidy(self) -> None:
         """After a trial that failed half way, what an operator's recovery does before the next: an object the

@@ -19,10 +19,16 @@ Candidates: normal within ``max_tilt_deg`` of world up (``T_world_cam`` gives wo
 ``max_curvature``. Their score, in [0, 1]:
 
     score = (1 − curvature / max_curvature) · min(1, edge_mm / edge_full_mm) · 1 / (1 + centre_mm / centre_scale_mm)
+            · (1 − tilt / max_tilt)⁴
 
 flatness times room around the cup (full once the point is ``edge_full_mm`` from every edge) times a mild pull toward
-the centroid of the candidates (``centre_mm`` away in 3-D: on a box's top face its centre, on a lying cylinder its top
-line), which a long lift prefers. The top ``k`` are taken greedily, each at least a cup diameter from those taken.
+the centroid of the candidates (``centre_mm`` away in 3-D: on a box's top face its centre), which a long lift
+prefers, times how level the normal is (1 straight up, 0 at ``max_tilt_deg``; steep near level, where a cylinder's
+top line is a few degrees from its flanks): "the surface normal is vertical to the tote" ranks as well as filters.
+A flat face is equally level all over, so on a box this only ranks one face against another; on a lying cylinder
+it puts the cup on the top line, where the lip seals all round — the candidates' centroid lies off that line
+whenever the camera sees more of one flank, and a cup pressed on a flank pushes the cylinder rolling (the paper's
+Fig. 7a failure). The top ``k`` are taken greedily, each at least a cup diameter from those taken.
 
 Units: millimetres; pixels as in :mod:`robot.brand_pose` (centre of pixel (i, j) at (j + 0.5, i + 0.5)).
 """
@@ -227,10 +233,13 @@ def suction_points(
     curvature = maps.curvature[ys, xs]
     edge = maps.edge_mm[ys, xs]
     centre_mm = np.linalg.norm(points - centroid, axis=1)
+    tilt_deg = np.degrees(np.arccos(np.clip(cos_tilt[ys, xs], -1.0, 1.0)))
+    level = np.clip(1.0 - tilt_deg / params.max_tilt_deg, 0.0, 1.0)
     score = (
         (1.0 - curvature / params.max_curvature)
         * np.minimum(1.0, edge / params.edge_full_mm)
         / (1.0 + centre_mm / params.centre_scale_mm)
+        * level**4
     )
     alive = np.ones(len(score), bool)
     taken: list[int] = []

@@ -13,6 +13,7 @@ from robot.present_moves import (
     Presentation,
     cup_down,
     first_clear,
+    set_down_after_turn_candidates,
     side_view_candidates,
     turn_up_candidates,
 )
@@ -79,4 +80,28 @@ def test_a_lifted_object_can_be_turned_cup_up_and_shown_on_its_sides(
         shown += 1
     assert shown >= 2
     view.leave(arm)
+    assert np.allclose(sim_cell.ur3.actual_joints(), home)
+
+
+def test_an_object_held_turned_is_turned_back_and_set_down_in_the_uncluttered_tote(sim_cell: SimCell) -> None:
+    T_lift = _lifted(sim_cell, (0.0, -60.0, 250.0))
+    home = np.asarray(sim_cell.layout.ur3_home_joints, np.float64)
+    arm = RouteArm(sim_cell.ur3, sim_cell.layout.T_flange_cup)
+    first_clear(sim_cell.ur3, sim_cell.layout.T_flange_cup, turn_up_candidates(T_lift, home)).approach(arm)
+    assert sim_cell.T_world_tcp("suction")[2, 2] > 0.999  # held cup-up
+    floor = sim_cell.layout.uncluttered_tote.T_world_tote[:3, 3]
+    spot = (float(floor[0]), float(floor[1]), float(floor[2]))
+    chosen = first_clear(
+        sim_cell.ur3,
+        sim_cell.layout.T_flange_cup,
+        set_down_after_turn_candidates(T_lift, [spot], 60.0, home),
+    )
+    assert chosen.what.startswith("turned back cup-down at (")
+    chosen.approach(arm)
+    T_release = sim_cell.T_world_tcp("suction")
+    assert T_release[2, 2] < -0.999  # pointing down again: the object hangs as it lay
+    assert np.allclose(T_release[:3, 3], [spot[0], spot[1], spot[2] + 60.0], atol=0.5)
+    # the heading of the lift kept: the wrist not turned about the vertical on the way
+    assert np.allclose(T_release[:2, 0], T_lift[:2, 0], atol=1e-3)
+    chosen.leave(arm)
     assert np.allclose(sim_cell.ur3.actual_joints(), home)

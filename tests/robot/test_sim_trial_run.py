@@ -11,11 +11,13 @@ import pytest
 
 from robot.cell_scene import CellObject, CellProduct
 from robot.cell_spec import default_cell
+from robot.hardware import GripperError
 from robot.perception import GroundTruthPerceiver, Perceiver
 from robot.place_route import plan_route
 from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
 from robot.sim_placement import DROP_MM, SimPlacementCell
+from robot.sim_tools import SimGripper
 from robot.sim_trial_run import TrialSpec, run_scene, run_trial
 from robot.trial_record import Method, Stage
 from synth.poses import brand_rotation, resting_pose
@@ -135,6 +137,27 @@ def test_a_pick_lost_while_the_gripper_still_feels_it_is_named_in_the_failure(
     assert "; then place: " in record.failure
     lost_s = float(record.failure.split("t = ")[1].split(" s")[0])
     assert 0.0 < lost_s < record.sim_seconds
+
+
+def test_fingers_still_creeping_at_the_close_timeout_are_judged_by_the_object_signal(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The Robotiq's close times out with the fingers on the product (it turns a little between them): no failed
+    motion, the object signal says it is held and the trial goes on to the place."""
+    close = SimGripper.close
+    timed_out: list[bool] = []
+
+    def close_then_time_out(self: SimGripper, speed: float = 1.0, force: float = 0.5) -> bool:
+        close(self, speed, force)
+        timed_out.append(True)
+        raise GripperError(f"fingers did not stop within 2.6 s (opening {self.opening_mm:.1f} mm)")
+
+    monkeypatch.setattr(SimGripper, "close", close_then_time_out)
+    record = run_trial(
+        cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.baseline, 1), default_cell(), _truth, GEOMETRY
+    )
+    assert timed_out
+    assert record.failure is None and record.outcomes == {Stage.pick: True, Stage.place: True}
 
 
 def test_a_place_out_of_reach_is_refused_before_the_arm_moves(cell: SimCell) -> None:

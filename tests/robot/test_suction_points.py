@@ -62,6 +62,19 @@ def test_the_best_point_on_a_lying_cylinder_is_on_its_top_line_and_less_flat_tha
     assert best.score < box_best.score
 
 
+def test_on_a_lying_cylinder_seen_from_one_side_the_cup_goes_on_the_top_line() -> None:
+    # a camera 240 mm to the side sees more of one flank: the candidates' centroid lies off the top line, and with
+    # the clutter's 40° tilt limit a cup there (a few degrees off level) lets the cylinder roll off it
+    camera = camera_above(200.0, 0.0, 600.0)
+    cylinder = _cylinder()
+    scene = render([cylinder], camera)
+    points = suction_points(scene.depth_mm, INTR, scene.instance == 1, camera, SuctionParams(max_tilt_deg=40.0))
+    best = points[0]
+    assert best.tilt_deg <= 2.5
+    assert abs(best.T_world_point[0, 3] - cylinder.T_world_obj[0, 3]) <= 2.5
+    assert all(p.tilt_deg <= 2.5 for p in points)  # the next ones further along the top line, not on a flank
+
+
 def test_points_near_edges_rank_lower() -> None:
     camera = CAMERAS[1]
     scene = render([_box()], camera)
