@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
@@ -75,6 +76,7 @@ LIFT_MM = 150.0
 # within 20°, 8,510 within 40°); whether the tilted pick holds is the physics' to judge; 20° is the cell's default
 # for a single pick
 CLUTTER_MAX_TILT_DEG = 40.0
+SET_DOWN_MAX_TILT_DEG = 45.0  # a brand face within this of up stays on top when the object is set down
 PRESS_MM = 3.0
 KEYFRAME_PX = (320, 240)
 
@@ -164,6 +166,7 @@ class SimPlacementCell:
         self.traces: dict[str, list[list[float]]] = {"gripper": [], "suction": []}
         self.where = "cluttered"  # where the object is to be picked from: cluttered, uncluttered, air (held up)
         self.brand_seen_in_clutter = False
+        self.brand_up_in_clutter = False  # and facing up enough to stay on top when set down
         self.verdict: PlaceVerdict | None = None
         self.fixed_T_world_cam = camera.T_world_cam.copy()
         self._width_mm = 0.0
@@ -239,6 +242,19 @@ class SimPlacementCell:
         ]
         return sorted(mine, key=lambda b: -b.score)
 
+    def _brand_faces_up(self, perception: Perception, depth: NDArray[np.uint16]) -> bool:
+        """Whether the trial object's brand name is seen with its face's normal within ``SET_DOWN_MAX_TILT_DEG`` of
+        world up: set down in a clear tote, a box settles on the face nearest its underside, and within 45° of up
+        the brand face is the top-most, so it is the one the overhead camera then sees; a brand name seen on a side
+        (a box leaning in the pile, seen by the oblique camera) would end on a side, seen edge-on from above."""
+        for detection in self._brands(perception):
+            try:
+                pose = brand_pose(detection, depth, self.camera.intrinsics, self.camera.T_world_cam)
+            except BrandPoseError:
+                continue
+            return float(pose.normal_world[2]) >= math.cos(math.radians(SET_DOWN_MAX_TILT_DEG))
+        return False
+
     def now_s(self) -> float:
         return self.cell.time_s
 
@@ -261,6 +277,7 @@ class SimPlacementCell:
         self._keyframe("perceive")
         perception, depth = self._look()
         self.brand_seen_in_clutter = bool(self._brands(perception))
+        self.brand_up_in_clutter = self._brand_faces_up(perception, depth)
         objects = [o for o in perception.objects if o.instance == self.instance]
         if not objects and any(o.instance is None for o in perception.objects):
             # an object FCN segments objects, not products: the trial points at its object, and the mask that
@@ -473,14 +490,16 @@ class SimPlacementCell:
 
     def present(self) -> str:
         """Put the object down free of the clutter where its brand name will be seen: set down in the uncluttered
-        tote when the brand name was seen in the clutter or is seen now, lifted clear of it (a brand name on top
-        that other objects hid), else turned cup-up (the brand name underneath)."""
+        tote when the brand name was seen facing up in the clutter or is seen so now, lifted clear of it (a brand
+        name on top that other objects hid), else turned cup-up (the brand name underneath) and its sides shown
+        (a brand name on a side)."""
         try:
-            if self.brand_seen_in_clutter:
-                return f"brand name seen in the clutter: {self._put_down()} in the uncluttered tote"
-            if self._brands(self._look()[0]):
-                return f"brand name seen once lifted: {self._put_down()} in the uncluttered tote"
-            return f"brand name unseen: {self._turn_up()}"
+            if self.brand_up_in_clutter:
+                return f"brand name seen facing up in the clutter: {self._put_down()} in the uncluttered tote"
+            if self._brand_faces_up(*self._look()):
+                return f"brand name seen facing up once lifted: {self._put_down()} in the uncluttered tote"
+            seen = "brand name seen on a side" if self.brand_seen_in_clutter else "brand name unseen"
+            return f"{seen}: {self._turn_up()}"
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
 
