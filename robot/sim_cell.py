@@ -206,6 +206,10 @@ class SimCell:
             out[i] = T
         return out
 
+    def body_of(self, instance: int) -> int:
+        """The MuJoCo body id of product ``instance``."""
+        return int(self._bodies[instance])
+
     def held_by(self, tool: str) -> frozenset[int]:
         """The product instances the tool holds now: touching both pads ("gripper"), touching the cup with the
         vacuum on ("suction")."""

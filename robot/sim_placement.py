@@ -3,17 +3,17 @@ evidence that judges each stage apart from what the machine believes.
 
 What the machine may sense is what a real cell senses: the camera's view through a perceiver (ground truth or the
 brand-name FCN), the gripper's "object detected", the suction's filtered "well attached". What the record says
-comes from the physics: a :class:`robot.place_check.HoldMonitor` per stage samples whether the tool holds the trial's
-object every ``WATCH_S`` of simulated time from the lift until the release, and the place is judged on the settled
-pose (:func:`robot.place_check.judge_place`, which also plays the operator who confirms the place on a real cell).
+comes from the physics (:class:`robot.sim_evidence.TrialEvidence`: whether each tool held the object from its lift
+until its release), and the place is judged on the settled pose (:func:`robot.place_check.judge_place`, which also
+plays the operator who confirms the place on a real cell).
 
 The active method puts the object down "free of the clutter" in two ways, chosen by what perception saw before the
-suction pick: a brand name that was visible → the UR3 sets the object down in the centre of the uncluttered tote
+suction pick: a brand name that was visible facing up → the UR3 sets the object down in the uncluttered tote
 (the paper's Fig. 3b), seen there by an overhead camera (the simulation's stand-in for the UR5's wrist camera, which
 cannot look straight down on that tote from high enough in the paper's layout); a brand name that was not seen (Fig.
-3c, the brand name underneath) → the UR3 lifts the object, turns the cup up so the underside faces the fixed camera
-and holds it there, and the UR5 takes it from the cup (the paper: "Active manipulation is able to handle BN-invisible
-cases that require cooperative dual-arm").
+3c, the brand name underneath or on a side) → the UR3 lifts the object, turns the cup up so the underside faces the
+fixed camera (then its sides, in turn) and holds it there, and the UR5 takes it from the cup (the paper: "Active
+manipulation is able to handle BN-invisible cases that require cooperative dual-arm").
 
 Units: millimetres, seconds (simulated); ``T_world_*`` in the cell's world frame (the cluttered tote's floor centre).
 """
@@ -21,13 +21,11 @@ Units: millimetres, seconds (simulated); ``T_world_*`` in the cell's world frame
 from __future__ import annotations
 
 import contextlib
-import io
 import logging
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -39,7 +37,7 @@ from robot.grasps import ProductGeometry, ShelfBin, TwoFingerGrasp, plan_two_fin
 from robot.hardware import GripperError, ToolError
 from robot.perception import BrandDetection, ObjectDetection, Perceiver, Perception
 from robot.pick import CellPlanner
-from robot.place_check import HoldMonitor, PlaceVerdict, judge_place
+from robot.place_check import PlaceVerdict, judge_place
 from robot.place_route import Route, RouteArm, plan_route, run_carry, run_insert, run_lift, run_pick, run_retreat
 from robot.placement_fsm import Found, MotionFailed
 from robot.present_moves import (
@@ -54,15 +52,11 @@ from robot.present_moves import (
 from robot.reach import Tote, check_suction, check_two_finger
 from robot.sim_camera import CellCamera, looking_down
 from robot.sim_cell import SimCell
-from robot.sim_model import MM
+from robot.sim_evidence import Keyframer, TrialEvidence
 from robot.suction_points import SuctionPoses, suction_points, suction_poses
 
 log = logging.getLogger(__name__)
 
-WATCH_S = 0.02  # how often the evidence is sampled (s of simulated time)
-DROP_MM = 15.0  # the object moved this far in the tool: it was dropped (or slid out)
-STAGE_TOOL = {"pick": "gripper", "first_pick": "suction"}
-TOOL_BODIES = {"gripper": "ur5_tool", "suction": "ur3_tool"}
 RELEASE_ABOVE_FLOOR_MM = 25.0  # the shelf bin's release height: a tilt of a few degrees in the grip clears the lip
 FRONT_INSET_MM = 15.0  # the brand face at least this far inside the opening
 BACK_WALL_GAP_MM = 8.0  # and the product's back this far from the bin's back wall
@@ -78,25 +72,6 @@ LIFT_MM = 150.0
 CLUTTER_MAX_TILT_DEG = 40.0
 SET_DOWN_MAX_TILT_DEG = 45.0  # a brand face within this of up stays on top when the object is set down
 PRESS_MM = 3.0
-KEYFRAME_PX = (320, 240)
-
-Keyframer = Callable[[SimCell, str], bytes]  # the cell, the moment → PNG bytes
-
-
-KEYFRAME_CAMERAS = {"perceive": "overview", "grasp": "overview", "lift": "overview", "place": "shelf"}
-
-
-def png_keyframe(cell: SimCell, moment: str) -> bytes:
-    """A PNG of the cell at ``moment`` (:data:`KEYFRAME_PX`, MuJoCo's offscreen renderer): the whole cell, and the
-    shelf close up for the place."""
-    from PIL import Image
-
-    from robot.cell_picture import cell_picture
-
-    buffer = io.BytesIO()
-    camera = KEYFRAME_CAMERAS.get(moment, "overview")
-    Image.fromarray(cell_picture(cell, *KEYFRAME_PX, camera=camera)).save(buffer, format="PNG", optimize=True)
-    return buffer.getvalue()
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,10 +135,7 @@ class SimPlacementCell:
             release_mm=RELEASE_ABOVE_FLOOR_MM,
         )
         self.planner = CellPlanner.of(cell)
-        self.keyframer = keyframer
-        self.keyframes: dict[str, bytes] = {}
-        self.monitors = {"first_pick": HoldMonitor(), "pick": HoldMonitor()}
-        self.traces: dict[str, list[list[float]]] = {"gripper": [], "suction": []}
+        self.evidence = TrialEvidence(cell, instance, keyframer)
         self.where = "cluttered"  # where the object is to be picked from: cluttered, uncluttered, air (held up)
         self.brand_seen_in_clutter = False
         self.brand_up_in_clutter = False  # and facing up enough to stay on top when set down
@@ -171,54 +143,9 @@ class SimPlacementCell:
         self.fixed_T_world_cam = camera.T_world_cam.copy()
         self._width_mm = 0.0
         self._suction_height_mm = 0.0
-        self._held_at: dict[str, NDArray[np.float64]] = {}
         self._leave_hand_over: Moves | None = None
         self._suction_point: NDArray[np.float64] | None = None  # the planned suction point (world, mm)
         self._failed_points: list[NDArray[np.float64]] = []  # where the cup did not attach in this trial
-        m = cell.model
-        self._tool_bodies = {
-            tool: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body) for tool, body in TOOL_BODIES.items()
-        }
-        cell.watch(WATCH_S, self._sample)
-
-    # --- evidence ---------------------------------------------------------------------------------------------
-    def _in_tool(self, tool: str) -> NDArray[np.float64]:
-        """The object's centre in the tool body's frame now (mm): the physical tool, not the arm's joints."""
-        d, body = self.cell.data, self._tool_bodies[tool]
-        R, p = d.xmat[body].reshape(3, 3), d.xpos[body] * MM
-        return np.asarray(R.T @ (self.cell.object_poses()[self.instance][:3, 3] - p))
-
-    def _start(self, stage: str) -> None:
-        """A stage's watch begins (its lift): the object's place in the tool is the reference."""
-        self.monitors[stage] = HoldMonitor()
-        self.monitors[stage].start(self.cell.time_s)
-        self._held_at[stage] = self._in_tool(STAGE_TOOL[stage])
-
-    def _held(self, stage: str, touching: frozenset[int]) -> bool:
-        """Held: the tool touches the object as holding it (both pads / the cup with vacuum), or the object has
-        not moved in the tool by more than ``DROP_MM`` (a contact that flickers for a step is no drop)."""
-        if self.instance in touching:
-            return True
-        ref = self._held_at.get(stage)
-        return ref is not None and float(np.linalg.norm(self._in_tool(STAGE_TOOL[stage]) - ref)) < DROP_MM
-
-    def _sample(self) -> None:
-        t = self.cell.time_s
-        grip = self.cell.held_by("gripper")
-        cup = self.cell.held_by("suction")
-        for stage, touching in (("pick", grip), ("first_pick", cup)):
-            monitor = self.monitors[stage]
-            if monitor.start_s is not None and monitor.stop_s is None:
-                monitor.sample(t, self._held(stage, touching))
-        g, s = self.cell.gripper, self.cell.suction
-        self.traces["gripper"].append([round(t, 3), round(g.opening_mm, 2), float(g.object_detected)])
-        self.traces["suction"].append(
-            [round(t, 3), float(s.vacuum), round(s.signal.fast, 4), round(s.signal.slow, 4), float(s.well_attached)]
-        )
-
-    def _keyframe(self, moment: str) -> None:
-        if self.keyframer is not None and moment not in self.keyframes:
-            self.keyframes[moment] = self.keyframer(self.cell, moment)
 
     def _adopt(self, held: frozenset[int]) -> None:
         """Where perception cannot tell copies apart, the trial follows the copy the tool took."""
@@ -227,7 +154,7 @@ class SimPlacementCell:
         same = [i for i in held if self.cell.products[i].slug == self.slug]
         if len(same) == 1:
             log.debug("trial object %d → %d (the same product)", self.instance, same[0])
-            self.instance = same[0]
+            self.instance = self.evidence.instance = same[0]
 
     # --- perception -------------------------------------------------------------------------------------------
     def _look(self) -> tuple[Perception, NDArray[np.uint16]]:
@@ -259,7 +186,7 @@ class SimPlacementCell:
         return self.cell.time_s
 
     def find_brand(self) -> Found:
-        self._keyframe("perceive")
+        self.evidence.keyframe("perceive")
         perception, depth = self._look()
         reasons = []
         for detection in self._brands(perception):
@@ -274,7 +201,7 @@ class SimPlacementCell:
         return Found(None, f"no brand name of {self.slug} seen")
 
     def find_object(self) -> Found:
-        self._keyframe("perceive")
+        self.evidence.keyframe("perceive")
         perception, depth = self._look()
         self.brand_seen_in_clutter = bool(self._brands(perception))
         self.brand_up_in_clutter = self._brand_faces_up(perception, depth)
@@ -354,8 +281,8 @@ class SimPlacementCell:
                 # motion: the gripper's object signal judges the grasp, as check_grasp does after any close
                 log.debug("close: %s", e)
             self._adopt(self.cell.held_by("gripper"))
-            self._keyframe("grasp")
-            self._start("pick")
+            self.evidence.keyframe("grasp")
+            self.evidence.start("pick")
             if self.where == "air":
                 if not self.cell.gripper.object_detected:
                     # the cup keeps its hold until the fingers feel the object: they open and back off the way
@@ -367,14 +294,14 @@ class SimPlacementCell:
             run_lift(arm, plan.route)
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
-        self._keyframe("lift")
+        self.evidence.keyframe("lift")
 
     def _hand_over(self) -> None:
         """The UR5 holds the object the UR3 presented: the cup lets go and the UR3 goes home (straight down off the
         object first: a cup swinging home from under it would drag it out of the fingers)."""
         cell = self.cell
         cell.suction.vacuum_off()
-        _stop(self.monitors["first_pick"], cell.time_s)
+        self.evidence.stop("first_pick")
         cell.wait(0.2)
         assert self._leave_hand_over is not None
         self._leave_hand_over(RouteArm(cell.ur3, cell.layout.T_flange_cup))
@@ -396,7 +323,7 @@ class SimPlacementCell:
         try:
             run_carry(arm, plan.route)
             # the pick ends at the bin's front: "the gripper held it without a drop until the place"
-            _stop(self.monitors["pick"], self.cell.time_s)
+            self.evidence.stop("pick")
             run_insert(arm, plan.route)
             try:
                 self.cell.gripper.move_to_mm(self._width_mm + RELEASE_GAP_MM)
@@ -410,8 +337,8 @@ class SimPlacementCell:
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
         finally:
-            _stop(self.monitors["pick"], self.cell.time_s)
-        self._keyframe("place")
+            self.evidence.stop("pick")
+        self.evidence.keyframe("place")
 
     def place_confirmed(self) -> bool:
         """The simulation's operator: the settled pose judged by the place rule."""
@@ -464,15 +391,15 @@ class SimPlacementCell:
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_tcp))
             cell.wait(0.1)
             self._adopt(cell.held_by("suction"))
-            self._keyframe("grasp")
-            self._start("first_pick")
+            self.evidence.keyframe("grasp")
+            self.evidence.start("first_pick")
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_lift_tcp))
             cell.wait(0.3)
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
         # how far the cup sits above what the object stood on: the put-down lowers it that far above a floor
         self._suction_height_mm = float(plan.T_world_tcp[2, 3]) + PRESS_MM
-        self._keyframe("lift")
+        self.evidence.keyframe("lift")
 
     def suction_attached(self) -> bool:
         return bool(self.cell.suction.well_attached)
@@ -482,7 +409,7 @@ class SimPlacementCell:
         if self._suction_point is not None:
             self._failed_points.append(self._suction_point)
         cell.suction.vacuum_off()
-        _stop(self.monitors["first_pick"], cell.time_s)
+        self.evidence.stop("first_pick")
         try:
             cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
         except ArmError as e:
@@ -532,7 +459,7 @@ class SimPlacementCell:
         arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
         chosen.approach(arm)
         cell.suction.vacuum_off()
-        _stop(self.monitors["first_pick"], cell.time_s)
+        self.evidence.stop("first_pick")
         cell.wait(0.3)
         chosen.leave(arm)
         cell.wait(0.2)
@@ -587,7 +514,7 @@ class SimPlacementCell:
         cell = self.cell
         if cell.suction.vacuum:
             cell.suction.vacuum_off()
-            _stop(self.monitors["first_pick"], cell.time_s)
+            self.evidence.stop("first_pick")
             cell.wait(0.5)
         if cell.held_by("gripper"):
             with contextlib.suppress(ToolError):
@@ -606,25 +533,9 @@ class SimPlacementCell:
         if moved:
             cell.wait(0.3)
 
-    # --- the record ---------------------------------------------------------------------------------------------
-    def stage_held(self, stage: str) -> bool:
-        """Whether the tool of ``stage`` held the object from its lift until its release, sampled throughout."""
-        return self.monitors[stage].held_throughout
-
-    def traces_json(self) -> dict[str, list[list[float]]]:
-        out = dict(self.traces)
-        out.update({f"held.{k}": m.trace() for k, m in self.monitors.items() if m.start_s is not None})
-        return out
-
 
 def _covers(mask: NDArray[np.bool_], u: int, v: int, radius_px: int = 10) -> bool:
     """Whether ``mask`` has a pixel within ``radius_px`` of column ``u``, row ``v``."""
     h, w = mask.shape
     window = mask[max(0, v - radius_px) : max(0, v + radius_px + 1), max(0, u - radius_px) : max(0, u + radius_px + 1)]
     return 0 <= u < w and 0 <= v < h and bool(window.any())
-
-
-def _stop(monitor: HoldMonitor, t_s: float) -> None:
-    """End a monitor's watch (the release) unless it never began or has already ended."""
-    if monitor.start_s is not None and monitor.stop_s is None:
-        monitor.stop(t_s)

@@ -29,7 +29,8 @@ from robot.place_check import judge_place
 from robot.placement_fsm import Limits, TrialContext, run_machine
 from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
-from robot.sim_placement import Keyframer, SimPlacementCell
+from robot.sim_evidence import Keyframer
+from robot.sim_placement import SimPlacementCell
 from robot.trial_record import STAGES, Method, Stage, TrialRecord
 
 log = logging.getLogger(__name__)
@@ -131,12 +132,12 @@ def run_loaded(
     verdict = sim.verdict or judge_place(T_final, catalog[slug], description, spec.bin_name)
     # "Pick Succ.: The picking stage is success if the robot can grasp the object without dropping it before
     # placing it": a product that slipped from the fingers and landed in the bin anyway was not placed
-    picked = "pick" in ctx.entered and sim.stage_held("pick")
+    picked = "pick" in ctx.entered and sim.evidence.stage_held("pick")
     placed = picked and "place" in ctx.entered and verdict.success
     if spec.method is Method.baseline:
         outcomes: dict[Stage, bool | None] = {Stage.pick: picked, Stage.place: placed}
     else:
-        first = "first_pick" in ctx.entered and sim.stage_held("first_pick")
+        first = "first_pick" in ctx.entered and sim.evidence.stage_held("first_pick")
         reached = "pick" in ctx.entered
         outcomes = {
             Stage.first_pick: first,
@@ -159,13 +160,13 @@ def run_loaded(
         outcomes=outcomes,
         retry=spec.retry,
         transitions=[replace(t, t_s=max(0.0, round(t.t_s - t0, 4))) for t in transitions],
-        traces=sim.traces_json(),
+        traces=sim.evidence.traces_json(),
         seconds={k: round(v, 4) for k, v in seconds.items()},
         sim_seconds=round(cell.time_s - t0, 3),
         final_T_world_obj=T_final.tolist(),
         final_place=verdict.where,
         failure=None if placed else _failure(ctx.failure, verdict.reason, _lost(sim, ctx.entered, t0)),
-        keyframes=dict(sim.keyframes),
+        keyframes=dict(sim.evidence.keyframes),
     )
 
 
@@ -173,8 +174,8 @@ def _lost(sim: SimPlacementCell, entered: Sequence[str], t0: float) -> str | Non
     """Which hold monitor lost the object and when (s since the trial began), for a pick judged lost though the
     machine went on to the next stage believing it held."""
     for stage, tool, then in (("first_pick", "cup", "pick"), ("pick", "gripper", "place")):
-        if stage in entered and then in entered and not sim.stage_held(stage):
-            lost = sim.monitors[stage].lost_at_s
+        if stage in entered and then in entered and not sim.evidence.stage_held(stage):
+            lost = sim.evidence.monitors[stage].lost_at_s
             when = f" at t = {lost - t0:.2f} s" if lost is not None else ""
             return f"the {tool} lost the object{when}"
     return None

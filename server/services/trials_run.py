@@ -32,8 +32,8 @@ from robot.cell_spec import CellDescription, default_cell
 from robot.perception import GroundTruthPerceiver, Perceiver
 from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
+from robot.sim_evidence import png_keyframe
 from robot.sim_layout import SimCellLayout
-from robot.sim_placement import png_keyframe
 from robot.sim_trial_run import TrialSpec, run_scene
 from robot.suction_calibration import calibrate_cylinders
 from robot.suction_signal import SuctionThresholds

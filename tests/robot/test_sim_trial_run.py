@@ -6,17 +6,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import mujoco
 import numpy as np
 import pytest
 
-from robot.cell_scene import CellObject, CellProduct
+from robot.cell_scene import CellObject, CellProduct, load_scene
 from robot.cell_spec import default_cell
 from robot.hardware import GripperError
 from robot.perception import GroundTruthPerceiver, Perceiver
 from robot.place_route import plan_route
 from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
-from robot.sim_placement import DROP_MM, SimPlacementCell
+from robot.sim_evidence import DROP_MM, TrialEvidence
+from robot.sim_placement import SimPlacementCell
 from robot.sim_tools import SimGripper
 from robot.sim_trial_run import TrialSpec, run_scene, run_trial
 from robot.trial_record import Method, Stage
@@ -90,9 +92,9 @@ def test_the_baseline_does_not_attempt_a_brand_down_object(cell: SimCell) -> Non
 def test_a_product_knocked_out_of_the_fingers_is_a_failed_pick(cell: SimCell, monkeypatch: pytest.MonkeyPatch) -> None:
     """The machine sees its gripper close on the product; the evidence sees it leave the fingers on the way."""
     shoved: list[float] = []
-    start = SimPlacementCell._start
+    start = TrialEvidence.start
 
-    def start_then_shove(self: SimPlacementCell, stage: str) -> None:
+    def start_then_shove(self: TrialEvidence, stage: str) -> None:
         start(self, stage)
         if stage == "pick":
 
@@ -102,7 +104,7 @@ def test_a_product_knocked_out_of_the_fingers_is_a_failed_pick(cell: SimCell, mo
 
             self.cell.watch(0.05, shove)
 
-    monkeypatch.setattr(SimPlacementCell, "_start", start_then_shove)
+    monkeypatch.setattr(TrialEvidence, "start", start_then_shove)
     record = run_trial(
         cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.baseline, 1), default_cell(), _truth, GEOMETRY
     )
@@ -120,14 +122,14 @@ def test_a_pick_lost_while_the_gripper_still_feels_it_is_named_in_the_failure(
 ) -> None:
     """A sensor that believes it holds: the machine carries on to the place; the failure says the gripper lost the
     object and when, before where it ended."""
-    start = SimPlacementCell._start
+    start = TrialEvidence.start
 
-    def start_then_shove(self: SimPlacementCell, stage: str) -> None:
+    def start_then_shove(self: TrialEvidence, stage: str) -> None:
         start(self, stage)
         if stage == "pick":
             self.cell.watch(0.05, lambda: self.cell.push(self.instance, (0.0, 0.0, -400.0)))
 
-    monkeypatch.setattr(SimPlacementCell, "_start", start_then_shove)
+    monkeypatch.setattr(TrialEvidence, "start", start_then_shove)
     monkeypatch.setattr(SimPlacementCell, "grasp_detected", lambda self: True)
     record = run_trial(
         cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.baseline, 1), default_cell(), _truth, GEOMETRY
@@ -158,6 +160,33 @@ def test_fingers_still_creeping_at_the_close_timeout_are_judged_by_the_object_si
     )
     assert timed_out
     assert record.failure is None and record.outcomes == {Stage.pick: True, Stage.place: True}
+
+
+def test_an_object_that_shifts_in_the_tool_and_is_held_again_is_no_drop(cell: SimCell) -> None:
+    """The drift that counts as a drop is measured from where the tool last held the object: it may turn a little
+    in the fingers (a hand-over) and be held again; moving DROP_MM while nothing holds it is a drop."""
+    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    camera = load_scene(cell, objects, np.random.default_rng(0))
+    try:
+        sim = SimPlacementCell(cell, camera, _truth(camera, {1: "demo-iris"}), GEOMETRY, default_cell(), 1, "A1")
+        adr = int(cell.model.jnt_qposadr[cell.model.body_jntadr[cell.body_of(1)]])
+
+        def shift(mm: float) -> None:
+            cell.data.qpos[adr] += mm / 1000.0
+            mujoco.mj_forward(cell.model, cell.data)
+
+        evidence = sim.evidence
+        evidence.start("pick")
+        held = frozenset({1})
+        assert evidence.held("pick", held)
+        shift(0.7 * DROP_MM)
+        assert evidence.held("pick", held)  # turned in the fingers, still between both pads
+        shift(0.7 * DROP_MM)
+        assert evidence.held("pick", frozenset())  # a flicker: 1.4 DROP_MM from the lift, 0.7 from the last hold
+        shift(DROP_MM)
+        assert not evidence.held("pick", frozenset())  # gone from the tool
+    finally:
+        camera.close()
 
 
 def test_a_place_out_of_reach_is_refused_before_the_arm_moves(cell: SimCell) -> None:
