@@ -4,10 +4,11 @@ product (a porous box never seals as well as a smooth can)").
 
 A cup on a box's flat face seals all round and the default thresholds hold. On the curved wall of a lying cylinder
 part of the lip may stay open: a pick that holds can read a vacuum level well under the default 0.6 (in the paper's
-cell down to 0.17), so the machine would let go of objects it holds and try again. The calibration runs ``tries`` suction picks of lying
-cylinders (:func:`robot.sim_trials.suction_trial`, on seeds apart from any trial's), reads the slow filtered level at
-the end of each hold, and sets ``attached`` midway between the highest level of a pick that dropped its object and
-the lowest of one that held (``on_tip`` below it); where those overlap or either is missing the defaults stay.
+cell down to 0.17), so the machine would let go of objects it holds and try again. The calibration runs ``tries``
+suction picks of lying cylinders (:func:`robot.sim_trials.suction_trial`, on seeds apart from any trial's), reads the
+slow filtered level at the end of each hold, and sets ``attached`` midway between the highest level of a pick that
+dropped its object and the lowest of one that held (``on_tip`` below it); where those overlap or either is missing
+the defaults stay.
 
 Units: vacuum levels in [0, 1].
 """
