@@ -169,33 +169,33 @@ class SimPlacementCell:
         ]
         return sorted(mine, key=lambda b: -b.score)
 
+    def _posed_brand(self, perception: Perception, depth: NDArray[np.uint16]) -> tuple[BrandSeen | None, list[str]]:
+        """The trial object's best-scored brand name whose pose the depth gives, and why the others gave none."""
+        reasons: list[str] = []
+        for detection in self._brands(perception):
+            try:
+                pose = brand_pose(detection, depth, self.camera.intrinsics, self.camera.T_world_cam)
+                return BrandSeen(detection, pose), reasons
+            except BrandPoseError as e:
+                reasons.append(str(e))
+        return None, reasons
+
     def _brand_faces_up(self, perception: Perception, depth: NDArray[np.uint16]) -> bool:
         """Whether the trial object's brand name is seen with its face's normal within ``SET_DOWN_MAX_TILT_DEG`` of
         world up: set down in a clear tote, a box settles on the face nearest its underside, and within 45° of up
         the brand face is the top-most, so it is the one the overhead camera then sees; a brand name seen on a side
         (a box leaning in the pile, seen by the oblique camera) would end on a side, seen edge-on from above."""
-        for detection in self._brands(perception):
-            try:
-                pose = brand_pose(detection, depth, self.camera.intrinsics, self.camera.T_world_cam)
-            except BrandPoseError:
-                continue
-            return float(pose.normal_world[2]) >= math.cos(math.radians(SET_DOWN_MAX_TILT_DEG))
-        return False
+        seen, _ = self._posed_brand(perception, depth)
+        return seen is not None and float(seen.pose.normal_world[2]) >= math.cos(math.radians(SET_DOWN_MAX_TILT_DEG))
 
     def now_s(self) -> float:
         return self.cell.time_s
 
     def find_brand(self) -> Found:
         self.evidence.keyframe("perceive")
-        perception, depth = self._look()
-        reasons = []
-        for detection in self._brands(perception):
-            try:
-                pose = brand_pose(detection, depth, self.camera.intrinsics, self.camera.T_world_cam)
-            except BrandPoseError as e:
-                reasons.append(str(e))
-                continue
-            return Found(BrandSeen(detection, pose), f"brand name of {self.slug} seen (score {detection.score:.2f})")
+        seen, reasons = self._posed_brand(*self._look())
+        if seen is not None:
+            return Found(seen, f"brand name of {self.slug} seen (score {seen.detection.score:.2f})")
         if reasons:
             return Found(None, f"brand name of {self.slug} seen, no pose: {reasons[0]}")
         return Found(None, f"no brand name of {self.slug} seen")
