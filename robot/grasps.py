@@ -105,6 +105,14 @@ class ProductGeometry:
         along = abs(float(d[2]))
         return self.size_mm["height"] / 2 * along + self.size_mm["radius"] * math.sqrt(max(0.0, 1.0 - along**2))
 
+    def half_box_mm(self) -> tuple[float, float, float]:
+        """Half the sizes of the box round the product along the object frame's x, y, z (mm): a box's own; a
+        cylinder's radius, radius, half height."""
+        if self.shape == "box":
+            return (self.size_mm["width"] / 2, self.size_mm["depth"] / 2, self.size_mm["height"] / 2)
+        r = self.size_mm["radius"]
+        return (r, r, self.size_mm["height"] / 2)
+
     def footprint_radius_mm(self) -> float:
         """How far the product reaches from its centre along its longest dimension (mm): the room it needs on a
         floor, whichever way it lies."""

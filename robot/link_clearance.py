@@ -6,13 +6,16 @@ apart, and each sphere's radius grown by the most the spheres' union falls short
 3% of the radius), so the test never misses a touch; it may call a touch up to that depth early. A sphere touches a
 box when the distance from its centre to the box (0 inside) is below its radius. Vectorised over waypoints, spheres
 and boxes: a few hundred waypoints cost a few milliseconds. The tool beyond the flange is not a link: the tote's
-rim check (:mod:`robot.reach`) sweeps it.
+rim check (:mod:`robot.reach`) sweeps it. What the tool holds can be: :meth:`LinkClearance.carrying` adds spheres
+fixed to the flange covering a held product (:func:`box_spheres`), checked as a seventh link (a product swung
+through a shelf board on the way to its bin is knocked out of the fingers: replayed baseline picks).
 
 Units: mm; frames: the arm's DH base (``T_base_i`` from :func:`robot.arms.fk_batch`), the boxes in the world.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +26,29 @@ from numpy.typing import NDArray
 from capture.kinematics import URModel
 from robot.brand_pose import check_pose
 from robot.cell_boxes import CellBox, link_radii_mm
+
+PAYLOAD_LINK = 7  # a held product's spheres, fixed to the flange (DH frame 6), report as this link
+SPHERE_CELL_MM = 20.0  # a held product is covered by spheres each round a cell at most this big
+
+
+def box_spheres(half_mm: Sequence[float], T_flange_box: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Spheres (K, 4: centre x, y, z in the flange frame and radius, mm) whose union covers a box of half sizes
+    ``half_mm`` at ``T_flange_box``: the box cut into cells at most ``SPHERE_CELL_MM`` on a side, one sphere round
+    each cell on its surface (the interior ones add nothing); they reach past the faces by the sphere's radius less
+    half the cell's side: 7 mm for 20 mm cubes, at most ``SPHERE_CELL_MM`` · (√3 / 2 − 1 / 4) (12 mm, a side cut
+    into cells just over 10 mm)."""
+    half = np.asarray(half_mm, np.float64)
+    if half.shape != (3,) or not np.all(np.isfinite(half)) or not np.all(half > 0):
+        raise ValueError(f"half_mm: three finite sizes > 0 mm expected, got {list(np.ravel(half_mm))}")
+    T = check_pose(T_flange_box, "T_flange_box")
+    counts = np.maximum(1, np.ceil(2 * half / SPHERE_CELL_MM)).astype(int)
+    cell = 2 * half / counts
+    grid = np.stack(np.meshgrid(*(np.arange(n) for n in counts), indexing="ij"), axis=-1).reshape(-1, 3)
+    surface = np.any((grid == 0) | (grid == counts - 1), axis=1)
+    centres = (grid[surface] + 0.5) * cell - half
+    radius = float(np.linalg.norm(cell / 2))
+    world = centres @ T[:3, :3].T + T[:3, 3]
+    return np.hstack([world, np.full((len(world), 1), radius)])
 
 
 @dataclass(frozen=True)
@@ -36,8 +62,9 @@ class LinkHit:
     depth_mm: float
 
     def what(self) -> str:
-        """ "link 3 would hit the cluttered_tote +y wall (6 mm into it)"."""
-        return f"link {self.link} would hit the {self.box} ({self.depth_mm:.0f} mm into it)"
+        """ "link 3 would hit the cluttered_tote +y wall (6 mm into it)"; link 7 is what the tool holds."""
+        part = "the held product" if self.link == PAYLOAD_LINK else f"link {self.link}"
+        return f"{part} would hit the {self.box} ({self.depth_mm:.0f} mm into it)"
 
     def describe(self, arm: str, waypoints: int) -> str:
         return f"{arm} waypoint {self.waypoint}/{waypoints}: {self.what()}"
@@ -77,6 +104,8 @@ class LinkClearance:
         self._link = np.array(links)
         self._fraction = np.array(fractions)[None, :, None]
         self._radius = np.array(sphere_r)
+        self._margin_mm = margin_mm
+        self._payload = np.zeros((0, 3))  # spheres' centres in the flange frame (carrying)
         if self.boxes:
             T_box_world = np.linalg.inv(np.stack([b.T_world_box for b in self.boxes]))
             self._R = T_box_world[:, :3, :3]  # (B, 3, 3)
@@ -85,6 +114,17 @@ class LinkClearance:
             # a sphere further from a box's centre than the box's half diagonal plus its radius cannot touch it
             self._centre = np.stack([b.T_world_box[:3, 3] for b in self.boxes])  # (B, 3)
             self._reach = np.linalg.norm(self._half, axis=1)  # (B,)
+
+    def carrying(self, spheres_flange: NDArray[np.float64]) -> LinkClearance:
+        """A copy that also checks ``spheres_flange`` (K, 4: centres in the flange frame and radii, mm; see
+        :func:`box_spheres`) against the boxes: the arm with a product in its tool."""
+        spheres = np.asarray(spheres_flange, np.float64)
+        if spheres.ndim != 2 or spheres.shape[1] != 4 or not np.all(np.isfinite(spheres)) or np.any(spheres[:, 3] <= 0):
+            raise ValueError(f"spheres_flange: (K, 4) finite centres and radii > 0 mm expected, got {spheres.shape}")
+        out = copy.copy(self)
+        out._payload = spheres[:, :3]
+        out._radius = np.concatenate([self._radius[: len(self._link)], spheres[:, 3] + self._margin_mm])
+        return out
 
     def first_hit(self, frames: NDArray[np.float64]) -> LinkHit | None:
         """The first waypoint at which a link touches a box, or None. ``frames``: (N, 6, 4, 4) ``T_base_i`` of
@@ -101,6 +141,11 @@ class LinkClearance:
         origins = origins @ self._T_world_base[:3, :3].T + self._T_world_base[:3, 3]
         start, end = origins[:, self._link], origins[:, self._link + 1]
         centres = start + (end - start) * self._fraction  # (N, S, 3) world
+        if len(self._payload):
+            flange = frames[:, 5]  # T_base_6
+            held = np.einsum("nij,kj->nki", flange[:, :3, :3], self._payload) + flange[:, None, :3, 3]
+            held = held @ self._T_world_base[:3, :3].T + self._T_world_base[:3, 3]
+            centres = np.concatenate([centres, held], axis=1)
         points = centres.reshape(-1, 3)
         radius = np.tile(self._radius, n)
         # near pairs first (one product for all), the exact distance only for them
@@ -123,7 +168,9 @@ class LinkClearance:
         k = int(p[touching].min() // spheres)  # the first waypoint touching
         at = touching[p[touching] // spheres == k]
         worst = int(at[np.argmax(depth[at])])
-        return LinkHit(k, int(self._link[p[worst] % spheres]) + 1, self.boxes[b[worst]].name, float(depth[worst]))
+        index = p[worst] % spheres
+        link = int(self._link[index]) + 1 if index < len(self._link) else PAYLOAD_LINK
+        return LinkHit(k, link, self.boxes[b[worst]].name, float(depth[worst]))
 
 
-__all__ = ["LinkClearance", "LinkHit"]
+__all__ = ["PAYLOAD_LINK", "LinkClearance", "LinkHit", "box_spheres"]

@@ -100,11 +100,18 @@ def plan_route(
     carry_z_mm: Sequence[float] = CARRY_Z_MM,
     back_mm: Sequence[float] = BACK_MM,
     front_mm: float = FRONT_MM,
+    held_spheres: NDArray[np.float64] | None = None,
 ) -> Route | str:
     """The route from the arm's current joints through the grasp to the release in the bin and home again, or why
     there is none (the last candidate's failure). Carry heights and pre-place distances are tried in the order
-    given: high and far back first, as a person would carry a product past the tote's rim and into a bin."""
+    given: high and far back first, as a person would carry a product past the tote's rim and into a bin.
+
+    ``held_spheres`` (K, 4: centres in the flange frame and radii, mm; :func:`robot.link_clearance.box_spheres`):
+    the product in the fingers, kept clear of the cell's boxes along the carry (the joint move's arc can swing it
+    through a shelf board the links pass); the straight line into the bin is the bin's to take (the place plan
+    fitted the product inside it)."""
     reason = "no route tried"
+    carrying = arm.clearance.carrying(held_spheres) if held_spheres is not None and arm.clearance is not None else None
     for z in carry_z_mm:
         T_up = up_to(T_world_lift_tcp, z)
         probe = RouteArm(arm.twin(), T_flange_tcp)
@@ -137,7 +144,10 @@ def plan_route(
                 )
                 twin = RouteArm(probe.arm.twin(), T_flange_tcp)
                 try:
+                    if carrying is not None:
+                        twin.arm.clearance = carrying
                     run_carry(twin, route)
+                    twin.arm.clearance = arm.clearance
                     run_insert(twin, route)
                     run_retreat(twin, route, home_joints)
                 except ArmError as e:

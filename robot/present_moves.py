@@ -141,14 +141,21 @@ def _turn(high: NDArray[np.float64], turned: Sequence[NDArray[np.float64]], up: 
     return approach
 
 
+def yaw_onto_deg(T_world_tcp: NDArray[np.float64], axis_tcp: NDArray[np.float64], target_xy: Sequence[float]) -> float:
+    """The turn about the vertical (degrees, in [−90, 90)) that brings ``axis_tcp`` (a direction in the cup's frame)
+    of the cup at ``T_world_tcp`` onto the world horizontal direction ``target_xy``, as a line (either way along
+    it), in the horizontal plane."""
+    a = T_world_tcp[:3, :3] @ np.asarray(axis_tcp, np.float64)
+    tx, ty = (float(v) for v in target_xy)
+    yaw = math.degrees(math.atan2(a[0] * ty - a[1] * tx, a[0] * tx + a[1] * ty))
+    return (yaw + 90.0) % 180.0 - 90.0  # a line: half a turn brings it back
+
+
 def across_turn_yaw_deg(T_world_tcp: NDArray[np.float64], axis_tcp: NDArray[np.float64], turn_axis: str) -> float:
     """The turn about the vertical (degrees, in [−90, 90)) that brings ``axis_tcp`` (a direction in the cup's
     frame: a held cylinder's axis) of the cup at ``T_world_tcp`` square across the world ``turn_axis`` ("x" or
     "y"), in the horizontal plane."""
-    a = T_world_tcp[:3, :3] @ np.asarray(axis_tcp, np.float64)
-    target = np.array([1.0, 0.0]) if turn_axis == "y" else np.array([0.0, 1.0])
-    yaw = math.degrees(math.atan2(a[0] * target[1] - a[1] * target[0], a[0] * target[0] + a[1] * target[1]))
-    return (yaw + 90.0) % 180.0 - 90.0  # a line: half a turn brings it back
+    return yaw_onto_deg(T_world_tcp, axis_tcp, (1.0, 0.0) if turn_axis == "y" else (0.0, 1.0))
 
 
 def turn_up_candidates(
@@ -197,12 +204,19 @@ def turn_up_candidates(
         yield Presentation(approach, leave, f"turned by a joint move at ({where}) mm")
 
 
+def set_down_tcp(T_world_lift_tcp: NDArray[np.float64], xyz: Sequence[float], turn_deg: float) -> NDArray[np.float64]:
+    """The cup at ``xyz`` (world, mm) pointing straight down, turned about the vertical by ``turn_deg`` from the
+    heading it had at the suction's lift (``T_world_lift_tcp``): how a set-down holds the object."""
+    return _turned(cup_down_like(T_world_lift_tcp, xyz), "z", 1.0, turn_deg)
+
+
 def put_down_candidates(
     T_world_lift_tcp: NDArray[np.float64],
     spots_mm: Sequence[Sequence[float]],
     touch_above_floor_mm: float,
     home_joints: NDArray[np.float64],
     carry_z_mm: Sequence[float] = CARRY_Z_MM,
+    turns_deg: Sequence[float] = (0.0,),
 ) -> Iterator[Presentation]:
     """Fig. 3b: from the suction's lift (``T_world_lift_tcp``) straight up to a carry height, over a spot on the
     uncluttered tote's floor (``spots_mm``: world x, y, floor z, best first), at least 100 mm above where the
@@ -211,26 +225,35 @@ def put_down_candidates(
     the floor (a descent until contact, on down to the cup ``LOWEST_CUP_MM`` above the floor at most: an object
     taken from on top of another, or one that turned on the cup during the carry, hangs lower or higher than
     expected, and one let go above the floor lands on a corner and may fall brand-away); the vacuum then goes off,
-    the arm back up and home."""
-    for spot in spots_mm:
-        x, y, floor = (float(v) for v in spot)
-        deepest = cup_down_like(T_world_lift_tcp, (x, y, floor + LOWEST_CUP_MM))
-        for z in carry_z_mm:
-            lifted = T_world_lift_tcp.copy()
-            lifted[2, 3] = max(float(lifted[2, 3]), z)
-            above = cup_down_like(T_world_lift_tcp, (x, y, max(z, floor + touch_above_floor_mm + 100.0)))
+    the arm back up and home.
 
-            def approach(arm: RouteArm, lifted: NDArray[np.float64] = lifted, above: NDArray[np.float64] = above,
-                         deepest: NDArray[np.float64] = deepest) -> None:  # fmt: skip
-                arm.line(lifted)
-                arm.pose(above)
-                arm.until_contact(deepest, SET_DOWN_SPEED_MM_S)
+    ``turns_deg``: the headings to set the object down at, best first, each a turn about the vertical (degrees)
+    from the one it was held at (:func:`set_down_tcp`): an object as long as the tote is wide meets its rim unless
+    turned along the tote, and the UR5's fingers need room beside it (see
+    :meth:`robot.sim_suction_chain.SuctionChain.set_down_turns`)."""
+    for turn_deg in turns_deg:
+        turn = f", turned {turn_deg:+.0f}°" if turn_deg else ""
+        for spot in spots_mm:
+            x, y, floor = (float(v) for v in spot)
+            deepest = set_down_tcp(T_world_lift_tcp, (x, y, floor + LOWEST_CUP_MM), turn_deg)
+            for z in carry_z_mm:
+                lifted = T_world_lift_tcp.copy()
+                lifted[2, 3] = max(float(lifted[2, 3]), z)
+                above = deepest.copy()
+                above[2, 3] = max(z, floor + touch_above_floor_mm + 100.0)
 
-            def leave(arm: RouteArm, above: NDArray[np.float64] = above) -> None:
-                arm.line(above)
-                arm.joints(home_joints)
+                def approach(arm: RouteArm, lifted: NDArray[np.float64] = lifted, above: NDArray[np.float64] = above,
+                             deepest: NDArray[np.float64] = deepest) -> None:  # fmt: skip
+                    arm.line(lifted)
+                    arm.pose(above)
+                    arm.until_contact(deepest, SET_DOWN_SPEED_MM_S)
 
-            yield Presentation(approach, leave, f"set down at ({x:.0f}, {y:.0f}) mm, carried at z = {z:.0f} mm")
+                def leave(arm: RouteArm, above: NDArray[np.float64] = above) -> None:
+                    arm.line(above)
+                    arm.joints(home_joints)
+
+                what = f"set down at ({x:.0f}, {y:.0f}) mm{turn}, carried at z = {z:.0f} mm"
+                yield Presentation(approach, leave, what)
 
 
 def set_down_after_turn_candidates(
@@ -239,15 +262,16 @@ def set_down_after_turn_candidates(
     touch_above_floor_mm: float,
     home_joints: NDArray[np.float64],
     turn_at_mm: Sequence[Sequence[float]] = TURN_AT_MM,
+    turns_deg: Sequence[float] = (0.0,),
 ) -> Iterator[Presentation]:
     """Fig. 3b after a turned presentation showed nothing: a joint move back to the cup pointing down as at the lift
     (``T_world_down``, so the object hangs as it lay) at a turn point, then the put-down of
-    :func:`put_down_candidates` from there. The cup covered part of the face it holds: set down and let go, that
-    face is seen again."""
+    :func:`put_down_candidates` from there (``turns_deg``: as there). The cup covered part of
+    the face it holds: set down and let go, that face is seen again."""
     for xyz in turn_at_mm:
         back = cup_down_like(T_world_down, xyz)
         where = ", ".join(f"{v:.0f}" for v in xyz)
-        for put in put_down_candidates(back, spots_mm, touch_above_floor_mm, home_joints):
+        for put in put_down_candidates(back, spots_mm, touch_above_floor_mm, home_joints, turns_deg=turns_deg):
 
             def approach(arm: RouteArm, back: NDArray[np.float64] = back, put: Presentation = put) -> None:
                 arm.pose(back)

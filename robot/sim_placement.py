@@ -25,10 +25,13 @@ import logging
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from capture.hardware import ArmError
+from robot.brand_pose import BrandPose
 from robot.grasps import TwoFingerGrasp, plan_two_finger
 from robot.hardware import GripperError, ToolError
+from robot.link_clearance import box_spheres
 from robot.place_check import judge_place
 from robot.place_route import Route, RouteArm, plan_route, run_carry, run_insert, run_lift, run_pick, run_retreat
 from robot.placement_fsm import Found, MotionFailed
@@ -62,6 +65,15 @@ class SimPlacementCell(SuctionChain):
 
     def plan_grasp(self, seen: object) -> Found:
         assert isinstance(seen, BrandSeen)
+        return self._grasp_for(seen.pose, self._tote())
+
+    def second_pick_possible(self, T_world_brand: NDArray[np.float64]) -> bool:
+        spec = self.cell.layout.uncluttered_tote
+        tote = Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
+        return self._grasp_for(BrandPose(self.slug, T_world_brand, 0.0, 1.0, 0), tote).item is not None
+
+    def _grasp_for(self, pose: BrandPose, tote: Tote) -> Found:
+        """The UR5's grasp and route for the brand name at ``pose`` in ``tote``, or why there is none."""
         product = self.catalog[self.slug]
         mount, tool = self.planner.gripper_mount, self.planner.gripper
         reasons: list[str] = []
@@ -70,16 +82,18 @@ class SimPlacementCell(SuctionChain):
         # product stood on its side (too wide for the stroke the other way); a vertical pinch is the last resort
         for axis, roll in (("x", 0.0), ("y", 90.0), (None, 0.0)):
             shelf_bin = replace(self.shelf_bin, roll_deg=roll)
-            plan = plan_two_finger(seen.pose, product, tool, shelf_bin, finger_axis=axis)
+            plan = plan_two_finger(pose, product, tool, shelf_bin, finger_axis=axis)
             if plan.grasp is None:
                 reasons.append(plan.reason or "no grasp")
                 continue
             for grasp in (plan.grasp, plan.grasp.flipped()):
-                check = check_two_finger(grasp, tool, self._tote(), mount, self.cell.ur5.actual_joints(), False)
+                check = check_two_finger(grasp, tool, tote, mount, self.cell.ur5.actual_joints(), False)
                 if not check.ok and check.failure == "collision":
                     reasons.append(check.reason or "collision")
                     break
                 assert grasp.place is not None
+                # the product where the fingers will hold it, in the flange frame: kept clear along the carry
+                T_flange_obj = self.cell.layout.T_flange_gripper @ np.linalg.inv(grasp.T_world_tcp) @ grasp.T_world_obj
                 route = plan_route(
                     self.cell.ur5,
                     self.cell.layout.T_flange_gripper,
@@ -88,6 +102,7 @@ class SimPlacementCell(SuctionChain):
                     grasp.T_world_lift_tcp,
                     grasp.place.T_world_tcp,
                     self.cell.layout.ur5_home_joints,
+                    held_spheres=box_spheres(product.half_box_mm(), T_flange_obj),
                 )
                 if isinstance(route, str):
                     reasons.append(route)

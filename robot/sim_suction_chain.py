@@ -11,12 +11,14 @@ Units: millimetres, seconds (simulated); ``T_world_*`` in the cell's world frame
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from capture.hardware import ArmError
+from robot.footprint import long_axis
 from robot.free_spot import set_down_spots
 from robot.hardware import ToolError
 from robot.place_route import RouteArm
@@ -26,8 +28,10 @@ from robot.present_moves import (
     first_clear,
     put_down_candidates,
     set_down_after_turn_candidates,
+    set_down_tcp,
     side_view_candidates,
     turn_up_candidates,
+    yaw_onto_deg,
 )
 from robot.reach import check_suction
 from robot.sim_camera import looking_down
@@ -43,6 +47,12 @@ LIFT_MM = 150.0
 # within 20°, 8,510 within 40°); whether the tilted pick holds is the physics' to judge; 20° is the cell's default
 # for a single pick
 CLUTTER_MAX_TILT_DEG = 40.0
+# and how curved the surface under the cup may be (surface variation over a cup-sized window): the simulated SR300's
+# depth noise alone lifts it to about 0.006 on a flat face at the fixed camera's range, so the smallest cylinder
+# (demo-orbit, 36 mm radius: 0.0026 noise-free) measured 0.011–0.012 at its 10th percentile where it lay alone, and
+# no point passed the cell's 0.01 (16 of 28 "no flat, level point" in a ground-truth run); 0.015 keeps creases
+# (over 0.03) out
+CLUTTER_MAX_CURVATURE = 0.015
 PRESS_MM = 3.0
 
 
@@ -56,7 +66,9 @@ class SuctionChain(TrialObject):
             self.camera.intrinsics,
             seen.detection.mask,
             self.camera.T_world_cam,
-            replace(self.planner.suction_params, max_tilt_deg=CLUTTER_MAX_TILT_DEG),
+            replace(
+                self.planner.suction_params, max_tilt_deg=CLUTTER_MAX_TILT_DEG, max_curvature=CLUTTER_MAX_CURVATURE
+            ),
         )
         if not points:
             return Found(None, "no flat, level point away from the edges")
@@ -83,6 +95,15 @@ class SuctionChain(TrialObject):
                     seen.depth_mm, self.camera.intrinsics, seen.detection.mask, self.camera.T_world_cam, point
                 )
                 self._hold_axis_tcp = None if axis is None else chosen.T_world_tcp[:3, :3].T @ axis
+                long = long_axis(
+                    seen.depth_mm,
+                    self.camera.intrinsics,
+                    seen.detection.mask,
+                    self.camera.T_world_cam,
+                    point.T_world_point[:3, 3],
+                    point.normal,
+                )
+                self._long_axis_tcp = None if long is None else chosen.T_world_tcp[:3, :3].T @ long
                 curved = "" if axis is None else ", on a curved surface"
                 return Found(chosen, f"suction point at z = {point.T_world_point[2, 3]:.0f} mm{curved}")
             reasons.append(check.reason or "refused")
@@ -98,6 +119,8 @@ class SuctionChain(TrialObject):
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_tcp))
             cell.wait(0.1)
             self._adopt(cell.held_by("suction"))
+            if self.brand_up_in_clutter is not None:  # seen just before: the cup now holds it where it was seen
+                self._T_tcp_brand = np.linalg.inv(plan.T_world_tcp) @ self.brand_up_in_clutter.pose.T_world_brand
             self.evidence.keyframe("grasp")
             self.evidence.start("first_pick")
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_lift_tcp))
@@ -128,9 +151,11 @@ class SuctionChain(TrialObject):
         name on top that other objects hid), else turned cup-up (the brand name underneath) and its sides shown
         (a brand name on a side)."""
         try:
-            if self.brand_up_in_clutter:
+            if self.brand_up_in_clutter is not None:
                 return f"brand name seen facing up in the clutter: {self._put_down()} in the uncluttered tote"
-            if self._brand_faces_up(*self._look()):
+            lifted = self._brand_up(*self._look())
+            if lifted is not None:
+                self._T_tcp_brand = np.linalg.inv(self.cell.T_world_tcp("suction")) @ lifted.pose.T_world_brand
                 return f"brand name seen facing up once lifted: {self._put_down()} in the uncluttered tote"
             seen = "brand name seen on a side" if self.brand_seen_in_clutter else "brand name unseen"
             return f"{seen}: {self._turn_up()}"
@@ -157,10 +182,12 @@ class SuctionChain(TrialObject):
         self.camera.T_world_cam = self.fixed_T_world_cam.copy()
         home = np.asarray(cell.layout.ur3_home_joints, np.float64)
         touch = self._suction_height_mm  # the cup as high above the floor as above what the object stood on
+        T_ref = cell.T_world_tcp("suction") if T_world_down is None else T_world_down
+        turns = self.set_down_turns(T_ref, spots[0])
         candidates = (
-            put_down_candidates(cell.T_world_tcp("suction"), spots, touch, home)
+            put_down_candidates(T_ref, spots, touch, home, turns_deg=turns)
             if T_world_down is None
-            else set_down_after_turn_candidates(T_world_down, spots, touch, home)
+            else set_down_after_turn_candidates(T_ref, spots, touch, home, turns_deg=turns)
         )
         chosen = first_clear(cell.ur3, cell.layout.T_flange_cup, candidates)
         arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
@@ -173,6 +200,43 @@ class SuctionChain(TrialObject):
         self.where = "uncluttered"
         self.camera.T_world_cam = above_tote
         return chosen.what
+
+    def set_down_turns(self, T_world_lift_tcp: NDArray[np.float64], spot_mm: Sequence[float]) -> list[float]:
+        """The headings (turns about the vertical from the one held at ``T_world_lift_tcp``, degrees) to set the
+        object down at on ``spot_mm`` (world x, y, floor z), best first. With its long side known
+        (:func:`robot.footprint.long_axis`): along the tote's long side (an object as long as the tote is wide
+        meets its rim otherwise), across it, as held; without: as held. Where the brand name's pose on the cup is
+        known (seen facing up), those headings at which the UR5 could then grasp the object come first, judged by
+        the UR5's own planning (:meth:`second_pick_possible`) on where the brand name will lie: its fingers need
+        room in the tote beside the object as much as the object needs it."""
+        spec = self.cell.layout.uncluttered_tote
+        side = [float(v) for v in spec.T_world_tote[:2, 1 if spec.inner_mm[1] >= spec.inner_mm[0] else 0]]
+        turns = [0.0]
+        if self._long_axis_tcp is not None:
+            along = yaw_onto_deg(set_down_tcp(T_world_lift_tcp, spot_mm, 0.0), self._long_axis_tcp, side)
+            turns = list(dict.fromkeys([round(along), round((along + 180.0) % 180.0 - 90.0), 0.0]))
+        if self._T_tcp_brand is None:
+            return [float(t) for t in turns]
+        product = self.catalog[self.slug]
+        T_obj_brand = product.obj_to_brand()
+        possible = []
+        for turn in turns:
+            T_world_brand = set_down_tcp(T_world_lift_tcp, spot_mm, turn) @ self._T_tcp_brand
+            T_world_obj = T_world_brand @ np.linalg.inv(T_obj_brand)
+            # on the floor: lowered until its lowest point touches it
+            low = product.support_mm(T_world_obj[:3, :3].T @ np.array([0.0, 0.0, -1.0]))
+            T_world_brand[2, 3] += float(spot_mm[2]) + low - T_world_obj[2, 3]
+            possible.append(self.second_pick_possible(T_world_brand))
+        ranked = [t for t, ok in zip(turns, possible, strict=True) if ok] + [
+            t for t, ok in zip(turns, possible, strict=True) if not ok
+        ]
+        return [float(t) for t in ranked]
+
+    def second_pick_possible(self, T_world_brand: NDArray[np.float64]) -> bool:
+        """Whether the UR5 could take the object from the uncluttered tote with its brand name at
+        ``T_world_brand`` (mm): the two-finger chain's planner answers (:class:`robot.sim_placement.
+        SimPlacementCell`); a suction chain alone has none and takes every heading as possible."""
+        return True
 
     def _turn_up(self) -> str:
         """Fig. 3c: the cup turned to point up where the fixed camera sees the object's underside, held there for

@@ -94,7 +94,9 @@ class TrialObject:
         self.evidence = TrialEvidence(cell, instance, keyframer)
         self.where = "cluttered"  # where the object is to be picked from: cluttered, uncluttered, air (held up)
         self.brand_seen_in_clutter = False
-        self.brand_up_in_clutter = False  # and facing up enough to stay on top when set down
+        # and where it was seen facing up enough to stay on top when set down (None: it was not)
+        self.brand_up_in_clutter: BrandSeen | None = None
+        self._T_tcp_brand: NDArray[np.float64] | None = None  # the held object's brand name, in the cup's frame
         self.verdict: PlaceVerdict | None = None
         self.fixed_T_world_cam = camera.T_world_cam.copy()
         self._width_mm = 0.0
@@ -103,6 +105,7 @@ class TrialObject:
         self._suction_point: NDArray[np.float64] | None = None  # the planned suction point (world, mm)
         # the line along which the cup holds a curved surface, in the cup's frame (None: a flat face)
         self._hold_axis_tcp: NDArray[np.float64] | None = None
+        self._long_axis_tcp: NDArray[np.float64] | None = None  # the held face's long side, in the cup's frame
         self._failed_points: list[NDArray[np.float64]] = []  # where the cup did not attach in this trial
 
     def _adopt(self, held: frozenset[int]) -> None:
@@ -138,13 +141,15 @@ class TrialObject:
                 reasons.append(str(e))
         return None, reasons
 
-    def _brand_faces_up(self, perception: Perception, depth: NDArray[np.uint16]) -> bool:
-        """Whether the trial object's brand name is seen with its face's normal within ``SET_DOWN_MAX_TILT_DEG`` of
-        world up: set down in a clear tote, a box settles on the face nearest its underside, and within 45° of up
-        the brand face is the top-most, so it is the one the overhead camera then sees; a brand name seen on a side
-        (a box leaning in the pile, seen by the oblique camera) would end on a side, seen edge-on from above."""
+    def _brand_up(self, perception: Perception, depth: NDArray[np.uint16]) -> BrandSeen | None:
+        """The trial object's brand name where it is seen with its face's normal within ``SET_DOWN_MAX_TILT_DEG`` of
+        world up (else None): set down in a clear tote, a box settles on the face nearest its underside, and within
+        45° of up the brand face is the top-most, so it is the one the overhead camera then sees; a brand name seen
+        on a side (a box leaning in the pile, seen by the oblique camera) would end on a side, seen edge-on from
+        above."""
         seen, _ = self._posed_brand(perception, depth)
-        return seen is not None and float(seen.pose.normal_world[2]) >= math.cos(math.radians(SET_DOWN_MAX_TILT_DEG))
+        up = seen is not None and float(seen.pose.normal_world[2]) >= math.cos(math.radians(SET_DOWN_MAX_TILT_DEG))
+        return seen if up else None
 
     def now_s(self) -> float:
         return self.cell.time_s
@@ -162,7 +167,7 @@ class TrialObject:
         self.evidence.keyframe("perceive")
         perception, depth = self._look()
         self.brand_seen_in_clutter = bool(self._brands(perception))
-        self.brand_up_in_clutter = self._brand_faces_up(perception, depth)
+        self.brand_up_in_clutter = self._brand_up(perception, depth)
         objects = [o for o in perception.objects if o.instance == self.instance]
         if not objects and any(o.instance is None for o in perception.objects):
             # an object FCN segments objects, not products: the trial points at its object, and the mask that

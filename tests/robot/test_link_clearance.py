@@ -12,7 +12,7 @@ from capture import kinematics as K
 from capture.hardware import ArmError
 from robot.arms import SimPathArm, fk_batch
 from robot.cell_boxes import CellBox, link_radii_mm, static_boxes
-from robot.link_clearance import LinkClearance
+from robot.link_clearance import PAYLOAD_LINK, SPHERE_CELL_MM, LinkClearance, box_spheres
 from robot.sim_layout import SimCellLayout
 from robot.sim_model import build_mjcf
 
@@ -119,3 +119,47 @@ def test_frames_and_boxes_that_are_not_numbers_are_refused_not_called_clear() ->
         CellBox("slab", (-1.0, 10.0, 10.0), np.eye(4))
     with pytest.raises(ValueError, match="slab: T_world_box"):
         CellBox("slab", (1.0, 10.0, 10.0), np.full((4, 4), np.nan))
+
+
+def test_the_spheres_round_a_box_cover_it_and_reach_little_past_its_faces() -> None:
+    half = (87.5, 27.5, 60.0)
+    T = np.eye(4)
+    T[:3, :3] = _frame_with_z(np.array([0.0, 0.6, 0.8]))
+    T[:3, 3] = (10.0, -20.0, 230.0)
+    spheres = box_spheres(half, T)
+    rng = np.random.default_rng(0)
+    # points on the box's faces, its own frame: nothing can reach inside without passing one of them
+    faces = rng.uniform(-1.0, 1.0, (4000, 3))
+    side = rng.integers(0, 3, 4000)
+    faces[np.arange(4000), side] = np.sign(faces[np.arange(4000), side])
+    world = (faces * half) @ T[:3, :3].T + T[:3, 3]
+    gaps = np.linalg.norm(world[:, None, :] - spheres[None, :, :3], axis=2) - spheres[None, :, 3]
+    assert np.all(gaps.min(axis=1) <= 1e-9)  # every point in some sphere
+    local = (spheres[:, :3] - T[:3, 3]) @ T[:3, :3]
+    past = np.max(np.abs(local) + spheres[:, 3:] - np.asarray(half))
+    assert past <= SPHERE_CELL_MM * (np.sqrt(3.0) / 2 - 0.25) + 1e-9, past
+    with pytest.raises(ValueError, match="half_mm"):
+        box_spheres((10.0, 0.0, 5.0), T)
+
+
+def test_a_held_product_is_checked_as_a_seventh_link() -> None:
+    frames = fk_batch(np.stack([Q, Q]), K.UR5)
+    flange = frames[0, 5]
+    # a slab 60 mm beyond the flange along its axis: clear of every link, in the way of a product held there
+    T = np.eye(4)
+    T[:3, :3] = flange[:3, :3]
+    T[:3, 3] = flange[:3, 3] + flange[:3, 2] * 260.0
+    slab = CellBox("slab", (50.0, 50.0, 5.0), T)
+    clearance = LinkClearance(K.UR5, np.eye(4), [slab])
+    assert clearance.first_hit(frames) is None
+    held = np.eye(4)
+    held[2, 3] = 195.0  # a 100 mm cube 145..245 mm beyond the flange: 10 mm short of the slab's near face
+    short = clearance.carrying(box_spheres((50.0, 50.0, 50.0), held))
+    assert short.first_hit(frames) is None
+    held[2, 3] = 215.0  # 10 mm into the slab
+    hit = clearance.carrying(box_spheres((50.0, 50.0, 50.0), held)).first_hit(frames)
+    assert hit is not None and hit.link == PAYLOAD_LINK and hit.box == "slab"
+    assert hit.what().startswith("the held product would hit the slab")
+    assert clearance.first_hit(frames) is None  # the arm alone still clear: carrying made a copy
+    with pytest.raises(ValueError, match="spheres_flange"):
+        clearance.carrying(np.zeros((3, 3)))

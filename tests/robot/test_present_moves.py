@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -17,10 +19,13 @@ from robot.present_moves import (
     first_clear,
     put_down_candidates,
     set_down_after_turn_candidates,
+    set_down_tcp,
     side_view_candidates,
     turn_up_candidates,
+    yaw_onto_deg,
 )
 from robot.sim_cell import SimCell
+from robot.sim_model import SimProduct
 from robot.sim_trials import suction_lift
 
 
@@ -175,3 +180,57 @@ def test_a_set_down_descends_until_the_object_meets_the_floor(sim_cell: SimCell,
     assert abs(bottom) < 3.0, bottom  # resting on the floor
     assert sim_cell.T_world_tcp("suction")[2, 3] - spot[2] > LOWEST_CUP_MM + 10.0  # stopped by the touch
     sim_cell.suction.vacuum_off()
+
+
+def _set_down_flat_box(cell: SimCell, along: bool) -> tuple[float, float]:
+    """A lying 175 × 120 × 55 mm box (a brand face as large) turned 45° in the cluttered tote, taken on its top
+    face's centre, set down in the 200 × 300 mm uncluttered tote told its long side (``along``) or not. Returns how
+    far above the floor the cup let it go (its underside, mm) and its top face's normal's z after it settled."""
+    size = {"width": 175.0, "depth": 120.0, "height": 55.0}
+    c = s = math.sqrt(0.5)
+    T_obj = np.eye(4)
+    T_obj[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    T_obj[:3, 3] = (0.0, 0.0, size["height"] / 2)
+    cell.reset([SimProduct(1, "flat-box", "box", size, T_obj)])
+    top = cup_down((0.0, 0.0, size["height"]))
+    above = top.copy()
+    above[2, 3] += 150.0
+    cell.ur3.move_pose(cell.flange_for("suction", above))
+    cell.suction.vacuum_on()
+    cell.ur3.move_linear(cell.flange_for("suction", top @ _down(3.0)))
+    cell.wait(0.1)
+    cell.ur3.move_linear(cell.flange_for("suction", above))
+    T_lift = cell.T_world_tcp("suction")
+    # the box's long side (its x) in the cup's frame, turned onto the tote's long side (world y)
+    long_tcp = T_lift[:3, :3].T @ cell.object_poses()[1][:3, 0]
+    turn = yaw_onto_deg(set_down_tcp(T_lift, (0.0, 0.0, 0.0), 0.0), long_tcp, (0.0, 1.0))
+    floor = cell.layout.uncluttered_tote.T_world_tote[:3, 3]
+    spot = (float(floor[0]), float(floor[1]), float(floor[2]))
+    home = np.asarray(cell.layout.ur3_home_joints, np.float64)
+    chosen = first_clear(
+        cell.ur3,
+        cell.layout.T_flange_cup,
+        put_down_candidates(T_lift, [spot], size["height"], home, turns_deg=[turn if along else 0.0]),
+    )
+    chosen.approach(RouteArm(cell.ur3, cell.layout.T_flange_cup))
+    released = float(cell.object_poses()[1][2, 3]) - size["height"] / 2 - spot[2]
+    cell.suction.vacuum_off()
+    cell.wait(0.5)
+    chosen.leave(RouteArm(cell.ur3, cell.layout.T_flange_cup))
+    cell.wait(0.5)
+    return released, float(cell.object_poses()[1][2, 2])
+
+
+def _down(mm: float) -> np.ndarray:
+    T = np.eye(4)
+    T[2, 3] = mm  # along the cup's axis: into the face
+    return T
+
+
+def test_a_long_object_is_set_down_along_the_totes_long_side(sim_cell: SimCell) -> None:
+    released, top_up = _set_down_flat_box(sim_cell, along=True)
+    assert abs(released) < 5.0, released  # met the floor
+    assert top_up > 0.98, top_up  # the face the cup held (the brand face, seen facing up) still up
+    # as the cup held it, the box spans 209 mm across the tote's 200: it meets the rim and is let go up there
+    released, _ = _set_down_flat_box(sim_cell, along=False)
+    assert released > 60.0, released

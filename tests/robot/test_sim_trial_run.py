@@ -200,3 +200,29 @@ def test_a_place_out_of_reach_is_refused_before_the_arm_moves(cell: SimCell) -> 
     route = plan_route(cell.ur5, cell.layout.T_flange_gripper, grasp, grasp, grasp, far, cell.layout.ur5_home_joints)
     assert isinstance(route, str) and ("reach" in route or "carry" in route)
     np.testing.assert_array_equal(cell.ur5.actual_joints(), before)
+
+
+@pytest.mark.parametrize("checked", [True, False])
+def test_the_carry_keeps_the_held_product_clear_of_the_shelf(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch, checked: bool
+) -> None:
+    # a lying cylinder for bin B3, from a generated benchmark's Single-1: the first carry the route planner finds
+    # swings it through a shelf board, which knocks it out of the fingers, unless the product itself is kept clear
+    T = np.eye(4)
+    T[:3, :3] = [[0.9253, -0.3019, 0.2295], [0.2182, -0.0712, -0.9733], [0.3101, 0.9507, 0.0]]
+    T[:3, :3] = np.linalg.svd(T[:3, :3])[0] @ np.linalg.svd(T[:3, :3])[2]  # the rounded rotation made orthonormal
+    T[:3, 3] = (74.12, -24.16, 41.95)
+    if not checked:  # the product covered by one point-sized sphere at the flange: in effect not checked
+        monkeypatch.setattr("robot.sim_placement.box_spheres", lambda half, T_flange: np.array([[0.0, 0.0, 0.0, 1e-3]]))
+    record = run_trial(
+        cell,
+        [CellObject(1, CATALOG["demo-rigel"], T)],
+        TrialSpec(Method.baseline, "s", "single-1", 1, "up", "B3", 0, "truth"),
+        default_cell(),
+        _truth,
+        GEOMETRY,
+    )
+    if checked:
+        assert record.outcomes == {Stage.pick: True, Stage.place: True}, record.failure
+    else:
+        assert record.outcomes[Stage.pick] is False and "lost the object" in (record.failure or "")
