@@ -206,8 +206,8 @@ class SuctionChain(TrialObject):
         object down at on ``spot_mm`` (world x, y, floor z), best first. With its long side known
         (:func:`robot.footprint.long_axis`): along the tote's long side (an object as long as the tote is wide
         meets its rim otherwise), across it, as held; without: as held. Where the brand name's pose on the cup is
-        known (seen facing up), those headings at which the UR5 could then grasp the object come first, judged by
-        the UR5's own planning (:meth:`second_pick_possible`) on where the brand name will lie: its fingers need
+        known (seen facing up), the first of those at which the UR5 could then grasp the object comes first, judged
+        by the UR5's own planning (:meth:`second_pick_possible`) on where the brand name will lie: its fingers need
         room in the tote beside the object as much as the object needs it."""
         spec = self.cell.layout.uncluttered_tote
         side = [float(v) for v in spec.T_world_tote[:2, 1 if spec.inner_mm[1] >= spec.inner_mm[0] else 0]]
@@ -219,18 +219,15 @@ class SuctionChain(TrialObject):
             return [float(t) for t in turns]
         product = self.catalog[self.slug]
         T_obj_brand = product.obj_to_brand()
-        possible = []
-        for turn in turns:
+        for k, turn in enumerate(turns):  # the first heading the UR5 could grasp at goes first (one plan, mostly)
             T_world_brand = set_down_tcp(T_world_lift_tcp, spot_mm, turn) @ self._T_tcp_brand
             T_world_obj = T_world_brand @ np.linalg.inv(T_obj_brand)
             # on the floor: lowered until its lowest point touches it
             low = product.support_mm(T_world_obj[:3, :3].T @ np.array([0.0, 0.0, -1.0]))
             T_world_brand[2, 3] += float(spot_mm[2]) + low - T_world_obj[2, 3]
-            possible.append(self.second_pick_possible(T_world_brand))
-        ranked = [t for t, ok in zip(turns, possible, strict=True) if ok] + [
-            t for t, ok in zip(turns, possible, strict=True) if not ok
-        ]
-        return [float(t) for t in ranked]
+            if self.second_pick_possible(T_world_brand):
+                return [float(t) for t in [turn, *turns[:k], *turns[k + 1 :]]]
+        return [float(t) for t in turns]
 
     def second_pick_possible(self, T_world_brand: NDArray[np.float64]) -> bool:
         """Whether the UR5 could take the object from the uncluttered tote with its brand name at
