@@ -160,21 +160,30 @@ def test_a_lying_cylinder_turned_cup_up_across_its_held_line_stays_on_the_cup(si
     assert sum(along) <= 1, along
 
 
+def _set_down(
+    cell: SimCell, T_lift: np.ndarray, above_floor_mm: float, turn_deg: float = 0.0
+) -> tuple[Presentation, tuple[float, float, float]]:
+    """The held object set down on the uncluttered tote's centre (the first clear candidate's approach made), the
+    cup ``above_floor_mm`` above the floor as expected and turned ``turn_deg`` about the vertical."""
+    floor = cell.layout.uncluttered_tote.T_world_tote[:3, 3]
+    spot = (float(floor[0]), float(floor[1]), float(floor[2]))
+    home = np.asarray(cell.layout.ur3_home_joints, np.float64)
+    chosen = first_clear(
+        cell.ur3,
+        cell.layout.T_flange_cup,
+        put_down_candidates(T_lift, [spot], above_floor_mm, home, turns_deg=[turn_deg]),
+    )
+    chosen.approach(RouteArm(cell.ur3, cell.layout.T_flange_cup))
+    return chosen, spot
+
+
 @pytest.mark.parametrize("expected_above_mm", [0.0, 60.0])
 def test_a_set_down_descends_until_the_object_meets_the_floor(sim_cell: SimCell, expected_above_mm: float) -> None:
     # an upright box taken by its top face; told it stood on the floor (0) or on something 60 mm high: either way
     # the cup stops where the box touches the floor, not at the height it was taken from
     p, _ = suction_lift(sim_cell, 0, "face")
     height = p.size_mm["height"]
-    floor = sim_cell.layout.uncluttered_tote.T_world_tote[:3, 3]
-    spot = (float(floor[0]), float(floor[1]), float(floor[2]))
-    home = np.asarray(sim_cell.layout.ur3_home_joints, np.float64)
-    chosen = first_clear(
-        sim_cell.ur3,
-        sim_cell.layout.T_flange_cup,
-        put_down_candidates(sim_cell.T_world_tcp("suction"), [spot], height + expected_above_mm, home),
-    )
-    chosen.approach(RouteArm(sim_cell.ur3, sim_cell.layout.T_flange_cup))
+    _, spot = _set_down(sim_cell, sim_cell.T_world_tcp("suction"), height + expected_above_mm)
     bottom = sim_cell.object_poses()[p.instance][2, 3] - height / 2 - spot[2]
     assert p.instance in sim_cell.held_by("suction")  # still on the cup: set down, not dropped
     assert abs(bottom) < 3.0, bottom  # resting on the floor
@@ -204,15 +213,7 @@ def _set_down_flat_box(cell: SimCell, along: bool) -> tuple[float, float]:
     # the box's long side (its x) in the cup's frame, turned onto the tote's long side (world y)
     long_tcp = T_lift[:3, :3].T @ cell.object_poses()[1][:3, 0]
     turn = yaw_onto_deg(set_down_tcp(T_lift, (0.0, 0.0, 0.0), 0.0), long_tcp, (0.0, 1.0))
-    floor = cell.layout.uncluttered_tote.T_world_tote[:3, 3]
-    spot = (float(floor[0]), float(floor[1]), float(floor[2]))
-    home = np.asarray(cell.layout.ur3_home_joints, np.float64)
-    chosen = first_clear(
-        cell.ur3,
-        cell.layout.T_flange_cup,
-        put_down_candidates(T_lift, [spot], size["height"], home, turns_deg=[turn if along else 0.0]),
-    )
-    chosen.approach(RouteArm(cell.ur3, cell.layout.T_flange_cup))
+    chosen, spot = _set_down(cell, T_lift, size["height"], turn if along else 0.0)
     released = float(cell.object_poses()[1][2, 3]) - size["height"] / 2 - spot[2]
     cell.suction.vacuum_off()
     cell.wait(0.5)
