@@ -119,8 +119,9 @@ class SuctionChain(TrialObject):
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_tcp))
             cell.wait(0.1)
             self._adopt(cell.held_by("suction"))
-            if self.brand_up_in_clutter is not None:  # seen just before: the cup now holds it where it was seen
-                self._T_tcp_brand = np.linalg.inv(plan.T_world_tcp) @ self.brand_up_in_clutter.pose.T_world_brand
+            # seen just before (this attempt's perception): the cup now holds it where it was seen
+            up = self.brand_up_in_clutter
+            self._T_tcp_brand = None if up is None else np.linalg.inv(plan.T_world_tcp) @ up.pose.T_world_brand
             self.evidence.keyframe("grasp")
             self.evidence.start("first_pick")
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_lift_tcp))
