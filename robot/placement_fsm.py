@@ -61,6 +61,9 @@ class PlacementCell(Protocol):
     def suction_attached(self) -> bool: ...  # the filtered "well attached" now
     def release_suction(self) -> None: ...  # vacuum off and back off after a suction that did not hold
     def present(self) -> str: ...  # put the object down free of the clutter, brand name where it can be seen; how
+    # whether the cup held the object through the presentation: its "well attached" up to the set-down's release,
+    # or now, while it holds the object up for the UR5
+    def presented(self) -> bool: ...
 
 
 @dataclass(frozen=True)
@@ -194,7 +197,22 @@ def _present(ctx: TrialContext) -> Next:
         how = ctx.cell.present()
     except MotionFailed as e:
         return ctx.fail(f"motion: {e}")
-    return Next("perceive", how)
+    return Next("check_presented", how)
+
+
+def _check_presented(ctx: TrialContext) -> Next:
+    """The cup may lose the object on the way (a side view holds it sideways, a turn swings it): then it is back
+    in the clutter, or wherever it fell, and the suction pick starts again from perception, as after a suction
+    that did not attach (the same limit)."""
+    if ctx.cell.presented():
+        return Next("perceive", "the cup held it through the presentation")
+    lost = "the cup lost the object while presenting it"
+    if ctx.suction_tries >= ctx.limits.suction_tries:
+        return ctx.fail(f"{lost}: gave up after {ctx.suction_tries} suctions")
+    released = _moving(ctx, ctx.cell.release_suction, Next("perceive_object", ""))
+    if released.target == FAILED:
+        return released
+    return Next("perceive_object", f"{lost}: try {ctx.suction_tries + 1}")
 
 
 def placement_machine(method: Method) -> StateMachine[TrialContext]:
@@ -215,6 +233,7 @@ def placement_machine(method: Method) -> StateMachine[TrialContext]:
         State[TrialContext]("suction_pick", _suction_pick),
         State[TrialContext]("check_suction", _check_suction),
         State[TrialContext]("present", _present),
+        State[TrialContext]("check_presented", _check_presented),
     ]
     return StateMachine(suction + two_finger, "perceive_object", (PLACED, FAILED))
 

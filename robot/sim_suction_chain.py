@@ -142,26 +142,43 @@ class SuctionChain(TrialObject):
         cell.suction.vacuum_off()
         self.evidence.stop("first_pick")
         try:
-            cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
+            if self.where == "air" and self._leave_hand_over is not None:
+                self._leave_hand_over(RouteArm(cell.ur3, cell.layout.T_flange_cup))  # down off the turn, home
+            else:
+                cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
         except ArmError as e:
             raise MotionFailed(str(e)) from e
+        # the next try looks at the clutter again
+        self.camera.T_world_cam = self.fixed_T_world_cam.copy()
+        self.where = "cluttered"
+        self._leave_hand_over = None
+
+    def presented(self) -> bool:
+        return self._presented_held
 
     def present(self) -> str:
         """Put the object down free of the clutter where its brand name will be seen: set down in the uncluttered
         tote when the brand name was seen facing up in the clutter or is seen so now, lifted clear of it (a brand
         name on top that other objects hid), else turned cup-up (the brand name underneath) and its sides shown
         (a brand name on a side)."""
+        self._presented_held = True
         try:
-            if self.brand_up_in_clutter is not None:
-                return f"brand name seen facing up in the clutter: {self._put_down()} in the uncluttered tote"
-            lifted = self._brand_up(*self._look())
-            if lifted is not None:
-                self._T_tcp_brand = np.linalg.inv(self.cell.T_world_tcp("suction")) @ lifted.pose.T_world_brand
-                return f"brand name seen facing up once lifted: {self._put_down()} in the uncluttered tote"
-            seen = "brand name seen on a side" if self.brand_seen_in_clutter else "brand name unseen"
-            return f"{seen}: {self._turn_up()}"
+            how = self._present()
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
+        if self.where == "air":  # held up for the UR5: the cup must still hold it now
+            self._presented_held = self.suction_attached()
+        return how
+
+    def _present(self) -> str:
+        if self.brand_up_in_clutter is not None:
+            return f"brand name seen facing up in the clutter: {self._put_down()} in the uncluttered tote"
+        lifted = self._brand_up(*self._look())
+        if lifted is not None:
+            self._T_tcp_brand = np.linalg.inv(self.cell.T_world_tcp("suction")) @ lifted.pose.T_world_brand
+            return f"brand name seen facing up once lifted: {self._put_down()} in the uncluttered tote"
+        seen = "brand name seen on a side" if self.brand_seen_in_clutter else "brand name unseen"
+        return f"{seen}: {self._turn_up()}"
 
     def _put_down(self, T_world_down: NDArray[np.float64] | None = None) -> str:
         """Fig. 3b: the object to the uncluttered tote (its centre, or the clearest spot when something lies
@@ -193,6 +210,7 @@ class SuctionChain(TrialObject):
         chosen = first_clear(cell.ur3, cell.layout.T_flange_cup, candidates)
         arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
         chosen.approach(arm)
+        self._presented_held = self.suction_attached()  # held down to the floor, or lost on the way
         cell.suction.vacuum_off()
         self.evidence.stop("first_pick")
         cell.wait(0.3)
@@ -258,6 +276,8 @@ class SuctionChain(TrialObject):
         cell.wait(0.3)
         self._leave_hand_over = chosen.leave
         held = f"held up cup-up for the UR5, {chosen.what}"
+        if not self.suction_attached():
+            return f"{held}; the cup no longer holds it"
         if self._brands(self._look()[0]):
             return held
         for name, candidates in side_view_candidates(cell.T_world_tcp("suction"), T_down, home):
@@ -269,6 +289,8 @@ class SuctionChain(TrialObject):
             view.approach(arm)
             cell.wait(0.3)
             self._leave_hand_over = view.leave
+            if not self.suction_attached():
+                return f"{held}, then {view.what}; the cup no longer holds it"
             if self._brands(self._look()[0]):
                 return f"{held}, then {view.what} (the brand name on a side)"
         try:

@@ -107,6 +107,7 @@ class TrialObject:
         self._hold_axis_tcp: NDArray[np.float64] | None = None
         self._long_axis_tcp: NDArray[np.float64] | None = None  # the held face's long side, in the cup's frame
         self._failed_points: list[NDArray[np.float64]] = []  # where the cup did not attach in this trial
+        self._presented_held = True  # the cup held the object through the last presentation (its vacuum signal)
 
     def _adopt(self, held: frozenset[int]) -> None:
         """Where perception cannot tell copies apart, the trial follows the copy the tool took."""

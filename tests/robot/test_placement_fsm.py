@@ -29,8 +29,10 @@ class ScriptedCell:
         brand: Sequence[bool] = (True,),
         placed: bool = True,
         fail_motion: str | None = None,
+        presented: Sequence[bool] = (True,),
     ) -> None:
         self._grasp = _script(grasp)
+        self._presented = _script(presented)
         self._suction = _script(suction)
         self._brand = _script(brand)
         self._placed = placed
@@ -90,6 +92,9 @@ class ScriptedCell:
     def present(self) -> str:
         self._do("present")
         return "put down in the uncluttered tote"
+
+    def presented(self) -> bool:
+        return next(self._presented)
 
 
 def _run(cell: ScriptedCell, method: Method, limits: Limits | None = None) -> tuple[TrialContext, list[str]]:
@@ -165,8 +170,23 @@ def test_an_active_trial_presents_the_object_then_picks_it_again_and_places_it()
         "grasp",
         "place",
     ]
-    assert "check_suction>present" in path and "present>perceive" in path
+    assert "check_suction>present" in path and "present>check_presented" in path and "check_presented>perceive" in path
     assert ctx.entered == ["first_pick", "pick", "place"] and path[-1].endswith(PLACED)
+
+
+def test_an_object_the_cup_lost_while_presenting_it_is_sucked_again_then_given_up_after_n() -> None:
+    cell = ScriptedCell(presented=(False, True))
+    ctx, path = _run(cell, Method.active)
+    assert "check_presented>perceive_object" in path and path[-1].endswith(PLACED)
+    assert cell.log.count("suck") == 2 and cell.log.count("present") == 2
+    assert cell.log.index("release_suction") == cell.log.index("present") + 1  # vacuum off, home, look again
+    assert ctx.suction_tries == 2
+    # lost every time: the suctions' limit ends it, with the reason
+    cell = ScriptedCell(presented=(False,))
+    ctx, path = _run(cell, Method.active, Limits(suction_tries=3))
+    assert path[-1] == f"check_presented>{FAILED}" and cell.log.count("present") == 3
+    assert ctx.failure == "the cup lost the object while presenting it: gave up after 3 suctions"
+    assert "grasp" not in cell.log
 
 
 def test_no_brand_name_seen_fails_at_perception_without_moving() -> None:
