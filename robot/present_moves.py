@@ -217,6 +217,7 @@ def put_down_candidates(
     home_joints: NDArray[np.float64],
     carry_z_mm: Sequence[float] = CARRY_Z_MM,
     turns_deg: Sequence[float] = (0.0,),
+    before_descent: Callable[[], None] | None = None,
 ) -> Iterator[Presentation]:
     """Fig. 3b: from the suction's lift (``T_world_lift_tcp``) straight up to a carry height, over a spot on the
     uncluttered tote's floor (``spots_mm``: world x, y, floor z, best first), at least 100 mm above where the
@@ -230,7 +231,8 @@ def put_down_candidates(
     ``turns_deg``: the headings to set the object down at, best first, each a turn about the vertical (degrees)
     from the one it was held at (:func:`set_down_tcp`): an object as long as the tote is wide meets its rim unless
     turned along the tote, and the UR5's fingers need room beside it (see
-    :meth:`robot.sim_suction_chain.SuctionChain.set_down_turns`)."""
+    :meth:`robot.sim_suction_chain.SuctionChain.set_down_turns`). ``before_descent`` (None: nothing) is called
+    over the spot, before the descent: where a cell asks its sensors how the carry went."""
     for turn_deg in turns_deg:
         turn = f", turned {turn_deg:+.0f}°" if turn_deg else ""
         for spot in spots_mm:
@@ -246,6 +248,8 @@ def put_down_candidates(
                              deepest: NDArray[np.float64] = deepest) -> None:  # fmt: skip
                     arm.line(lifted)
                     arm.pose(above)
+                    if before_descent is not None:
+                        before_descent()
                     arm.until_contact(deepest, SET_DOWN_SPEED_MM_S)
 
                 def leave(arm: RouteArm, above: NDArray[np.float64] = above) -> None:
@@ -263,15 +267,19 @@ def set_down_after_turn_candidates(
     home_joints: NDArray[np.float64],
     turn_at_mm: Sequence[Sequence[float]] = TURN_AT_MM,
     turns_deg: Sequence[float] = (0.0,),
+    before_descent: Callable[[], None] | None = None,
 ) -> Iterator[Presentation]:
     """Fig. 3b after a turned presentation showed nothing: a joint move back to the cup pointing down as at the lift
     (``T_world_down``, so the object hangs as it lay) at a turn point, then the put-down of
-    :func:`put_down_candidates` from there (``turns_deg``: as there). The cup covered part of
+    :func:`put_down_candidates` from there (``turns_deg``, ``before_descent``: as there). The cup covered part of
     the face it holds: set down and let go, that face is seen again."""
     for xyz in turn_at_mm:
         back = cup_down_like(T_world_down, xyz)
         where = ", ".join(f"{v:.0f}" for v in xyz)
-        for put in put_down_candidates(back, spots_mm, touch_above_floor_mm, home_joints, turns_deg=turns_deg):
+        puts = put_down_candidates(
+            back, spots_mm, touch_above_floor_mm, home_joints, turns_deg=turns_deg, before_descent=before_descent
+        )
+        for put in puts:
 
             def approach(arm: RouteArm, back: NDArray[np.float64] = back, put: Presentation = put) -> None:
                 arm.pose(back)

@@ -53,6 +53,7 @@ CLUTTER_MAX_TILT_DEG = 40.0
 # no point passed the cell's 0.01 (16 of 28 "no flat, level point" in a ground-truth run); 0.015 keeps creases
 # (over 0.03) out
 CLUTTER_MAX_CURVATURE = 0.015
+FIT_MARGIN_MM = 5.0  # a set-down's footprint at least this far inside the uncluttered tote's walls
 PRESS_MM = 3.0
 
 
@@ -119,9 +120,14 @@ class SuctionChain(TrialObject):
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_tcp))
             cell.wait(0.1)
             self._adopt(cell.held_by("suction"))
-            # seen just before (this attempt's perception): the cup now holds it where it was seen
+            # seen just before (this attempt's perception): the cup now holds it where it was seen, unless the brand
+            # name lies farther from the cup than the product reaches (a perceiver that tells copies apart only by
+            # product may have seen it on another copy)
             up = self.brand_up_in_clutter
-            self._T_tcp_brand = None if up is None else np.linalg.inv(plan.T_world_tcp) @ up.pose.T_world_brand
+            self._T_tcp_brand = None
+            reach = self.catalog[self.slug].footprint_radius_mm() * 2
+            if up is not None and np.linalg.norm(up.pose.T_world_brand[:3, 3] - plan.T_world_tcp[:3, 3]) <= reach:
+                self._T_tcp_brand = np.linalg.inv(plan.T_world_tcp) @ up.pose.T_world_brand
             self.evidence.keyframe("grasp")
             self.evidence.start("first_pick")
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_lift_tcp))
@@ -168,6 +174,8 @@ class SuctionChain(TrialObject):
             raise MotionFailed(str(e)) from e
         if self.where == "air":  # held up for the UR5: the cup must still hold it now
             self._presented_held = self.suction_attached()
+        if not self._presented_held:
+            self._suction_point = None  # it held; the object fell later: no point to avoid next time
         return how
 
     def _present(self) -> str:
@@ -202,15 +210,22 @@ class SuctionChain(TrialObject):
         touch = self._suction_height_mm  # the cup as high above the floor as above what the object stood on
         T_ref = cell.T_world_tcp("suction") if T_world_down is None else T_world_down
         turns = self.set_down_turns(T_ref, spots[0])
+
+        def before_descent() -> None:
+            # held above the tote: it reaches the floor (a seal that leaks as it touches down leaves the object in
+            # this tote, where the UR5 looks next); lost before: it fell on the way, back into the clutter or beside
+            self._presented_held = self.suction_attached()
+
         candidates = (
-            put_down_candidates(T_ref, spots, touch, home, turns_deg=turns)
+            put_down_candidates(T_ref, spots, touch, home, turns_deg=turns, before_descent=before_descent)
             if T_world_down is None
-            else set_down_after_turn_candidates(T_ref, spots, touch, home, turns_deg=turns)
+            else set_down_after_turn_candidates(
+                T_ref, spots, touch, home, turns_deg=turns, before_descent=before_descent
+            )
         )
         chosen = first_clear(cell.ur3, cell.layout.T_flange_cup, candidates)
         arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
-        chosen.approach(arm)
-        self._presented_held = self.suction_attached()  # held down to the floor, or lost on the way
+        chosen.approach(arm)  # its descent asks the vacuum first (before_descent): lost on the way, or still held
         cell.suction.vacuum_off()
         self.evidence.stop("first_pick")
         cell.wait(0.3)
@@ -225,9 +240,10 @@ class SuctionChain(TrialObject):
         object down at on ``spot_mm`` (world x, y, floor z), best first. With its long side known
         (:func:`robot.footprint.long_axis`): along the tote's long side (an object as long as the tote is wide
         meets its rim otherwise), across it, as held; without: as held. Where the brand name's pose on the cup is
-        known (seen facing up), the first of those at which the UR5 could then grasp the object comes first, judged
-        by the UR5's own planning (:meth:`second_pick_possible`) on where the brand name will lie: its fingers need
-        room in the tote beside the object as much as the object needs it."""
+        known (seen facing up), the headings at which the object's footprint fits inside the tote's walls
+        (``FIT_MARGIN_MM``) come first, and of those the first at which the UR5 could then grasp it, judged by the
+        UR5's own planning (:meth:`second_pick_possible`) on where the brand name will lie: its fingers need room in
+        the tote beside the object as much as the object needs it."""
         spec = self.cell.layout.uncluttered_tote
         side = [float(v) for v in spec.T_world_tote[:2, 1 if spec.inner_mm[1] >= spec.inner_mm[0] else 0]]
         turns = [0.0]
@@ -238,13 +254,26 @@ class SuctionChain(TrialObject):
             return [float(t) for t in turns]
         product = self.catalog[self.slug]
         T_obj_brand = product.obj_to_brand()
-        for k, turn in enumerate(turns):  # the first heading the UR5 could grasp at goes first (one plan, mostly)
+        predicted = {}
+        for turn in turns:  # where the brand name and the object will lie, set down at each heading
             T_world_brand = set_down_tcp(T_world_lift_tcp, spot_mm, turn) @ self._T_tcp_brand
             T_world_obj = T_world_brand @ np.linalg.inv(T_obj_brand)
             # on the floor: lowered until its lowest point touches it
             low = product.support_mm(T_world_obj[:3, :3].T @ np.array([0.0, 0.0, -1.0]))
             T_world_brand[2, 3] += float(spot_mm[2]) + low - T_world_obj[2, 3]
-            if self.second_pick_possible(T_world_brand):
+            predicted[turn] = (T_world_brand, T_world_obj)
+        # a heading whose footprint would not fit inside the tote's walls goes last, however the UR5 likes it
+        axes = spec.T_world_tote[:3, :2].T
+        inner = np.asarray(spec.inner_mm[:2], np.float64)
+
+        def fits(turn: float) -> bool:
+            R = predicted[turn][1][:3, :3]
+            extent = np.array([product.support_mm(R.T @ a) + product.support_mm(-R.T @ a) for a in axes])
+            return bool(np.all(extent <= inner - 2 * FIT_MARGIN_MM))
+
+        turns = [t for t in turns if fits(t)] + [t for t in turns if not fits(t)]
+        for k, turn in enumerate(turns):  # the first heading the UR5 could grasp at goes first (one plan, mostly)
+            if fits(turn) and self.second_pick_possible(predicted[turn][0]):
                 return [float(t) for t in [turn, *turns[:k], *turns[k + 1 :]]]
         return [float(t) for t in turns]
 

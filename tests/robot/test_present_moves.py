@@ -191,10 +191,11 @@ def test_a_set_down_descends_until_the_object_meets_the_floor(sim_cell: SimCell,
     sim_cell.suction.vacuum_off()
 
 
-def _set_down_flat_box(cell: SimCell, along: bool) -> tuple[float, float]:
+def _set_down_flat_box(cell: SimCell, along: bool) -> tuple[float, float, float]:
     """A lying 175 × 120 × 55 mm box (a brand face as large) turned 45° in the cluttered tote, taken on its top
     face's centre, set down in the 200 × 300 mm uncluttered tote told its long side (``along``) or not. Returns how
-    far above the floor the cup let it go (its underside, mm) and its top face's normal's z after it settled."""
+    far above the floor the cup let it go (its underside, mm), its top face's normal's z after it settled and how
+    nearly its long side lay along world y when let go (|cos|)."""
     size = {"width": 175.0, "depth": 120.0, "height": 55.0}
     c = s = math.sqrt(0.5)
     T_obj = np.eye(4)
@@ -214,12 +215,14 @@ def _set_down_flat_box(cell: SimCell, along: bool) -> tuple[float, float]:
     long_tcp = T_lift[:3, :3].T @ cell.object_poses()[1][:3, 0]
     turn = yaw_onto_deg(set_down_tcp(T_lift, (0.0, 0.0, 0.0), 0.0), long_tcp, (0.0, 1.0))
     chosen, spot = _set_down(cell, T_lift, size["height"], turn if along else 0.0)
-    released = float(cell.object_poses()[1][2, 3]) - size["height"] / 2 - spot[2]
+    T_obj = cell.object_poses()[1]
+    released = float(T_obj[2, 3]) - size["height"] / 2 - spot[2]
+    along_y = abs(float(T_obj[1, 0]))  # how nearly its long side (its x) lies along the tote's long side
     cell.suction.vacuum_off()
     cell.wait(0.5)
     chosen.leave(RouteArm(cell.ur3, cell.layout.T_flange_cup))
     cell.wait(0.5)
-    return released, float(cell.object_poses()[1][2, 2])
+    return released, float(cell.object_poses()[1][2, 2]), along_y
 
 
 def _down(mm: float) -> np.ndarray:
@@ -229,9 +232,10 @@ def _down(mm: float) -> np.ndarray:
 
 
 def test_a_long_object_is_set_down_along_the_totes_long_side(sim_cell: SimCell) -> None:
-    released, top_up = _set_down_flat_box(sim_cell, along=True)
+    released, top_up, along_y = _set_down_flat_box(sim_cell, along=True)
     assert abs(released) < 5.0, released  # met the floor
     assert top_up > 0.98, top_up  # the face the cup held (the brand face, seen facing up) still up
+    assert along_y > 0.99, along_y  # turned the right way: along the tote's long side, not across it
     # as the cup held it, the box spans 209 mm across the tote's 200: it meets the rim and is let go up there
-    released, _ = _set_down_flat_box(sim_cell, along=False)
+    released, _, _ = _set_down_flat_box(sim_cell, along=False)
     assert released > 60.0, released

@@ -19,6 +19,7 @@ from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
 from robot.sim_evidence import DROP_MM, TrialEvidence
 from robot.sim_placement import SimPlacementCell
+from robot.sim_suction_chain import SuctionChain
 from robot.sim_tools import SimGripper
 from robot.sim_trial_run import TrialSpec, run_scene, run_trial
 from robot.trial_record import Method, Stage
@@ -226,3 +227,67 @@ def test_the_carry_keeps_the_held_product_clear_of_the_shelf(
         assert record.outcomes == {Stage.pick: True, Stage.place: True}, record.failure
     else:
         assert record.outcomes[Stage.pick] is False and "lost the object" in (record.failure or "")
+
+
+@pytest.mark.parametrize(
+    ("slug", "ur5_takes_along", "expected"),
+    [
+        ("demo-galaxia", True, [-90.0, 0.0]),  # along the tote's long side first
+        ("demo-galaxia", False, [0.0, -90.0]),  # the UR5 refuses it along: across, which fits (175 mm in 200)
+        ("demo-meridian", False, [-90.0, 0.0]),  # across would not fit (200 mm in 200): along all the same
+    ],
+)
+def test_a_set_down_heading_fits_the_tote_and_the_ur5_can_grasp_at_it(
+    cell: SimCell, slug: str, ur5_takes_along: bool, expected: list[float]
+) -> None:
+    # a box lying brand up, its text (its width) along world x, held by the cup straight down on the brand face
+    objects = [_obj(1, slug, "up", 0.0, 0.0, 0.0)]
+    camera = load_scene(cell, objects, np.random.default_rng(0))
+    try:
+        sim = SimPlacementCell(cell, camera, _truth(camera, {1: slug}), GEOMETRY, default_cell(), 1, "A1")
+        T_world_obj = objects[0].T_world_obj
+        T_tcp = np.diag([1.0, -1.0, -1.0, 1.0])  # pointing down, heading world x
+        T_tcp[:3, 3] = T_world_obj[:3, 3] + (0.0, 0.0, GEOMETRY[slug].size_mm["depth"] / 2)
+        sim._long_axis_tcp = T_tcp[:3, :3].T @ T_world_obj[:3, 0]
+        sim._T_tcp_brand = np.linalg.inv(T_tcp) @ T_world_obj @ GEOMETRY[slug].obj_to_brand()
+        asked: list[np.ndarray] = []
+
+        def ur5(T_world_brand: np.ndarray) -> bool:
+            asked.append(T_world_brand)
+            along = abs(float(T_world_brand[1, 0])) > 0.9  # the text (the long side) along world y
+            return along == ur5_takes_along
+
+        sim.second_pick_possible = ur5  # type: ignore[method-assign]
+        floor = [float(v) for v in cell.layout.uncluttered_tote.T_world_tote[:3, 3]]
+        assert sim.set_down_turns(T_tcp, floor) == expected
+        # asked about the brand name where it will lie: face up on the floor, the box's depth above it
+        assert asked and all(abs(T[2, 3] - floor[2] - GEOMETRY[slug].size_mm["depth"]) < 1.0 for T in asked)
+        assert all(float(T[2, 2]) > 0.99 for T in asked)
+    finally:
+        camera.close()
+
+
+def test_an_object_knocked_off_the_cup_as_it_is_presented_is_sucked_again(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    present = SuctionChain._present
+    knocked: list[float] = []
+
+    def knock_then_present(self: SuctionChain) -> str:
+        if not knocked:  # the first presentation only: the object pulled off the cup, back into the tote
+            knocked.append(self.cell.time_s)
+            self.cell.push(self.instance, (0.0, 0.0, -40.0))
+            self.cell.wait(0.2)
+            self.cell.push(self.instance, (0.0, 0.0, 0.0))
+            self.cell.wait(0.5)
+        return present(self)
+
+    monkeypatch.setattr(SuctionChain, "_present", knock_then_present)
+    record = run_trial(
+        cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.active, 1), default_cell(), _truth, GEOMETRY
+    )
+    assert knocked
+    steps = [(t.source, t.target, t.reason) for t in record.transitions]
+    assert ("check_presented", "perceive_object", "the cup lost the object while presenting it: try 2") in steps
+    assert [s for s, _, _ in steps].count("suction_pick") == 2  # sucked again, from the tote it fell back into
+    assert record.outcomes[Stage.place] is True, record.failure
