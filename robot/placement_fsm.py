@@ -181,15 +181,21 @@ def _suction_pick(ctx: TrialContext) -> Next:
     return _moving(ctx, lambda: ctx.cell.suck(plan), Next("check_suction", f"suction {ctx.suction_tries} done"))
 
 
-def _check_suction(ctx: TrialContext) -> Next:
-    if ctx.cell.suction_attached():
-        return Next("present", "well attached")
+def _suck_again(ctx: TrialContext, why: str, gave_up: str) -> Next:
+    """Vacuum off, the arm home, and the suction pick again from perception; or, at the suctions' limit, give up
+    saying ``gave_up``."""
     if ctx.suction_tries >= ctx.limits.suction_tries:
-        return ctx.fail(f"suction never attached: gave up after {ctx.suction_tries} tries")
+        return ctx.fail(gave_up)
     released = _moving(ctx, ctx.cell.release_suction, Next("perceive_object", ""))
     if released.target == FAILED:
         return released
-    return Next("perceive_object", f"not attached: try {ctx.suction_tries + 1}")
+    return Next("perceive_object", f"{why}: try {ctx.suction_tries + 1}")
+
+
+def _check_suction(ctx: TrialContext) -> Next:
+    if ctx.cell.suction_attached():
+        return Next("present", "well attached")
+    return _suck_again(ctx, "not attached", f"suction never attached: gave up after {ctx.suction_tries} tries")
 
 
 def _present(ctx: TrialContext) -> Next:
@@ -207,12 +213,7 @@ def _check_presented(ctx: TrialContext) -> Next:
     if ctx.cell.presented():
         return Next("perceive", "the cup held it through the presentation")
     lost = "the cup lost the object while presenting it"
-    if ctx.suction_tries >= ctx.limits.suction_tries:
-        return ctx.fail(f"{lost}: gave up after {ctx.suction_tries} suctions")
-    released = _moving(ctx, ctx.cell.release_suction, Next("perceive_object", ""))
-    if released.target == FAILED:
-        return released
-    return Next("perceive_object", f"{lost}: try {ctx.suction_tries + 1}")
+    return _suck_again(ctx, lost, f"{lost}: gave up after {ctx.suction_tries} suctions")
 
 
 def placement_machine(method: Method) -> StateMachine[TrialContext]:
