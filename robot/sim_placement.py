@@ -57,20 +57,19 @@ class SimPlacementCell(SuctionChain):
     and presentation (:class:`robot.sim_suction_chain.SuctionChain`) and the UR5's two-finger chain here."""
 
     def _tote(self) -> Tote:
-        tote = self.planner.tote
-        if self.where == "uncluttered":
-            spec = self.cell.layout.uncluttered_tote
-            return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
-        return tote
+        return self._uncluttered_tote() if self.where == "uncluttered" else self.planner.tote
+
+    def _uncluttered_tote(self) -> Tote:
+        spec = self.cell.layout.uncluttered_tote
+        return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
 
     def plan_grasp(self, seen: object) -> Found:
         assert isinstance(seen, BrandSeen)
         return self._grasp_for(seen.pose, self._tote())
 
     def second_pick_possible(self, T_world_brand: NDArray[np.float64]) -> bool:
-        spec = self.cell.layout.uncluttered_tote
-        tote = Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
-        return self._grasp_for(BrandPose(self.slug, T_world_brand, 0.0, 1.0, 0), tote).item is not None
+        pose = BrandPose(self.slug, T_world_brand, 0.0, 1.0, 0)
+        return self._grasp_for(pose, self._uncluttered_tote()).item is not None
 
     def _grasp_for(self, pose: BrandPose, tote: Tote) -> Found:
         """The UR5's grasp and route for the brand name at ``pose`` in ``tote``, or why there is none."""
