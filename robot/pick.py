@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from capture.hardware import ArmError
 from capture.kinematics import UR3, nearest_solution
 from robot.brand_pose import BrandPoseError, brand_pose
+from robot.chain_cell import ChainCell
 from robot.grasps import ProductGeometry, TwoFingerTool, plan_two_finger
 from robot.perception import BrandDetection, Perceiver, Perception
 from robot.reach import ArmMount, Tote, check_suction, check_two_finger
@@ -71,7 +72,7 @@ class CellPlanner:
     suction_params: SuctionParams
 
     @classmethod
-    def of(cls, cell: SimCell) -> CellPlanner:
+    def of(cls, cell: ChainCell) -> CellPlanner:
         lay = cell.layout
         tote = lay.cluttered_tote
         T_tote = np.eye(4)

@@ -112,6 +112,10 @@ class TrialEvidence:
         """Whether the tool of ``stage`` held the object from its lift until its release, sampled throughout."""
         return self.monitors[stage].held_throughout
 
+    def lost_at_s(self, stage: str) -> float | None:
+        """When (s of simulated time) the tool of ``stage`` lost the object, None where it did not."""
+        return self.monitors[stage].lost_at_s
+
     def traces_json(self) -> dict[str, list[list[float]]]:
         out = dict(self.traces)
         out.update({f"held.{k}": m.trace() for k, m in self.monitors.items() if m.start_s is not None})

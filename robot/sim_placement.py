@@ -169,7 +169,7 @@ class SimPlacementCell(SuctionChain):
             self.evidence.stop("pick")
             run_insert(arm, plan.route)
             try:
-                self.cell.gripper.move_to_mm(self._width_mm + RELEASE_GAP_MM)
+                self.cell.gripper.move_to_mm(min(self._width_mm + RELEASE_GAP_MM, self.cell.layout.gripper.stroke_mm))
             except ToolError as e:
                 # fingers that do not reach the release width have let go all the same: back out, the place
                 # is judged from where the product lies

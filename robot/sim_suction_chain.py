@@ -194,8 +194,7 @@ class SuctionChain(TrialObject):
         pointing down as at the lift, when the object is held turned now (it is turned back first)."""
         cell = self.cell
         spec = cell.layout.uncluttered_tote
-        centre = spec.T_world_tote[:3, 3]
-        above_tote = looking_down((float(centre[0]), float(centre[1]), float(centre[2])), 700.0)
+        above_tote = self.uncluttered_view()
         self.camera.T_world_cam = above_tote
         spots = set_down_spots(
             self.camera.capture().depth,
@@ -234,6 +233,13 @@ class SuctionChain(TrialObject):
         self.where = "uncluttered"
         self.camera.T_world_cam = above_tote
         return chosen.what
+
+    def uncluttered_view(self) -> NDArray[np.float64]:
+        """The ``T_world_cam`` of the camera that sees the uncluttered tote: in the simulation one 700 mm straight
+        above its centre (the stand-in for the UR5's wrist camera, which cannot look straight down on that tote
+        from high enough in the paper's layout)."""
+        centre = self.cell.layout.uncluttered_tote.T_world_tote[:3, 3]
+        return looking_down((float(centre[0]), float(centre[1]), float(centre[2])), 700.0)
 
     def set_down_turns(self, T_world_lift_tcp: NDArray[np.float64], spot_mm: Sequence[float]) -> list[float]:
         """The headings (turns about the vertical from the one held at ``T_world_lift_tcp``, degrees) to set the

@@ -18,13 +18,13 @@ from numpy.typing import NDArray
 
 from robot.brand_pose import BrandPose, BrandPoseError, brand_pose
 from robot.cell_spec import CellDescription
+from robot.chain_cell import ChainCamera, ChainCell, Evidence
 from robot.grasps import ProductGeometry, ShelfBin
 from robot.perception import BrandDetection, ObjectDetection, Perceiver, Perception
 from robot.pick import CellPlanner
 from robot.place_check import PlaceVerdict
 from robot.placement_fsm import Found
 from robot.present_moves import Moves
-from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
 from robot.sim_evidence import Keyframer, TrialEvidence
 
@@ -52,18 +52,21 @@ class TrialObject:
     """One trial's object ``instance`` (a product of ``catalog``) in ``cell``, seen by ``camera`` through
     ``perceiver``, to be placed in bin ``bin_name`` of ``description``'s shelf. ``keyframer`` (None: no pictures)
     renders the moments "perceive", "grasp", "lift", "place". With a perceiver that cannot tell instances apart (the
-    FCN) the trial's object becomes the instance of the same product the gripper or cup actually holds."""
+    FCN) the trial's object becomes the instance of the same product the gripper or cup actually holds. ``evidence``:
+    what judges the trial (default: the simulation's physics, :class:`robot.sim_evidence.TrialEvidence`; a real
+    cell's tool signals, :class:`robot.real_cell.SignalEvidence`)."""
 
     def __init__(
         self,
-        cell: SimCell,
-        camera: CellCamera,
+        cell: ChainCell,
+        camera: ChainCamera,
         perceiver: Perceiver,
         catalog: Mapping[str, ProductGeometry],
         description: CellDescription,
         instance: int,
         bin_name: str,
         keyframer: Keyframer | None = None,
+        evidence: Evidence | None = None,
     ) -> None:
         if instance not in cell.products:
             raise ValueError(f"instance: no object {instance} in the cell (objects: {sorted(cell.products)})")
@@ -91,7 +94,11 @@ class TrialObject:
             release_mm=RELEASE_ABOVE_FLOOR_MM,
         )
         self.planner = CellPlanner.of(cell)
-        self.evidence = TrialEvidence(cell, instance, keyframer)
+        if evidence is None:
+            if not isinstance(cell, SimCell):
+                raise ValueError("evidence: a cell other than the simulation's judges its trials by its own evidence")
+            evidence = TrialEvidence(cell, instance, keyframer)
+        self.evidence = evidence
         self.where = "cluttered"  # where the object is to be picked from: cluttered, uncluttered, air (held up)
         self.brand_seen_in_clutter = False
         # and where it was seen facing up enough to stay on top when set down (None: it was not)

@@ -31,6 +31,7 @@ from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
 from robot.sim_evidence import Keyframer
 from robot.sim_placement import SimPlacementCell
+from robot.trial_outcomes import failure, lost, stage_outcomes
 from robot.trial_record import STAGES, Method, Stage, TrialRecord
 
 log = logging.getLogger(__name__)
@@ -130,20 +131,8 @@ def run_loaded(
     sim.tidy()
     T_final = cell.object_poses()[sim.instance]
     verdict = sim.verdict or judge_place(T_final, catalog[slug], description, spec.bin_name)
-    # "Pick Succ.: The picking stage is success if the robot can grasp the object without dropping it before
-    # placing it": a product that slipped from the fingers and landed in the bin anyway was not placed
-    picked = "pick" in ctx.entered and sim.evidence.stage_held("pick")
-    placed = picked and "place" in ctx.entered and verdict.success
-    if spec.method is Method.baseline:
-        outcomes: dict[Stage, bool | None] = {Stage.pick: picked, Stage.place: placed}
-    else:
-        first = "first_pick" in ctx.entered and sim.evidence.stage_held("first_pick")
-        reached = "pick" in ctx.entered
-        outcomes = {
-            Stage.first_pick: first,
-            Stage.second_pick: picked if reached else None,
-            Stage.place: placed if reached else None,
-        }
+    outcomes = stage_outcomes(spec.method, ctx.entered, sim.evidence, verdict.success)
+    placed = bool(outcomes[Stage.place])
     seconds["total"] = time.perf_counter() - started
     camera.T_world_cam = sim.fixed_T_world_cam.copy()  # the next item is looked for in the tote again
     return TrialRecord(
@@ -165,30 +154,9 @@ def run_loaded(
         sim_seconds=round(cell.time_s - t0, 3),
         final_T_world_obj=T_final.tolist(),
         final_place=verdict.where,
-        failure=None if placed else _failure(ctx.failure, verdict.reason, _lost(sim, ctx.entered, t0)),
+        failure=None if placed else failure(ctx.failure, verdict.reason, lost(sim.evidence, ctx.entered, t0)),
         keyframes=dict(sim.evidence.keyframes),
     )
-
-
-def _lost(sim: SimPlacementCell, entered: Sequence[str], t0: float) -> str | None:
-    """Which hold monitor lost the object and when (s since the trial began), for a pick judged lost though the
-    machine went on to the next stage believing it held."""
-    for stage, tool, then in (("first_pick", "cup", "pick"), ("pick", "gripper", "place")):
-        if stage in entered and then in entered and not sim.evidence.stage_held(stage):
-            lost = sim.evidence.monitors[stage].lost_at_s
-            when = f" at t = {lost - t0:.2f} s" if lost is not None else ""
-            return f"the {tool} lost the object{when}"
-    return None
-
-
-def _failure(machine: str | None, judged: str | None, lost: str | None = None) -> str | None:
-    """Why a trial failed: the machine's reason, with the judge's where the machine only knows the place failed;
-    a pick the evidence judged lost leads (the machine may have gone on to a place it believed in)."""
-    if machine is not None and machine.startswith("place: ") and judged:
-        machine = f"place: {judged}"
-    if lost is not None:
-        return f"{lost}; then {machine or judged}" if (machine or judged) else lost
-    return machine or judged
 
 
 def _top_first(cell: SimCell, instances: Sequence[int]) -> list[int]:

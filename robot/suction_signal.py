@@ -82,6 +82,11 @@ class SuctionSignal:
             self.slow += (1.0 - math.exp(-dt / th.slow_tau_s)) * (level - self.slow)
         self._t = t_s
 
+    @property
+    def live(self) -> bool:
+        """The vacuum is on and its grace window has passed: the signals say something."""
+        return self._live()
+
     def _live(self) -> bool:
         return (
             self._on_since is not None and self._t is not None and self._t - self._on_since >= self.thresholds.grace_s

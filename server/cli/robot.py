@@ -32,7 +32,7 @@ TOOLS = ("two-finger", "suction")
 VIEWS = ("overview", "fixed", "wrist", "shelf")
 
 
-def _cell_description(cell: Path | None) -> CellDescription:
+def cell_description(cell: Path | None) -> CellDescription:
     return _cell_file(cell)[0]
 
 
@@ -131,7 +131,7 @@ def picture(
         raise common.fail(f"--view: one of {', '.join(VIEWS)}, got {view!r}")
     if out.suffix.lower() != ".png" or out.is_dir() or not out.parent.is_dir():
         raise common.fail(f"--out: expected a .png file in an existing folder, got {str(out)!r}")
-    description = _cell_description(cell)
+    description = cell_description(cell)
     objects, _ = _scene(dataset, scene) if dataset or scene else (None, {})
     sim = _sim_cell(description, 0)
     if objects:
@@ -220,7 +220,7 @@ def pick(
         raise common.fail(f"--target: scene {dataset}/{scene} has no instance {target}")
     if stored is None and target is not None:
         raise common.fail("--target: only with --dataset and --scene")
-    sim = _sim_cell(_cell_description(cell), seed)
+    sim = _sim_cell(cell_description(cell), seed)
     geometry = {slug: p.geometry for slug, p in catalog.items()}
     wins, stages = 0, dict[str, int]()
     bar = tqdm(range(tries), unit="pick", desc=f"{tool} ({perception})")

@@ -130,9 +130,15 @@ def run(
     ] = None,
     keyframes: Annotated[bool, typer.Option(help="Render the key frames of every trial.")] = True,
     retry: Annotated[bool, typer.Option(help="Retry failed items in the tote once, at the scene's end.")] = True,
+    cell: Annotated[
+        Path | None,
+        typer.Option(help="A real cell's description file (both arms ur-rtde://HOST): run the trials on it."),
+    ] = None,
 ) -> None:
     """Run the placement trials of a method on every object of a benchmark (one trial each), storing each as it
-    ends; a re-run continues the run and never repeats a finished trial."""
+    ends; a re-run continues the run and never repeats a finished trial. In the simulated cell by default; with
+    --cell on the real cell it describes, the operator laying out each scene and confirming each place at the
+    prompt."""
     from tqdm import tqdm
 
     from server.services.trials_run import TrialsRequest, run_trials
@@ -152,6 +158,9 @@ def run(
         keyframes,
         retry,
     )
+    if cell is not None:
+        _run_real(request, cell, scheduler)
+        return
     s = common.settings()
     common.upgrade(s)
     db = common.database(s)
@@ -183,6 +192,53 @@ def run(
         db.dispose()
         if client is not None:
             client.close()
+    typer.echo(
+        f"run {report.run_id}: {report.ran} trial(s) run, {report.skipped} already done, {report.retried} retried; "
+        f"{report.placed} placed; {report.seconds:.1f} s"
+    )
+
+
+def _run_real(request: Any, cell: Path, scheduler: str | None) -> None:
+    """``trials run --cell FILE``: the trials on the real cell, one at a time, the operator at this prompt."""
+    from capture.hardware import ArmError
+    from robot.hardware import BackendUnavailable, ToolError
+    from robot.operator import OperatorStopped, PromptOperator
+    from server.cli.robot import cell_description
+    from server.services.trials_real import open_hardware, real_arms, run_real_trials
+
+    description = cell_description(cell)
+    if not real_arms(description):
+        raise common.fail("--cell: its arms are simulated (backend 'sim'); simulated trials run without --cell")
+    if scheduler or request.workers > 1:
+        raise common.fail("--cell: a real cell runs one trial at a time (no --workers, no --scheduler)")
+    if request.perception != "fcn":
+        raise common.fail("--perception: a real camera has no ground truth; use fcn with --model")
+    s = common.settings()
+    common.upgrade(s)
+    db = common.database(s)
+
+    def progress(done: int, total: int, what: str) -> None:
+        typer.echo(f"[{done}/{total}] {what}")
+
+    try:
+        with db.read_session() as session:
+            user = common.admin_user(session)
+        with open_hardware(description) as hardware:
+            operator = PromptOperator(input, typer.echo)
+            report = run_real_trials(
+                db, common.blobs(s), request, user, description, hardware, operator, progress=progress
+            )
+    except ServiceError as exc:
+        raise common.fail(exc.message) from None
+    except BackendUnavailable as exc:
+        raise common.fail(f"--cell: {exc}") from None
+    except (OperatorStopped, KeyboardInterrupt, ArmError, ToolError) as exc:
+        why = str(exc) or "interrupted"
+        raise common.fail(
+            f"stopped ({why}): every finished trial is stored; run the same command to continue"
+        ) from None
+    finally:
+        db.dispose()
     typer.echo(
         f"run {report.run_id}: {report.ran} trial(s) run, {report.skipped} already done, {report.retried} retried; "
         f"{report.placed} placed; {report.seconds:.1f} s"

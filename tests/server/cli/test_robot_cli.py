@@ -33,7 +33,7 @@ def test_a_bad_cell_file_names_the_file_once_and_the_field(textpnp: Run, tmp_pat
 def test_a_folder_as_the_cell_file_is_a_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # in-process (the command's own helper): each `textpnp` run costs seconds of imports
     with pytest.raises(typer.Exit) as exit_:
-        robot_cli._cell_description(tmp_path)
+        robot_cli.cell_description(tmp_path)
     assert exit_.value.exit_code == 1
     assert _one_line_error(capsys.readouterr().err).startswith(f"error: --cell: cannot read '{tmp_path}'")
 

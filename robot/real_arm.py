@@ -1,0 +1,156 @@
+"""A real UR arm behind the simulation's planner: every move the placement chains ask for is planned and checked
+first by :class:`robot.arms.SimPathArm` (reach, joint limits, joint jumps, the table, the links against the cell's
+totes and shelf) from the joints the controller reports, and only a move that passes all of it is commanded to the
+controller, as the same kind of move (a joint move as moveJ to the joints the planner chose, a line as moveL).
+
+So a trial on a real cell runs the very code of the simulated one (:mod:`robot.sim_placement`): the chains' twins
+(:meth:`SimPathArm.twin`) start from the real arm's joints, and a plan refused in the simulation is refused here
+before anything moves. Units: millimetres, radians; ``T_base_flange`` in the arm's DH base frame.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.hardware import ArmError
+from capture.kinematics import URModel, within_limits
+from robot.arms import CONTACT_SPEED_MM_S, ArmSpeeds, SimPathArm, nearest_solution
+from robot.hardware import PathArm
+from robot.link_clearance import LinkClearance
+
+log = logging.getLogger(__name__)
+
+
+class CheckedArm(SimPathArm):
+    """``real`` (a :class:`robot.hardware.PathArm`, e.g. :class:`capture.ur_rtde.URRTDEArm`) whose moves are planned
+    and checked as :class:`SimPathArm` plans them (``model``, ``T_world_base``, ``min_link_z_mm``, ``clearance``)
+    before the controller makes them. ``after_move`` is called after every motion (the trial's evidence samples the
+    tools' signals there)."""
+
+    def __init__(
+        self,
+        real: PathArm,
+        model: URModel,
+        T_world_base: NDArray[np.float64],
+        *,
+        speeds: ArmSpeeds | None = None,
+        min_link_z_mm: float | None = None,
+        clearance: LinkClearance | None = None,
+        after_move: Callable[[], None] | None = None,
+    ) -> None:
+        q = np.asarray(real.actual_joints(), np.float64)
+        if q.shape != (6,) or not within_limits(q, model=model):
+            raise ArmError(
+                f"{model.name}: the controller reports joints {np.round(np.degrees(q), 1).tolist()}°, outside the "
+                f"{model.name} limits the planner knows: is it a {model.name}?"
+            )
+        super().__init__(model, T_world_base, q, speeds=speeds, min_link_z_mm=min_link_z_mm, clearance=clearance)
+        self.real = real
+        self.after_move = after_move
+        # the moves made since :meth:`mark`, each as (a line?, the joints before it, the flange pose before it)
+        self._trail: list[tuple[bool, NDArray[np.float64], NDArray[np.float64]]] = []
+
+    def mark(self) -> None:
+        """Forget the moves made so far: :meth:`retrace` goes back no further than here."""
+        self._trail.clear()
+
+    def retrace(self) -> None:
+        """Go back the way the arm came since :meth:`mark`, move by move (a line back along its line, a joint move
+        back by joints), each checked as any move: how an arm stopped half way into a bin gets out of it."""
+        while self._trail:
+            line, q, T = self._trail.pop()
+            if line:
+                self._line_to(T)
+            else:
+                self._joints_to(q)
+
+    def _sync(self) -> None:
+        """The planner starts from where the controller says the arm is (an operator may have jogged it)."""
+        q = np.asarray(self.real.actual_joints(), np.float64)
+        if q.shape != (6,) or not within_limits(q, model=self.model):
+            raise ArmError(f"{self.model.name}: the controller reports joints {q.tolist()} outside the limits")
+        self._joints = q
+
+    def _before(self, line: bool) -> None:
+        self._sync()
+        self._trail.append((line, self._joints.copy(), super().actual_tcp_pose()))
+
+    def _moved(self) -> None:
+        self._sync()
+        if self.after_move is not None:
+            self.after_move()
+
+    def move_joints(self, joints: NDArray[np.float64]) -> None:
+        self._before(False)
+        self._joints_to(joints)
+
+    def _joints_to(self, joints: NDArray[np.float64]) -> None:
+        self._sync()
+        self.plan_joints(joints)
+        self.real.move_joints(np.asarray(joints, np.float64))
+        self._moved()
+
+    def move_pose(self, T_base_flange: NDArray[np.float64]) -> None:
+        """A joint move to the solution nearest the current joints, chosen and checked here, commanded as those
+        joints (the controller's own inverse kinematics could take another branch)."""
+        self._sync()
+        result = nearest_solution(self._pose(T_base_flange, "T_base_flange"), self._joints, model=self.model)
+        if result.joints is None:
+            raise ArmError(f"{self.model.name} target pose: {result.reason}")
+        self.move_joints(result.joints)
+
+    def move_linear(self, T_base_flange: NDArray[np.float64]) -> None:
+        self._before(True)
+        self._line_to(T_base_flange)
+
+    def _line_to(self, T_base_flange: NDArray[np.float64]) -> None:
+        self._sync()
+        self.plan_linear(T_base_flange)
+        self.real.move_linear(np.asarray(T_base_flange, np.float64))
+        self._moved()
+
+    def move_path(self, poses: Sequence[NDArray[np.float64]]) -> None:
+        self._sync()
+        self.plan_path(poses)
+        for T in poses:  # line by line: each a step of the way back
+            self._before(True)
+            self.real.move_linear(np.asarray(T, np.float64))
+            self._moved()
+
+    def move_until_contact(self, T_base_flange: NDArray[np.float64], speed_mm_s: float = CONTACT_SPEED_MM_S) -> bool:
+        """The whole line checked here, then the controller's slow line watched by its own contact detection."""
+        if not speed_mm_s > 0:
+            raise ValueError(f"speed_mm_s: must be > 0, got {speed_mm_s}")
+        self._before(True)
+        self.plan_path([T_base_flange])
+        touched = self.real.move_until_contact(np.asarray(T_base_flange, np.float64), speed_mm_s)
+        self._moved()
+        return touched
+
+    def actual_joints(self) -> NDArray[np.float64]:
+        return np.asarray(self.real.actual_joints(), np.float64)
+
+    def actual_tcp_pose(self) -> NDArray[np.float64]:
+        self._sync()
+        return super().actual_tcp_pose()
+
+    def twin(self) -> SimPathArm:
+        self._sync()
+        return super().twin()
+
+    def stop(self) -> None:
+        self.real.stop()
+
+    def teleport(self, joints: NDArray[np.float64] | Sequence[float]) -> None:
+        raise ArmError(f"{self.model.name}: a real arm is not put anywhere; it is moved (or jogged by an operator)")
+
+    @property
+    def protective_stopped(self) -> bool:
+        return bool(self.real.protective_stopped)
+
+    def unlock_protective_stop(self) -> None:
+        self.real.unlock_protective_stop()

@@ -1,0 +1,98 @@
+"""A placement trial on the real cell: the simulated cell's chains (:class:`robot.sim_placement.SimPlacementCell`,
+the same perception, planning, suction pick, presentation, grasp and place code) over the real hardware
+(:class:`robot.real_cell.RealCell`), judged by the tools' signals (:class:`robot.real_cell.SignalEvidence`) and the
+operator, who confirms each place (:mod:`robot.operator`).
+
+Units: millimetres, seconds (wall clock); ``T_world_*`` in the cell's world frame.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from capture.hardware import ArmError
+from robot.cell_spec import CellDescription
+from robot.grasps import ProductGeometry
+from robot.hardware import ToolError
+from robot.operator import Operator, PlaceQuestion
+from robot.perception import Perceiver
+from robot.real_cell import CellCameras, RealCell, SignalEvidence
+from robot.sim_placement import SimPlacementCell
+
+log = logging.getLogger(__name__)
+
+
+class RealPlacementCell(SimPlacementCell):
+    """One trial's :class:`robot.placement_fsm.PlacementCell` on ``cell``: object ``question.instance`` to bin
+    ``question.bin_name``, seen by ``cameras`` through ``perceiver``; ``operator`` confirms the place."""
+
+    def __init__(
+        self,
+        cell: RealCell,
+        cameras: CellCameras,
+        perceiver: Perceiver,
+        catalog: Mapping[str, ProductGeometry],
+        description: CellDescription,
+        question: PlaceQuestion,
+        operator: Operator,
+        keyframes: bool = True,
+    ) -> None:
+        self.real_cell, self.cameras = cell, cameras
+        self.operator, self.question = operator, question
+        self.confirmed: bool | None = None  # the operator's answer, once asked
+        evidence = SignalEvidence(cell, cameras, question.instance, keyframes)
+        cell.ur5.mark()
+        cell.ur3.mark()
+        super().__init__(
+            cell, cameras, perceiver, catalog, description, question.instance, question.bin_name, evidence=evidence
+        )
+
+    def uncluttered_view(self) -> NDArray[np.float64]:
+        """The second camera of the cell's file, over the uncluttered tote."""
+        if len(self.cameras.views) < 2:
+            raise ToolError(
+                "this cell has no camera over the uncluttered tote (the cell file's [uncluttered_camera]): the "
+                "active method cannot see an object it set down there"
+            )
+        return self.cameras.views[1][1].copy()
+
+    def place_confirmed(self) -> bool:
+        """The operator's word: in the designated bin, brand name out."""
+        self.confirmed = self.operator.confirm_place(self.question)
+        return self.confirmed
+
+    def tidy(self) -> None:
+        """After a trial: the vacuum off, the gripper open where it still holds something, both arms home by
+        checked moves. A move the planner refuses (an arm left where no checked path leads home) raises
+        :class:`capture.hardware.ArmError` for the operator: a real arm is not put anywhere."""
+        cell = self.real_cell
+        if cell.suction.vacuum:
+            cell.suction.vacuum_off()
+            self.evidence.stop("first_pick")
+            cell.wait(0.5)
+        with contextlib.suppress(ToolError):
+            if cell.gripper.object_detected:
+                cell.gripper.open()
+        cell.after_moves(None)
+        for arm, home in ((cell.ur3, cell.layout.ur3_home_joints), (cell.ur5, cell.layout.ur5_home_joints)):
+            target = np.asarray(home, np.float64)
+            if np.allclose(arm.actual_joints(), target, atol=1e-3):
+                continue
+            try:
+                arm.move_joints(target)
+            except ArmError as e:
+                # stopped half way (in a bin, over a tote): back the way it came, then home
+                log.info("tidy: %s: %s; retracing its moves", arm.model.name, e)
+                try:
+                    arm.retrace()
+                    arm.move_joints(target)
+                except ArmError as e2:
+                    raise ArmError(
+                        f"{arm.model.name} cannot go home by itself ({e2}): jog it clear, then re-run"
+                    ) from e2
+            arm.mark()

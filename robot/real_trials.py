@@ -1,0 +1,146 @@
+"""Placement trials on the real cell, scene by scene: the operator lays out a benchmark scene, its objects are tried
+top-most first (by the heights the benchmark stores), then the failed items the operator still sees in the tote
+are retried once each (NimbRo's APC system: "Failed objects are retried at the end of the picking sequence"). Each
+trial runs the method's state machine over :class:`robot.real_placement.RealPlacementCell` — the simulated trial's
+code on the real hardware — and its outcomes come from the tools' signals and the operator
+(:mod:`robot.trial_outcomes`). A brand-down object is not attempted by the baseline, as in the simulation.
+
+Units: millimetres, seconds (wall clock); poses in the cell's world frame.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import replace
+
+from robot.cell_scene import CellObject
+from robot.cell_spec import CellDescription
+from robot.grasps import ProductGeometry
+from robot.operator import InTote, LayOut, Operator, PlaceQuestion
+from robot.perception import Perceiver
+from robot.placement_fsm import Limits, TrialContext, run_machine
+from robot.real_cell import CellCameras, Laid, RealCell
+from robot.real_placement import RealPlacementCell
+from robot.sim_trial_run import TrialSpec, not_attempted
+from robot.trial_outcomes import failure, lost, stage_outcomes
+from robot.trial_record import Method, Stage, TrialRecord
+
+log = logging.getLogger(__name__)
+
+PerceiverFor = Callable[[Mapping[int, str]], Perceiver]  # the scene's products by instance → the perceiver
+
+
+def run_real_trial(
+    cell: RealCell,
+    cameras: CellCameras,
+    perceiver: Perceiver,
+    spec: TrialSpec,
+    description: CellDescription,
+    catalog: Mapping[str, ProductGeometry],
+    operator: Operator,
+    *,
+    keyframes: bool = True,
+    limits: Limits | None = None,
+) -> TrialRecord:
+    """Run ``spec`` on the scene as the cell holds it now: the record, pick outcomes from the tools' signals, the
+    place from the operator's answer."""
+    started = time.perf_counter()
+    t0 = cell.time_s
+    slug = cell.products[spec.instance].slug
+    question = PlaceQuestion(spec.scene, spec.instance, slug, spec.bin_name, spec.retry)
+    real = RealPlacementCell(cell, cameras, perceiver, catalog, description, question, operator, keyframes)
+    ctx = TrialContext(real, spec.method, limits or Limits())
+    seconds: dict[str, float] = {}
+    try:
+        transitions = run_machine(ctx, seconds)
+    finally:
+        cameras.T_world_cam = cameras.views[0][1].copy()  # the next item is looked for in the tote again
+        real.tidy()
+    confirmed = bool(real.confirmed)
+    outcomes = stage_outcomes(spec.method, ctx.entered, real.evidence, confirmed)
+    placed = bool(outcomes[Stage.place])
+    judged = None if real.confirmed is None or confirmed else "the operator saw it elsewhere or brand in"
+    seconds["total"] = time.perf_counter() - started
+    return TrialRecord(
+        spec.method,
+        spec.scene,
+        spec.instance,
+        slug,
+        spec.subset,
+        spec.brand_facing,
+        spec.bin_name,
+        spec.seed,
+        spec.perception,
+        attempted=True,
+        outcomes=outcomes,
+        retry=spec.retry,
+        transitions=[replace(t, t_s=max(0.0, round(t.t_s - t0, 4))) for t in transitions],
+        traces=real.evidence.traces_json(),
+        seconds={k: round(v, 4) for k, v in seconds.items()},
+        sim_seconds=round(cell.time_s - t0, 3),  # the cell's own clock: wall seconds here
+        final_T_world_obj=None,  # a real cell does not track its objects
+        final_place=spec.bin_name if placed else None,
+        failure=None if placed else failure(ctx.failure, judged, lost(real.evidence, ctx.entered, t0)),
+        keyframes=dict(real.evidence.keyframes),
+    )
+
+
+def run_real_scene(
+    cell: RealCell,
+    cameras: CellCameras,
+    objects: Sequence[CellObject],
+    specs: Sequence[TrialSpec],
+    description: CellDescription,
+    perceiver_for: PerceiverFor,
+    catalog: Mapping[str, ProductGeometry],
+    operator: Operator,
+    *,
+    skip: frozenset[tuple[int, bool]] = frozenset(),
+    retry: bool = True,
+    keyframes: bool = True,
+    limits: Limits | None = None,
+) -> Iterator[TrialRecord]:
+    """Clear one scene on the real cell: the operator lays it out, ``specs`` (one first attempt per object) are
+    tried top-most first, then the failed ones the operator still sees in the tote are retried; each record is
+    yielded as its trial ends (store it then: a real trial is not replayed). ``skip``: (instance, retry) of trials
+    already stored (a resumed run: the operator lays out only what is left)."""
+    by_instance = {s.instance: s for s in specs}
+    if len(by_instance) != len(specs) or any(s.retry for s in specs):
+        raise ValueError("specs: one first attempt per object expected")
+    slugs = {o.instance: o.product.slug for o in objects}
+    for spec in specs:
+        if spec.instance not in slugs:
+            raise ValueError(f"specs: no object {spec.instance} in scene {spec.scene!r}")
+        if spec.method is Method.baseline and spec.brand_facing == "down" and (spec.instance, False) not in skip:
+            yield not_attempted(spec, slugs[spec.instance])
+    todo = [
+        s
+        for s in specs
+        if (s.instance, False) not in skip and not (s.method is Method.baseline and s.brand_facing == "down")
+    ]
+    height = {o.instance: float(o.T_world_obj[2, 3]) for o in objects}
+    todo.sort(key=lambda s: (-round(height[s.instance], 1), s.instance))
+    scene = specs[0].scene if specs else ""
+    left = [o for o in objects if o.instance in {s.instance for s in todo}]
+    if not left:
+        return
+    operator.lay_out(LayOut(scene, tuple((o.instance, o.product.slug) for o in left)))
+    cell.lay_out({o.instance: Laid(o.product.slug, o.T_world_obj.copy()) for o in left})
+    perceiver = perceiver_for(slugs)
+    failed: list[int] = []
+    for spec in todo:
+        record = run_real_trial(
+            cell, cameras, perceiver, spec, description, catalog, operator, keyframes=keyframes, limits=limits
+        )
+        if not record.succeeded:
+            failed.append(spec.instance)
+        yield record
+    if retry:
+        for instance in failed:
+            if operator.still_in_tote(InTote(scene, instance, slugs[instance])):
+                again = replace(by_instance[instance], retry=True)
+                yield run_real_trial(
+                    cell, cameras, perceiver, again, description, catalog, operator, keyframes=keyframes, limits=limits
+                )

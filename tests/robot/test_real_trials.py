@@ -1,0 +1,128 @@
+"""Placement trials on a real cell through the simulated trial's own code, at the hardware's protocol boundaries
+(:mod:`tests.robot.real_rig`): ur-rtde's interfaces answered as a controller answers them, the Robotiq URCap and the
+RTDE vacuum IO as peer processes, a camera that sees the scene laid out, an operator at a scripted prompt."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+from capture.hardware import ArmError
+from robot.cell_scene import CellObject, CellProduct
+from robot.cell_spec import default_cell
+from robot.perception import GroundTruthPerceiver, Perceiver
+from robot.real_trials import run_real_scene
+from robot.sim_trial_run import TrialSpec
+from robot.trial_record import Method, Stage, TrialRecord
+from synth.poses import brand_rotation, resting_pose
+from synth.products import demo_catalog
+from tests.robot.real_rig import Rig, ScriptedOperator, real_rig
+
+CATALOG = {
+    p.slug: CellProduct(p.slug, p.shape, p.size_mm, p.brand_region.as_dict(), p.barcode_region.as_dict(), p.faces)
+    for p in demo_catalog()
+}
+GEOMETRY = {slug: p.geometry for slug, p in CATALOG.items()}
+
+
+@pytest.fixture
+def rig(request: pytest.FixtureRequest) -> Iterator[Any]:
+    """A factory of the real cell over fake peers: ``object_at`` where an object stops the closing fingers."""
+    with real_rig(f"{request.node.nodeid}-a", 120.0) as holding, real_rig(f"{request.node.nodeid}-b", None) as empty:
+        yield lambda object_at: holding if object_at is not None else empty
+
+
+def _obj(instance: int, slug: str, facing: str, x: float, y: float, yaw: float) -> CellObject:
+    p = CATALOG[slug]
+    assert p.brand_region is not None
+    R = brand_rotation(p.shape, p.brand_region, facing, yaw)
+    return CellObject(instance, p, resting_pose(p.shape, dict(p.size_mm), R, x, y))
+
+
+def _run(rig: Rig, objects: list[CellObject], method: Method, answers: list[str]) -> tuple[list[TrialRecord], Any]:
+    operator = ScriptedOperator(rig.tote, answers, {"s-1": objects})
+
+    def perceiver_for(slugs: Any) -> Perceiver:
+        return GroundTruthPerceiver(rig.tote.ground_truth, dict(slugs))
+
+    specs = [TrialSpec(method, "s-1", "single-1", o.instance, "up", "A1", 0, "fcn") for o in objects]
+    records = run_real_scene(rig.cell, rig.cameras, objects, specs, default_cell(), perceiver_for, GEOMETRY, operator)
+    return list(records), operator
+
+
+def test_a_baseline_trial_on_the_real_cell_is_judged_by_the_gripper_and_the_operator(rig: Any) -> None:
+    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    r = rig(120.0)
+    (record,), operator = _run(r, objects, Method.baseline, ["y", "y"])
+    assert record.outcomes == {Stage.pick: True, Stage.place: True}, record.failure
+    assert [t.target for t in record.transitions] == [
+        "plan", "pick", "check_grasp", "place", "check_place", "placed"
+    ]  # fmt: skip
+    assert operator.asked[0].startswith("Is the scene laid out") and "in bin A1" in operator.asked[1]
+    assert "demo-iris (object 1)" in operator.said[0]
+    # the route ran on the controller: into the tote and the bin by lines, home by a joint move at the end
+    kinds = [k for k, _ in r.ur5.calls]
+    assert kinds.count("moveL") >= 4 and kinds[-1] == "moveJ"
+    np.testing.assert_allclose(r.ur5.q, r.cell.layout.ur5_home_joints, atol=1e-9)
+    assert not r.ur3.calls  # the baseline leaves the UR3 alone
+    held = record.traces["held.pick"]
+    assert len(held) >= 3 and all(h == 1.0 for _, h in held)  # sampled after every motion from lift to release
+    assert set(record.keyframes) == {"perceive", "grasp", "lift", "place"}
+
+
+def test_a_grasp_the_gripper_never_feels_gives_up_and_is_not_retried_once_gone(rig: Any) -> None:
+    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    (record,), operator = _run(rig(None), objects, Method.baseline, ["y", "n"])  # the fingers close on nothing
+    assert record.outcomes == {Stage.pick: False, Stage.place: False}
+    assert record.failure == "grasp lost: gave up after 2 grasps"
+    assert not any("in bin" in q for q in operator.asked)  # no place to confirm
+    assert "still lie in the cluttered tote" in operator.asked[-1]  # answered no: no retry
+
+
+def test_a_place_the_operator_does_not_confirm_fails_the_place_only(rig: Any) -> None:
+    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    (first, again), _ = _run(rig(120.0), objects, Method.baseline, ["y", "n", "y", "y"])
+    assert first.outcomes == {Stage.pick: True, Stage.place: False}
+    assert first.failure == "place: the operator saw it elsewhere or brand in"
+    assert again.retry and again.outcomes == {Stage.pick: True, Stage.place: True}
+
+
+def test_the_active_method_needs_a_camera_over_the_uncluttered_tote(rig: Any) -> None:
+    """The cup attaches (the sensor reads a seal once the valve opens), the brand name was seen facing up, so the
+    object is to be set down in the uncluttered tote: a cell without a camera there says so and gives up."""
+    objects = [_obj(1, "demo-juno", "up", 0.0, 0.0, 0.0)]
+    r = rig(120.0)
+    (first, *_), _ = _run(r, objects, Method.active, ["y", "n"])
+    assert first.outcomes[Stage.first_pick] is True
+    assert first.failure is not None and "no camera over the uncluttered tote" in first.failure
+    assert r.ur3.calls and not r.cell.suction.vacuum  # it sucked, and let go before the trial ended
+    np.testing.assert_allclose(r.ur3.q, r.cell.layout.ur3_home_joints, atol=1e-9)
+
+
+def test_a_move_the_planner_refuses_never_reaches_the_controller(rig: Any) -> None:
+    r = rig(None)
+    T = r.cell.ur5.actual_tcp_pose().copy()
+    T[2, 3] = -900.0  # the flange through the table
+    with pytest.raises(ArmError):
+        r.cell.ur5.move_linear(T)
+    assert r.ur5.calls == []
+
+
+def test_an_arm_stopped_half_way_retraces_its_moves_back(rig: Any) -> None:
+    """How the trial's tidy gets an arm out of a bin: line back along each line, joints back by joints."""
+    r = rig(None)
+    arm = r.cell.ur5
+    start = arm.actual_joints()
+    arm.mark()
+    T = arm.actual_tcp_pose().copy()
+    T[0, 3] += 60.0
+    arm.move_pose(T)
+    T[2, 3] -= 80.0
+    arm.move_linear(T)
+    r.ur5.calls.clear()
+    arm.retrace()
+    assert [k for k, _ in r.ur5.calls] == ["moveL", "moveJ"]
+    np.testing.assert_allclose(r.ur5.q, start, atol=1e-9)
