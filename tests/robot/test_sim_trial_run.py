@@ -177,6 +177,7 @@ def test_an_object_that_shifts_in_the_tool_and_is_held_again_is_no_drop(cell: Si
             mujoco.mj_forward(cell.model, cell.data)
 
         evidence = sim.evidence
+        assert isinstance(evidence, TrialEvidence)
         evidence.start("pick")
         held = frozenset({1})
         assert evidence.held("pick", held)
@@ -275,11 +276,13 @@ def test_an_object_knocked_off_the_cup_as_it_is_presented_is_sucked_again(
 
     def knock_then_present(self: SuctionChain) -> str:
         if not knocked:  # the first presentation only: the object pulled off the cup, back into the tote
-            knocked.append(self.cell.time_s)
-            self.cell.push(self.instance, (0.0, 0.0, -40.0))
-            self.cell.wait(0.2)
-            self.cell.push(self.instance, (0.0, 0.0, 0.0))
-            self.cell.wait(0.5)
+            sim = self.cell
+            assert isinstance(sim, SimCell)
+            knocked.append(sim.time_s)
+            sim.push(self.instance, (0.0, 0.0, -40.0))
+            sim.wait(0.2)
+            sim.push(self.instance, (0.0, 0.0, 0.0))
+            sim.wait(0.5)
         return present(self)
 
     monkeypatch.setattr(SuctionChain, "_present", knock_then_present)

@@ -140,3 +140,40 @@ def test_a_dask_cluster_runs_the_same_trials_as_the_local_process(
         "trials", "run", "--benchmark", "dask", "--method", "active", "--scheduler", "tcp://127.0.0.1:1", check=False
     )
     assert bad.returncode == 1 and "--scheduler: cannot reach" in bad.stderr
+
+
+def _cell_file(tmp_path: Path, real: bool) -> Path:
+    """The paper's cell, its arms real on controllers nobody listens at (a loopback address) where ``real``."""
+    import dataclasses
+
+    from robot.cell_file import save_cell
+    from robot.cell_spec import default_cell
+
+    desc = default_cell()
+    if real:
+        arms = {role: dataclasses.replace(arm, backend="ur-rtde://127.0.0.9") for role, arm in desc.arms.items()}
+        camera = dataclasses.replace(desc.camera, backend="realsense:000000000000")
+        desc = dataclasses.replace(desc, arms=arms, camera=camera)
+    path = tmp_path / ("real.toml" if real else "sim.toml")
+    save_cell(desc, path)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("real", "args", "message"),
+    [
+        (False, ["--perception", "fcn", "--model", "1"], "error: --cell: its arms are simulated"),
+        (True, [], "error: --perception: a real camera has no ground truth"),
+        (True, ["--perception", "fcn", "--model", "1", "--workers", "2"], "error: --cell: a real cell runs one"),
+        (True, ["--perception", "fcn", "--model", "1"], "error: --cell: ur-rtde://127.0.0.9"),
+    ],
+)
+def test_a_real_cell_run_refuses_what_it_cannot_do_in_one_line(
+    textpnp: Run, tmp_path: Path, real: bool, args: list[str], message: str
+) -> None:
+    cell = _cell_file(tmp_path, real)
+    done = textpnp(
+        "trials", "run", "--benchmark", "simbench", "--method", "baseline", "--cell", str(cell), *args, check=False
+    )
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert message in done.stderr, done.stderr
