@@ -232,3 +232,29 @@ class HoldMonitor:
     def trace(self) -> list[list[float]]:
         """The samples as rows ``[t_s, 1.0 held / 0.0 not]`` (for :attr:`robot.trial_record.TrialRecord.traces`)."""
         return [[t, 1.0 if held else 0.0] for t, held in self.samples]
+
+
+class StageWatches:
+    """The hold monitors of a trial's two pick stages (``first_pick``: the cup, ``pick``: the gripper) and the tools'
+    traces: what both the simulated and the real evidence keep and report."""
+
+    def __init__(self) -> None:
+        self.monitors = {"first_pick": HoldMonitor(), "pick": HoldMonitor()}
+        self.traces: dict[str, list[list[float]]] = {"gripper": [], "suction": []}
+
+    def watching(self, stage: str) -> bool:
+        monitor = self.monitors[stage]
+        return monitor.start_s is not None and monitor.stop_s is None
+
+    def stage_held(self, stage: str) -> bool:
+        """Whether the tool of ``stage`` held the object from its lift until its release, sampled throughout."""
+        return self.monitors[stage].held_throughout
+
+    def lost_at_s(self, stage: str) -> float | None:
+        """When (s of the cell's clock) the tool of ``stage`` lost the object, None where it did not."""
+        return self.monitors[stage].lost_at_s
+
+    def traces_json(self) -> dict[str, list[list[float]]]:
+        out = dict(self.traces)
+        out.update({f"held.{k}": m.trace() for k, m in self.monitors.items() if m.start_s is not None})
+        return out

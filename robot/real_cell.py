@@ -29,7 +29,7 @@ from robot.cell_boxes import static_boxes
 from robot.chain_cell import ChainGripper, HasSlug
 from robot.hardware import PathArm, Suction, ToolError
 from robot.link_clearance import LinkClearance
-from robot.place_check import HoldMonitor
+from robot.place_check import HoldMonitor, StageWatches
 from robot.real_arm import CheckedArm
 from robot.sim_model import SimCellLayout
 from robot.suction_signal import SuctionSignal, SuctionThresholds
@@ -225,7 +225,7 @@ class CellCameras:
                 close()
 
 
-class SignalEvidence:
+class SignalEvidence(StageWatches):
     """The evidence of a real trial on object ``instance``: per pick stage a :class:`robot.place_check.HoldMonitor`
     fed the stage tool's signal (the gripper's "object detected" for ``pick``, the suction's "well attached" for
     ``first_pick``) after every motion and wait of ``cell`` from the stage's lift to its release; the signals as
@@ -237,8 +237,7 @@ class SignalEvidence:
         self.instance = instance
         self.want_keyframes = keyframes
         self.keyframes: dict[str, bytes] = {}
-        self.monitors = {"first_pick": HoldMonitor(), "pick": HoldMonitor()}
-        self.traces: dict[str, list[list[float]]] = {"gripper": [], "suction": []}
+        super().__init__()
         cell.after_moves(self.sample)
 
     def start(self, stage: str) -> None:
@@ -247,9 +246,8 @@ class SignalEvidence:
         self.sample()
 
     def stop(self, stage: str) -> None:
-        monitor = self.monitors[stage]
-        if monitor.start_s is not None and monitor.stop_s is None:
-            monitor.stop(self.cell.time_s)
+        if self.watching(stage):
+            self.monitors[stage].stop(self.cell.time_s)
 
     def sample(self) -> None:
         """Read both tools' signals now: into the traces, and into a stage being watched."""
@@ -265,9 +263,8 @@ class SignalEvidence:
             detected = attached = False
             live = True
         for stage, held in (("pick", detected), ("first_pick", attached)):
-            monitor = self.monitors[stage]
-            if monitor.start_s is not None and monitor.stop_s is None and (stage == "pick" or live):
-                monitor.sample(t, held)
+            if self.watching(stage) and (stage == "pick" or live):
+                self.monitors[stage].sample(t, held)
 
     def keyframe(self, moment: str) -> None:
         """The fixed camera's colour image at ``moment`` (the first time it comes), as PNG."""
@@ -283,14 +280,3 @@ class SignalEvidence:
         buffer = io.BytesIO()
         Image.fromarray(rgbd.colour).save(buffer, format="PNG", optimize=True)
         self.keyframes[moment] = buffer.getvalue()
-
-    def stage_held(self, stage: str) -> bool:
-        return self.monitors[stage].held_throughout
-
-    def lost_at_s(self, stage: str) -> float | None:
-        return self.monitors[stage].lost_at_s
-
-    def traces_json(self) -> dict[str, list[list[float]]]:
-        out = dict(self.traces)
-        out.update({f"held.{k}": m.trace() for k, m in self.monitors.items() if m.start_s is not None})
-        return out

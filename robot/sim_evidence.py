@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from robot.place_check import HoldMonitor
+from robot.place_check import HoldMonitor, StageWatches
 from robot.sim_cell import SimCell
 from robot.sim_model import MM
 
@@ -41,7 +41,7 @@ def png_keyframe(cell: SimCell, moment: str) -> bytes:
     return buffer.getvalue()
 
 
-class TrialEvidence:
+class TrialEvidence(StageWatches):
     """The evidence of one trial on object ``instance`` in ``cell`` (watched from construction on); ``keyframer``
     (None: no pictures) renders the moments asked for. :attr:`instance` follows the object the trial is about (a
     copy of the same product may be the one a tool took)."""
@@ -51,8 +51,7 @@ class TrialEvidence:
         self.instance = instance
         self.keyframer = keyframer
         self.keyframes: dict[str, bytes] = {}
-        self.monitors = {"first_pick": HoldMonitor(), "pick": HoldMonitor()}
-        self.traces: dict[str, list[list[float]]] = {"gripper": [], "suction": []}
+        super().__init__()
         self._held_at: dict[str, NDArray[np.float64]] = {}
         m = cell.model
         self._tool_bodies = {
@@ -74,9 +73,8 @@ class TrialEvidence:
 
     def stop(self, stage: str) -> None:
         """A stage's watch ends (the release), unless it never began or has already ended."""
-        monitor = self.monitors[stage]
-        if monitor.start_s is not None and monitor.stop_s is None:
-            monitor.stop(self.cell.time_s)
+        if self.watching(stage):
+            self.monitors[stage].stop(self.cell.time_s)
 
     def held(self, stage: str, touching: frozenset[int]) -> bool:
         """Held: the tool touches the object as holding it (both pads / the cup with vacuum), or the object has
@@ -94,9 +92,8 @@ class TrialEvidence:
         grip = self.cell.held_by("gripper")
         cup = self.cell.held_by("suction")
         for stage, touching in (("pick", grip), ("first_pick", cup)):
-            monitor = self.monitors[stage]
-            if monitor.start_s is not None and monitor.stop_s is None:
-                monitor.sample(t, self.held(stage, touching))
+            if self.watching(stage):
+                self.monitors[stage].sample(t, self.held(stage, touching))
         g, s = self.cell.gripper, self.cell.suction
         self.traces["gripper"].append([round(t, 3), round(g.opening_mm, 2), float(g.object_detected)])
         self.traces["suction"].append(
@@ -107,19 +104,6 @@ class TrialEvidence:
         """Render ``moment`` once (the first time it comes), where pictures are wanted."""
         if self.keyframer is not None and moment not in self.keyframes:
             self.keyframes[moment] = self.keyframer(self.cell, moment)
-
-    def stage_held(self, stage: str) -> bool:
-        """Whether the tool of ``stage`` held the object from its lift until its release, sampled throughout."""
-        return self.monitors[stage].held_throughout
-
-    def lost_at_s(self, stage: str) -> float | None:
-        """When (s of simulated time) the tool of ``stage`` lost the object, None where it did not."""
-        return self.monitors[stage].lost_at_s
-
-    def traces_json(self) -> dict[str, list[list[float]]]:
-        out = dict(self.traces)
-        out.update({f"held.{k}": m.trace() for k, m in self.monitors.items() if m.start_s is not None})
-        return out
 
 
 __all__ = ["DROP_MM", "WATCH_S", "Keyframer", "TrialEvidence", "png_keyframe"]
