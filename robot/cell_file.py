@@ -53,7 +53,7 @@ from robot.robotiq import GRIPPER_MODELS
 
 FORMAT_VERSION = 1
 MAX_ROWS = 26  # bins are named by a row letter
-TOP_KEYS = ("arms", "camera", "name", "shelf", "table_top_z_mm", "tools", "totes", "version")
+TOP_KEYS = ("arms", "camera", "name", "shelf", "table_top_z_mm", "tools", "totes", "uncluttered_camera", "version")
 
 __all__ = [
     "ARM_ROLES",
@@ -320,6 +320,22 @@ def _tools(t: _Table, arms: dict[str, ArmSpec]) -> ToolsSpec:
     return ToolsSpec(gripper, suction)
 
 
+def _camera(c: _Table) -> CameraSpec:
+    """A camera's table: its pose, intrinsics, backend and depth range."""
+    i = c.table("intrinsics")
+    fx, fy = (i.number(k, positive=True) for k in ("fx", "fy"))
+    cx, cy = (i.number(k, low=0.0) for k in ("cx", "cy"))
+    width, height = (i.integer(k, low=1, high=100_000) for k in ("width", "height"))
+    intrinsics = Intrinsics(fx, fy, cx, cy, width, height)
+    i.done()
+    depth_range = c.numbers("depth_range_mm", 2, (200.0, 1500.0), unit="mm", positive=True)
+    if depth_range[0] >= depth_range[1]:
+        raise ValueError(f"{c.at('depth_range_mm')}: near below far, got {list(depth_range)}")
+    camera = CameraSpec(c.pose("pose"), intrinsics, _backend(c, "backend", camera_spec), depth_range)
+    c.done()
+    return camera
+
+
 def parse_cell(document: dict[str, Any]) -> CellDescription:
     """A cell description from a parsed TOML document; ValueError naming the field on anything wrong."""
     top = _Table(document, "")
@@ -337,22 +353,12 @@ def parse_cell(document: dict[str, Any]) -> CellDescription:
     _roles(totes_t, TOTE_ROLES)
     totes = {role: _box(totes_t.table(role)) for role in TOTE_ROLES}
     totes_t.done()
-    c = top.table("camera")
-    i = c.table("intrinsics")
-    fx, fy = (i.number(k, positive=True) for k in ("fx", "fy"))
-    cx, cy = (i.number(k, low=0.0) for k in ("cx", "cy"))
-    width, height = (i.integer(k, low=1, high=100_000) for k in ("width", "height"))
-    intrinsics = Intrinsics(fx, fy, cx, cy, width, height)
-    i.done()
-    depth_range = c.numbers("depth_range_mm", 2, (200.0, 1500.0), unit="mm", positive=True)
-    if depth_range[0] >= depth_range[1]:
-        raise ValueError(f"{c.at('depth_range_mm')}: near below far, got {list(depth_range)}")
-    camera = CameraSpec(c.pose("pose"), intrinsics, _backend(c, "backend", camera_spec), depth_range)
-    c.done()
+    camera = _camera(top.table("camera"))
+    uncluttered = _camera(top.table("uncluttered_camera")) if top.has("uncluttered_camera") else None
     shelf = _shelf(top.table("shelf"))
     tools = _tools(top.table("tools"), arms)
     table_top = top.number("table_top_z_mm", CellDescription.table_top_z_mm)
-    desc = CellDescription(top.text("name", "cell"), arms, camera, totes, shelf, tools, table_top)
+    desc = CellDescription(top.text("name", "cell"), arms, camera, totes, shelf, tools, table_top, uncluttered)
     top.done()
     _apart(desc)
     return desc
@@ -423,6 +429,8 @@ def dump_cell(desc: CellDescription) -> str:
     for role, arm in desc.arms.items():
         _section(f"[arms.{role}]", arm, out)
     _section("[camera]", desc.camera, out)
+    if desc.uncluttered_camera is not None:
+        _section("[uncluttered_camera]", desc.uncluttered_camera, out)
     for role, tote in desc.totes.items():
         _section(f"[totes.{role}]", tote, out)
     _section("[shelf]", desc.shelf, out)

@@ -242,6 +242,9 @@ class CellDescription:
     shelf: ShelfSpec
     tools: ToolsSpec = field(default_factory=ToolsSpec)
     table_top_z_mm: float = -8.0
+    # a real cell's camera over the uncluttered tote, where the active method looks at what it set down (the
+    # simulation renders that view without one)
+    uncluttered_camera: CameraSpec | None = None
 
 
 # --- the paper's cell -------------------------------------------------------------------------------------------------

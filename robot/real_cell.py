@@ -200,6 +200,11 @@ class CellCameras:
         self.views = [(camera, np.asarray(T, np.float64)) for camera, T in views]
         self.T_world_cam = self.views[0][1].copy()
 
+    @property
+    def current(self) -> Camera:
+        """The camera the next capture takes (the one at :attr:`T_world_cam`); :class:`ToolError` if none is."""
+        return self._current()
+
     def _current(self) -> Camera:
         for camera, T in self.views:
             near = float(np.linalg.norm(T[:3, 3] - self.T_world_cam[:3, 3])) < SAME_VIEW_MM

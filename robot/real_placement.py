@@ -53,7 +53,7 @@ class RealPlacementCell(SimPlacementCell):
         )
 
     def uncluttered_view(self) -> NDArray[np.float64]:
-        """The second camera of the cell's file, over the uncluttered tote."""
+        """The cell file's ``[uncluttered_camera]`` (the second of :attr:`cameras`' views)."""
         if len(self.cameras.views) < 2:
             raise ToolError(
                 "this cell has no camera over the uncluttered tote (the cell file's [uncluttered_camera]): the "

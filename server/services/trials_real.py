@@ -57,8 +57,9 @@ def real_arms(description: CellDescription) -> list[str]:
 
 @contextlib.contextmanager
 def open_hardware(description: CellDescription) -> Iterator[RealHardware]:
-    """Open every device of a real cell's description (both arms, the gripper, the cup, the fixed camera); a device
-    that cannot be reached is :class:`robot.hardware.BackendUnavailable` naming it, and what was opened is closed."""
+    """Open every device of a real cell's description (both arms, the gripper, the cup, the fixed camera and the one
+    over the uncluttered tote where the file gives it); a device that cannot be reached is
+    :class:`robot.hardware.BackendUnavailable` naming it, and what was opened is closed."""
     simulated = [role for role in description.arms if role not in real_arms(description)]
     if simulated:
         raise InvalidInput("cell", f"arms.{simulated[0]}.backend is {SIM!r}: trials on a real cell need both arms real")
@@ -77,15 +78,20 @@ def open_hardware(description: CellDescription) -> Iterator[RealHardware]:
         cup = open_suction(description)
         assert isinstance(cup, RTDEVacuum)
         stack.callback(cup.close)
-        try:
-            camera = open_camera(description.camera.backend)
-        except (RuntimeError, ValueError) as exc:
-            raise BackendUnavailable(f"camera {description.camera.backend}: {exc}") from None
-        stack.callback(camera.close)
+        views = []
+        for spec in (description.camera, description.uncluttered_camera):
+            if spec is None:
+                continue
+            try:
+                camera = open_camera(spec.backend)
+            except (RuntimeError, ValueError) as exc:
+                raise BackendUnavailable(f"camera {spec.backend}: {exc}") from None
+            stack.callback(camera.close)
+            views.append((camera, spec.T_world_cam))
         gripper.activate()
         layout = SimCellLayout.from_cell(description)
         cell = RealCell(layout, arms["ur5"], arms["ur3"], gripper, CellSuction(cup))
-        cameras = CellCameras([(camera, description.camera.T_world_cam)])
+        cameras = CellCameras(views)
         yield RealHardware(cell, cameras, stack.close)
 
 

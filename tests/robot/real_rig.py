@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from capture.hardware import RGBD, Intrinsics
+from capture.hardware import RGBD, Camera, Intrinsics
 from capture.kinematics import (
     UR3,
     UR5,
@@ -30,7 +30,7 @@ from robot.cell_spec import default_cell
 from robot.operator import LayOut, PromptOperator
 from robot.real_cell import CellCameras, CellSuction, RealCell
 from robot.robotiq import URCAP_PORT, RobotiqGripper, gripper_model
-from robot.sim_camera import CellCamera
+from robot.sim_camera import CellCamera, looking_down
 from robot.sim_cell import SimCell
 from robot.sim_layout import SimCellLayout
 from robot.vacuum import RTDEVacuum
@@ -149,6 +149,22 @@ class RenderedTote:
             self.camera = None
 
 
+class EmptyTote:
+    """A camera looking straight down from ``T_world_cam`` on an empty tote floor ``height_mm`` below it: grey, flat
+    depth, nothing labelled (the fakes do not move objects, so nothing set down there ever shows)."""
+
+    def __init__(self, T_world_cam: NDArray[np.float64], intrinsics: Intrinsics, height_mm: float) -> None:
+        self.T_world_cam, self.intrinsics, self.height_mm = T_world_cam, intrinsics, height_mm
+        self.depth_scale_mm = 1.0
+
+    def capture(self) -> RGBD:
+        h, w = self.intrinsics.height, self.intrinsics.width
+        return RGBD(np.full((h, w, 3), 128, np.uint8), np.full((h, w), round(self.height_mm), np.uint16))
+
+    def ground_truth(self) -> tuple[LabelRecord, ...]:
+        return ()
+
+
 class ScriptedOperator(PromptOperator):
     """The operator at a prompt typing ``answers`` in order, every line shown and question asked noted; laying out a
     scene puts ``scenes[name]`` in front of the camera."""
@@ -183,9 +199,9 @@ class Rig:
 
 
 @contextmanager
-def real_rig(nodeid: str, object_at: float | None) -> Iterator[Rig]:
+def real_rig(nodeid: str, object_at: float | None, uncluttered_camera: bool = False) -> Iterator[Rig]:
     """The paper's cell over fake peers: ``object_at`` where an object stops the closing fingers (counts; None:
-    nothing between them)."""
+    nothing between them); ``uncluttered_camera``: a second camera, 700 mm above the uncluttered tote."""
     layout = SimCellLayout.from_cell(default_cell())
     with peers(nodeid, URCAP_PORT) as launch:
         options = ["--activation-s", "0.05"] + ([] if object_at is None else ["--object-at", str(object_at)])
@@ -202,7 +218,13 @@ def real_rig(nodeid: str, object_at: float | None) -> Iterator[Rig]:
         tote = RenderedTote(layout)
         try:
             cell = RealCell(layout, _arm(ur5), _arm(ur3), gripper, CellSuction(cup))
-            yield Rig(cell, CellCameras([(tote, default_cell().camera.T_world_cam)]), tote, ur5, ur3)
+            fixed = default_cell().camera
+            views: list[tuple[Camera, NDArray[np.float64]]] = [(tote, fixed.T_world_cam)]
+            if uncluttered_camera:
+                centre = layout.uncluttered_tote.T_world_tote[:3, 3]
+                T = looking_down((float(centre[0]), float(centre[1]), float(centre[2])), 700.0)
+                views.append((EmptyTote(T, fixed.intrinsics, 700.0), T))
+            yield Rig(cell, CellCameras(views), tote, ur5, ur3)
         finally:
             tote.close()
             cup.close()

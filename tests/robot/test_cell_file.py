@@ -286,3 +286,17 @@ def test_a_misspelt_table_is_named_and_a_byte_order_mark_is_read(tmp_path: Path)
     bom = tmp_path / "bom.toml"
     bom.write_text("\ufeff" + dump_cell(default_cell()), encoding="utf-8")
     assert load_cell(bom) == default_cell()
+
+
+def test_a_camera_over_the_uncluttered_tote_round_trips_and_its_fields_are_named() -> None:
+    doc = _document()
+    doc["uncluttered_camera"] = copy.deepcopy(doc["camera"]) | {"backend": "realsense:123456789012"}
+    doc["uncluttered_camera"]["pose"] = {"xyz": [0.0, 420.0, 700.0], "rpy": [180.0, 0.0, 0.0]}
+    cell = parse_cell(doc)
+    assert cell.uncluttered_camera is not None and cell.uncluttered_camera.backend == "realsense:123456789012"
+    np.testing.assert_allclose(cell.uncluttered_camera.T_world_cam[:3, 3], (0.0, 420.0, 700.0))
+    assert parse_cell(tomllib.loads(dump_cell(cell))) == cell
+    assert default_cell().uncluttered_camera is None and "uncluttered_camera" not in dump_cell(default_cell())
+    doc["uncluttered_camera"]["intrinsics"]["fx"] = -1.0
+    with pytest.raises(ValueError, match=r"^uncluttered_camera\.intrinsics\.fx: must be > 0"):
+        parse_cell(doc)

@@ -35,6 +35,13 @@ def rig(request: pytest.FixtureRequest) -> Iterator[Any]:
         yield lambda object_at: holding if object_at is not None else empty
 
 
+@pytest.fixture
+def two_cameras(request: pytest.FixtureRequest) -> Iterator[Rig]:
+    """The real cell with a camera over the uncluttered tote too."""
+    with real_rig(request.node.nodeid, 120.0, uncluttered_camera=True) as rig:
+        yield rig
+
+
 def _obj(instance: int, slug: str, facing: str, x: float, y: float, yaw: float) -> CellObject:
     p = CATALOG[slug]
     assert p.brand_region is not None
@@ -45,8 +52,8 @@ def _obj(instance: int, slug: str, facing: str, x: float, y: float, yaw: float) 
 def _run(rig: Rig, objects: list[CellObject], method: Method, answers: list[str]) -> tuple[list[TrialRecord], Any]:
     operator = ScriptedOperator(rig.tote, answers, {"s-1": objects})
 
-    def perceiver_for(slugs: Any) -> Perceiver:
-        return GroundTruthPerceiver(rig.tote.ground_truth, dict(slugs))
+    def perceiver_for(slugs: Any) -> Perceiver:  # the labels of what the camera that took the picture sees
+        return GroundTruthPerceiver(lambda: rig.cameras.current.ground_truth(), dict(slugs))  # type: ignore[attr-defined]
 
     specs = [TrialSpec(method, "s-1", "single-1", o.instance, "up", "A1", 0, "fcn") for o in objects]
     records = run_real_scene(rig.cell, rig.cameras, objects, specs, default_cell(), perceiver_for, GEOMETRY, operator)
@@ -100,6 +107,23 @@ def test_the_active_method_needs_a_camera_over_the_uncluttered_tote(rig: Any) ->
     assert first.failure is not None and "no camera over the uncluttered tote" in first.failure
     assert r.ur3.calls and not r.cell.suction.vacuum  # it sucked, and let go before the trial ended
     np.testing.assert_allclose(r.ur3.q, r.cell.layout.ur3_home_joints, atol=1e-9)
+
+
+def test_the_active_method_sets_down_in_the_uncluttered_tote_and_looks_there(two_cameras: Rig) -> None:
+    """With a camera over the uncluttered tote the active method runs the simulation's set-down on the real UR3 —
+    the spot from that camera's depth, the descent, the vacuum off — and looks for the brand name there (the fakes
+    move no object, so it finds none: the trial fails at that perception, its first pick held to the release)."""
+    objects = [_obj(1, "demo-juno", "up", 0.0, 0.0, 0.0)]
+    (first, *_), _ = _run(two_cameras, objects, Method.active, ["y", "n"])
+    states = [t.source for t in first.transitions]
+    assert states[:7] == [
+        "perceive_object", "plan_suction", "suction_pick", "check_suction", "present", "check_presented", "perceive"
+    ]  # fmt: skip
+    assert "in the uncluttered tote" in first.transitions[4].reason
+    assert first.outcomes == {Stage.first_pick: True, Stage.second_pick: None, Stage.place: None}
+    assert first.failure == "perceive: no brand name of demo-juno seen"
+    held = first.traces["held.first_pick"]
+    assert held and all(h == 1.0 for _, h in held)
 
 
 def test_a_move_the_planner_refuses_never_reaches_the_controller(rig: Any) -> None:
