@@ -69,6 +69,10 @@ class InTote:
 
 
 class Operator(Protocol):
+    def begin(self, run_id: int) -> None:
+        """The run (the catalog's trial run id) whose questions follow."""
+        ...
+
     def lay_out(self, job: LayOut) -> None:
         """Return once the scene is laid out (a refusal raises :class:`OperatorStopped`)."""
         ...
@@ -100,6 +104,9 @@ class PromptOperator:
             if answer in NO:
                 return False
             self.tell(f"please answer y or n, not {answer!r}")
+
+    def begin(self, run_id: int) -> None:
+        self.tell(f"trial run {run_id}: answer y or n; end the input (Ctrl-D) to stop, every finished trial is kept")
 
     def lay_out(self, job: LayOut) -> None:
         self.tell(job.text())

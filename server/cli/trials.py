@@ -34,6 +34,13 @@ class Perception(enum.StrEnum):
     fcn = "fcn"
 
 
+class Confirm(enum.StrEnum):
+    """Where a real cell's operator answers: at the prompt, or on the trials page."""
+
+    prompt = "prompt"
+    browser = "browser"
+
+
 class ReportFormat(enum.StrEnum):
     table = "table"
     json = "json"
@@ -134,6 +141,9 @@ def run(
         Path | None,
         typer.Option(help="A real cell's description file (both arms ur-rtde://HOST): run the trials on it."),
     ] = None,
+    confirm: Annotated[
+        Confirm, typer.Option(help="Real cell: the operator answers at this prompt or on the trials page.")
+    ] = Confirm.prompt,
 ) -> None:
     """Run the placement trials of a method on every object of a benchmark (one trial each), storing each as it
     ends; a re-run continues the run and never repeats a finished trial. In the simulated cell by default; with
@@ -159,7 +169,7 @@ def run(
         retry,
     )
     if cell is not None:
-        _run_real(request, cell, scheduler)
+        _run_real(request, cell, scheduler, confirm)
         return
     s = common.settings()
     common.upgrade(s)
@@ -198,12 +208,14 @@ def run(
     )
 
 
-def _run_real(request: Any, cell: Path, scheduler: str | None) -> None:
-    """``trials run --cell FILE``: the trials on the real cell, one at a time, the operator at this prompt."""
+def _run_real(request: Any, cell: Path, scheduler: str | None, confirm: Confirm) -> None:
+    """``trials run --cell FILE``: the trials on the real cell, one at a time, the operator at this prompt or in the
+    browser."""
     from capture.hardware import ArmError
     from robot.hardware import BackendUnavailable, ToolError
-    from robot.operator import OperatorStopped, PromptOperator
+    from robot.operator import Operator, OperatorStopped, PromptOperator
     from server.cli.robot import cell_description
+    from server.services.operator_questions import BrowserOperator
     from server.services.trials_real import open_hardware, real_arms, run_real_trials
 
     description = cell_description(cell)
@@ -224,7 +236,9 @@ def _run_real(request: Any, cell: Path, scheduler: str | None) -> None:
         with db.read_session() as session:
             user = common.admin_user(session)
         with open_hardware(description) as hardware:
-            operator = PromptOperator(input, typer.echo)
+            operator: Operator = (
+                PromptOperator(input, typer.echo) if confirm is Confirm.prompt else BrowserOperator(db, tell=typer.echo)
+            )
             report = run_real_trials(
                 db, common.blobs(s), request, user, description, hardware, operator, progress=progress
             )

@@ -313,6 +313,27 @@ class TrialRun(Base):
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
 
 
+class OperatorQuestion(Base):
+    """A question a real cell's trial run asks its operator in the browser (issue 19): ``kind`` "lay_out" (is scene
+    ``scene`` laid out?), "place" (is object ``instance`` in its bin, brand out?) or "in_tote" (does the failed
+    item still lie in the tote?), in words in ``text``. ``answer`` stays NULL until someone answers (yes / no), then
+    ``answered_at`` and ``answered_by_id`` say when and who; an answered question is never answered again."""
+
+    __tablename__ = "operator_questions"
+    __table_args__ = (AUTOINCREMENT,)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("trial_runs.id", ondelete="CASCADE"), index=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    scene: Mapped[str] = mapped_column(String(128))
+    instance: Mapped[int | None] = mapped_column(Integer, default=None)
+    text: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    answer: Mapped[bool | None] = mapped_column(Boolean, default=None)
+    answered_at: Mapped[datetime | None] = mapped_column(default=None)
+    answered_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"), default=None)
+
+
 class Trial(Base):
     """One trial of a run: object ``instance`` of benchmark scene ``scene_id`` aimed at shelf bin ``bin``.
 

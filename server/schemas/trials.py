@@ -10,7 +10,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel
+from pydantic import BaseModel, ConfigDict, StrictBool
 
 from labeling.vocabulary import BrandFacing, Subset
 from robot.trial_record import Method
@@ -142,3 +142,27 @@ class TrialsTableOut(BaseModel):
     columns: list[ColumnOut]
     rows: list[RowOut]
     retries: list[RetryOut]
+
+
+class OperatorQuestionOut(BaseModel):
+    """A question of a real cell's run to its operator: ``kind`` "lay_out", "place" or "in_tote", ``text`` in
+    words; ``answer`` null while it waits."""
+
+    id: int
+    run_id: int
+    kind: str
+    scene: str
+    instance: int | None
+    text: str
+    created_at: datetime
+    answer: bool | None
+    answered_at: datetime | None
+    answered_by_id: int | None
+
+
+class OperatorAnswerIn(BaseModel):
+    """The operator's answer: yes (true) or no (false)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    answer: StrictBool

@@ -138,6 +138,7 @@ def run_real_trials(
             fcn: Perceiver = fcn_perceiver(session, blobs, request.model_id, request.object_model_id)
             perceiver_for = lambda slugs: fcn  # noqa: E731 (the FCN names products itself)
         session.commit()
+    operator.begin(run_id)
     total = sum(len(j.specs) for j in jobs)
     counts = {"ran": 0, "placed": 0, "retried": 0, "skipped": sum(1 for key in done if not key[2])}
     first_done = counts["skipped"]

@@ -106,3 +106,45 @@ def test_the_trials_page_without_trials_and_with_a_wrong_benchmark(
     anonymous.goto("/trials")
     assert "/login?next=/trials" in anonymous.url
     context.close()
+
+
+def test_the_cells_questions_are_answered_on_the_trials_page(
+    login: Login, database: Database, blobs: BlobStore, screenshots: Path
+) -> None:
+    from sqlalchemy import select
+
+    from server.db.models import OperatorQuestion
+    from server.services.operator_questions import answer, ask
+    from server.services.trials_store import open_run
+
+    with database.write_session() as session:
+        fill(session, blobs, build_bench(session))
+        run = open_run(session, "bench", "baseline", "fcn", None, 100, {"name": "cell", "real": True}, None)
+        place = ask(session, run.id, "place", "single-1-000", 1, "Is demo-iris (object 1) in bin A1, brand out?").id
+        taken = ask(session, run.id, "in_tote", "single-1-000", 2, "Does demo-juno still lie in the tote?").id
+        session.commit()
+    page = login("anna")
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.goto(page.url.rsplit("/", 1)[0] + "/trials?benchmark=bench")
+    questions = page.locator("[data-testid=question]")
+    questions.first.wait_for()
+    assert questions.count() == 2
+    assert "in bin A1, brand out?" in questions.nth(0).inner_text()
+    page.screenshot(path=str(screenshots / "trials-questions.png"))
+    page.click(f"button[data-question='{place}'][data-testid=answer-yes]")
+    page.wait_for_function("document.querySelectorAll('[data-testid=question]').length === 1")
+    # someone at another screen answers the other one, while this page still shows it (its list held back)
+    stale = page.evaluate("fetch('/api/v1/trials/questions').then(r => r.text())")
+    page.route("**/api/v1/trials/questions", lambda route: route.fulfill(body=stale, content_type="application/json"))
+    with database.write_session() as session:
+        answer(session, taken, True, None)
+    page.click(f"button[data-question='{taken}'][data-testid=answer-no]")
+    error = page.locator("#question-error")
+    error.wait_for()
+    assert "answered already (yes)" in error.inner_text()
+    with database.read_session() as session:
+        rows = {q.id: q for q in session.scalars(select(OperatorQuestion))}
+    assert rows[place].answer is True and rows[place].answered_by_id is not None
+    assert rows[taken].answer is True and rows[taken].answered_by_id is None  # not overwritten by the late "no"
+    assert errors == []

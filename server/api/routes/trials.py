@@ -1,16 +1,25 @@
 """Placement-trial routes (issue 19): Table III of a benchmark, the runs, the trials of a run, one trial's log and
-its key frames. Reads only: the runner stores trials through the service, in its own process."""
+its key frames, and the questions a real cell's run asks its operator (the one write: their answers). The runner
+stores trials through the service, in its own process."""
 
 from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query, Request, Response
+from fastapi import APIRouter, Path, Query, Request, Response
 
 from labeling.vocabulary import Subset
-from server.api.deps import BlobsDep, Limit, Offset, Reader, SessionDep, SessionRoute
+from server.api.deps import BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SessionRoute
 from server.schemas.common import INT32_MAX, Page
-from server.schemas.trials import TrialDetailOut, TrialOut, TrialRunOut, TrialsTableOut
+from server.schemas.trials import (
+    OperatorAnswerIn,
+    OperatorQuestionOut,
+    TrialDetailOut,
+    TrialOut,
+    TrialRunOut,
+    TrialsTableOut,
+)
+from server.services import operator_questions as questions_svc
 from server.services import trials_report as report_svc
 from server.services import trials_store as svc
 
@@ -60,6 +69,28 @@ def list_trials(
     """Trials by id, first attempts and retries alike (``retry`` tells them apart)."""
     rows, count = svc.list_trials(session, offset, limit, run, subset)
     return Page(data=rows, count=count)
+
+
+@router.get("/questions", response_model=list[OperatorQuestionOut])
+def list_questions(
+    session: SessionDep, _: Reader, run: Annotated[Id | None, Query(description="Only this run's.")] = None
+) -> list[OperatorQuestionOut]:
+    """The questions a real cell's runs wait on (lay a scene out, confirm a place, a failed item still in the
+    tote?), oldest first: answer them with ``POST /trials/questions/{id}/answer``."""
+    return questions_svc.open_questions(session, run)
+
+
+@router.post("/questions/{question_id}/answer", response_model=OperatorQuestionOut)
+def answer_question(
+    question_id: Annotated[int, Path(ge=1, le=INT32_MAX)],
+    body: OperatorAnswerIn,
+    session: SessionDep,
+    user: CurrentUser,
+) -> OperatorQuestionOut:
+    """Answer a question of a real cell's run (yes / no); the run goes on. 409 if it was answered already."""
+    out = questions_svc.answer(session, question_id, body.answer, user)
+    session.commit()
+    return out
 
 
 @router.get("/{trial_id}", response_model=TrialDetailOut)

@@ -121,3 +121,27 @@ def test_a_trials_detail_has_its_log_and_keyframes_that_load(annotator: Api, run
     missing = annotator.get(f"/api/v1/trials/{runs['fcn_trial']}/keyframes/grasp")
     assert missing.status_code == 404 and "grasp" in missing.json()["detail"]
     assert annotator.get("/api/v1/trials/99999").status_code == 404
+
+
+def test_the_operators_questions_are_listed_and_answered_once(
+    annotator: Api, anonymous: Api, database: Database, blobs: BlobStore
+) -> None:
+    from server.services.operator_questions import ask
+
+    with database.write_session() as session:
+        build_bench(session)
+        run = open_run(session, "bench", "baseline", "fcn", None, 100, {"name": "cell", "real": True}, None)
+        qid = ask(session, run.id, "place", "single-1-000", 1, "Is demo-iris in bin A1, brand out?").id
+        session.commit()
+    assert anonymous.get("/api/v1/trials/questions").status_code == 401
+    assert anonymous.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": True}).status_code == 401
+    listed = annotator.get(f"/api/v1/trials/questions?run={run.id}").json()
+    assert [(q["id"], q["kind"], q["answer"]) for q in listed] == [(qid, "place", None)]
+    bad = annotator.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": "yes"})
+    assert bad.status_code == 422 and "answer" in bad.text
+    done = annotator.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": False})
+    assert done.status_code == 200 and done.json()["answer"] is False
+    again = annotator.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": True})
+    assert again.status_code == 409 and "answered already (no)" in again.text
+    assert annotator.get("/api/v1/trials/questions").json() == []
+    assert annotator.post("/api/v1/trials/questions/999999/answer", json={"answer": True}).status_code == 404

@@ -71,7 +71,8 @@ def test_a_stopped_real_run_keeps_its_trials_and_continues_with_what_is_left(
         assert first[0][3] == {"pick": True, "place": True}
         report, operator = _run(database, blobs, rig, ["y", "y"])
     assert (report.ran, report.skipped, report.placed) == (1, 2, 1)
-    assert len(operator.said) == 1 and "single-1-000" in operator.said[0]  # only what was left was laid out
+    laid = [line for line in operator.said if line.startswith("Lay out")]
+    assert len(laid) == 1 and "single-1-000" in laid[0]  # only what was left was laid out
     trials = _trials(database)
     firsts = [(s, i) for s, i, r, *_ in trials if not r]
     assert firsts == [("clutter-3-000", 1), ("clutter-3-000", 2), ("single-1-000", 1)]
