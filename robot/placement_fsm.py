@@ -64,6 +64,8 @@ class PlacementCell(Protocol):
     # whether the cup held the object through the presentation: its "well attached" up to the set-down's release,
     # or now, while it holds the object up for the UR5
     def presented(self) -> bool: ...
+    # the object lies where the cup set it down, free of the clutter (the UR3 may pick it up again from there)
+    def set_down_unseen(self) -> bool: ...
 
 
 @dataclass(frozen=True)
@@ -72,10 +74,14 @@ class Limits:
 
     grasp_tries: int = 2
     suction_tries: int = 3
+    presentations: int = 2  # an object set down brand-away is picked up and presented once more
 
     def __post_init__(self) -> None:
-        if self.grasp_tries < 1 or self.suction_tries < 1:
-            raise ValueError(f"grasp_tries, suction_tries: at least 1, got {self.grasp_tries}, {self.suction_tries}")
+        if self.grasp_tries < 1 or self.suction_tries < 1 or self.presentations < 1:
+            raise ValueError(
+                "grasp_tries, suction_tries, presentations: at least 1, got "
+                f"{self.grasp_tries}, {self.suction_tries}, {self.presentations}"
+            )
 
 
 @dataclass
@@ -90,6 +96,7 @@ class TrialContext:
     plan: object | None = None
     grasp_tries: int = 0
     suction_tries: int = 0
+    presentations: int = 0
     entered: list[str] = field(default_factory=list)
     failure: str | None = None
 
@@ -126,7 +133,20 @@ def _planning(ctx: TrialContext, found: Found, what: str, then: str) -> Next:
 
 
 def _perceive(ctx: TrialContext) -> Next:
-    return _seeing(ctx, ctx.cell.find_brand(), "perceive", "plan")
+    """The brand name's pose for the grasp; in the active method, one not seen where the cup set the object down
+    (it settled brand-away: on a side, or the brand face down) sends the object back to the suction, to be picked
+    up from the clear tote and presented again (within the presentations' and the suctions' limits)."""
+    found = ctx.cell.find_brand()
+    again = (
+        found.item is None
+        and ctx.method is Method.active
+        and ctx.presentations < ctx.limits.presentations
+        and ctx.suction_tries < ctx.limits.suction_tries
+        and ctx.cell.set_down_unseen()
+    )
+    if again:
+        return Next("perceive_object", f"{found.reason} where it was set down: present it again")
+    return _seeing(ctx, found, "perceive", "plan")
 
 
 def _plan(ctx: TrialContext) -> Next:
@@ -199,6 +219,7 @@ def _check_suction(ctx: TrialContext) -> Next:
 
 
 def _present(ctx: TrialContext) -> Next:
+    ctx.presentations += 1
     try:
         how = ctx.cell.present()
     except MotionFailed as e:

@@ -56,13 +56,6 @@ class SimPlacementCell(SuctionChain):
     the object's state (:class:`robot.sim_trial_object.TrialObject`, whose arguments it takes), the suction chain
     and presentation (:class:`robot.sim_suction_chain.SuctionChain`) and the UR5's two-finger chain here."""
 
-    def _tote(self) -> Tote:
-        return self._uncluttered_tote() if self.where == "uncluttered" else self.planner.tote
-
-    def _uncluttered_tote(self) -> Tote:
-        spec = self.cell.layout.uncluttered_tote
-        return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
-
     def plan_grasp(self, seen: object) -> Found:
         assert isinstance(seen, BrandSeen)
         return self._grasp_for(seen.pose, self._tote())

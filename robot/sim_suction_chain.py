@@ -33,7 +33,7 @@ from robot.present_moves import (
     turn_up_candidates,
     yaw_onto_deg,
 )
-from robot.reach import check_suction
+from robot.reach import Tote, check_suction
 from robot.sim_camera import looking_down
 from robot.sim_trial_object import ObjectSeen, TrialObject
 from robot.suction_points import SuctionPoses, suction_points, suction_poses, surface_axis
@@ -60,6 +60,18 @@ PRESS_MM = 3.0
 class SuctionChain(TrialObject):
     """The suction pick and the presentation of one trial's object (see :class:`TrialObject` for its arguments)."""
 
+    def _tote(self) -> Tote:
+        """The tote the object is to be picked from now."""
+        return self._uncluttered_tote() if self.where == "uncluttered" else self.planner.tote
+
+    def _uncluttered_tote(self) -> Tote:
+        spec = self.cell.layout.uncluttered_tote
+        return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
+
+    def set_down_unseen(self) -> bool:
+        """The object lies in the uncluttered tote, where the cup set it down (the caller saw no brand name)."""
+        return self.where == "uncluttered"
+
     def plan_suction(self, seen: object) -> Found:
         assert isinstance(seen, ObjectSeen)
         points = suction_points(
@@ -85,7 +97,7 @@ class SuctionChain(TrialObject):
             check = check_suction(
                 poses,
                 self.planner.suction,
-                self.planner.tote,
+                self._tote(),
                 self.planner.suction_mount,
                 self.cell.ur3.actual_joints(),
             )
@@ -129,7 +141,10 @@ class SuctionChain(TrialObject):
             if up is not None and np.linalg.norm(up.pose.T_world_brand[:3, 3] - plan.T_world_tcp[:3, 3]) <= reach:
                 self._T_tcp_brand = np.linalg.inv(plan.T_world_tcp) @ up.pose.T_world_brand
             self.evidence.keyframe("grasp")
-            self.evidence.start("first_pick")
+            # a first pick already held to its release (the object set down, picked up again from the clear tote
+            # for another presentation) stays judged as it was: "First Pick" is the pick out of the clutter
+            if not (self.where == "uncluttered" and self.evidence.stage_held("first_pick")):
+                self.evidence.start("first_pick")
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_lift_tcp))
             cell.wait(0.3)
         except (ArmError, ToolError) as e:
@@ -154,9 +169,10 @@ class SuctionChain(TrialObject):
                 cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
         except ArmError as e:
             raise MotionFailed(str(e)) from e
-        # the next try looks at the clutter again
-        self.camera.T_world_cam = self.fixed_T_world_cam.copy()
-        self.where = "cluttered"
+        # the next try looks at the clutter again (where the object fell), or at the clear tote it lies in
+        if self.where != "uncluttered":
+            self.camera.T_world_cam = self.fixed_T_world_cam.copy()
+            self.where = "cluttered"
         self._leave_hand_over = None
 
     def presented(self) -> bool:
@@ -176,6 +192,8 @@ class SuctionChain(TrialObject):
             self._presented_held = self.suction_attached()
         if not self._presented_held:
             self._suction_point = None  # it held; the object fell later: no point to avoid next time
+            if self.where == "uncluttered":  # lost on the way to the clear tote: it is not there
+                self.where = "cluttered"
         return how
 
     def _present(self) -> str:

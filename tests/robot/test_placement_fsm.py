@@ -30,12 +30,14 @@ class ScriptedCell:
         placed: bool = True,
         fail_motion: str | None = None,
         presented: Sequence[bool] = (True,),
+        set_down: bool = False,
     ) -> None:
         self._grasp = _script(grasp)
         self._presented = _script(presented)
         self._suction = _script(suction)
         self._brand = _script(brand)
         self._placed = placed
+        self._set_down = set_down  # presentations set the object down in the clear tote
         self._fail = fail_motion
         self.log: list[str] = []
         self.t = 0.0
@@ -92,6 +94,9 @@ class ScriptedCell:
     def present(self) -> str:
         self._do("present")
         return "put down in the uncluttered tote"
+
+    def set_down_unseen(self) -> bool:
+        return self._set_down
 
     def presented(self) -> bool:
         return next(self._presented)
@@ -187,6 +192,24 @@ def test_an_object_the_cup_lost_while_presenting_it_is_sucked_again_then_given_u
     assert path[-1] == f"check_presented>{FAILED}" and cell.log.count("present") == 3
     assert ctx.failure == "the cup lost the object while presenting it: gave up after 3 suctions"
     assert "grasp" not in cell.log
+
+
+def test_an_object_set_down_brand_away_is_presented_again_then_given_up() -> None:
+    """The brand name not seen where the cup set the object down: picked up from there and presented once more."""
+    cell = ScriptedCell(brand=(False, True), set_down=True)
+    ctx, path = _run(cell, Method.active)
+    assert "perceive>perceive_object" in path and path[-1].endswith(PLACED)
+    assert cell.log.count("present") == 2 and cell.log.count("find_brand") == 2
+    assert ctx.presentations == 2 and ctx.entered == ["first_pick", "pick", "place"]
+    # never seen: after the presentations' limit the trial fails at perception, saying why
+    cell = ScriptedCell(brand=(False,), set_down=True)
+    ctx, path = _run(cell, Method.active)
+    assert path[-1] == f"perceive>{FAILED}" and cell.log.count("present") == 2
+    assert ctx.failure == "perceive: no brand name of the target seen"
+    # held up for the UR5 instead (not set down): no second presentation
+    cell = ScriptedCell(brand=(False,))
+    ctx, path = _run(cell, Method.active)
+    assert cell.log.count("present") == 1 and path[-1] == f"perceive>{FAILED}"
 
 
 def test_no_brand_name_seen_fails_at_perception_without_moving() -> None:

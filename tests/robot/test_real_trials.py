@@ -111,17 +111,20 @@ def test_the_active_method_needs_a_camera_over_the_uncluttered_tote(rig: Any) ->
 
 def test_the_active_method_sets_down_in_the_uncluttered_tote_and_looks_there(two_cameras: Rig) -> None:
     """With a camera over the uncluttered tote the active method runs the simulation's set-down on the real UR3 —
-    the spot from that camera's depth, the descent, the vacuum off — and looks for the brand name there (the fakes
-    move no object, so it finds none: the trial fails at that perception, its first pick held to the release)."""
+    the spot from that camera's depth, the descent, the vacuum off — and looks for the brand name there; the fakes
+    move no object, so it sees none, goes back to the suction to present it again, and finds no object in that
+    tote either: the trial fails there, its first pick held to the release."""
     objects = [_obj(1, "demo-juno", "up", 0.0, 0.0, 0.0)]
     (first, *_), _ = _run(two_cameras, objects, Method.active, ["y", "n"])
     states = [t.source for t in first.transitions]
-    assert states[:7] == [
-        "perceive_object", "plan_suction", "suction_pick", "check_suction", "present", "check_presented", "perceive"
+    assert states == [
+        "perceive_object", "plan_suction", "suction_pick", "check_suction", "present", "check_presented", "perceive",
+        "perceive_object",
     ]  # fmt: skip
     assert "in the uncluttered tote" in first.transitions[4].reason
+    assert first.transitions[6].reason.endswith("where it was set down: present it again")
     assert first.outcomes == {Stage.first_pick: True, Stage.second_pick: None, Stage.place: None}
-    assert first.failure == "perceive: no brand name of demo-juno seen"
+    assert first.failure == "perceive object: no object of demo-juno seen"
     held = first.traces["held.first_pick"]
     assert held and all(h == 1.0 for _, h in held)
 
