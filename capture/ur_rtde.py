@@ -260,21 +260,29 @@ class URRTDEArm:
                     control.moveL(vector_from_pose(target), speed_mm_s / 1000.0, self.linear_acceleration, True),
                     "moveL until contact",
                 )
-                while True:
-                    if control.readContactDetection():
-                        control.stopL(CONTACT_STOP_M_S2)
-                        return True
-                    progress = control.getAsyncOperationProgress()
-                    if progress < 0 and progress != before:  # the line ran to its end
-                        return bool(control.readContactDetection())
-                    time.sleep(CONTACT_POLL_S)
+                try:
+                    while True:
+                        if control.readContactDetection():
+                            control.stopL(CONTACT_STOP_M_S2)
+                            return True
+                        progress = control.getAsyncOperationProgress()
+                        if progress < 0 and progress != before:  # the line ran to its end
+                            return bool(control.readContactDetection())
+                        time.sleep(CONTACT_POLL_S)
+                except BaseException:
+                    # interrupted while the line runs on its own on the controller: nothing would watch it
+                    control.stopL(CONTACT_STOP_M_S2)
+                    raise
             finally:
                 control.stopContactDetection()
         except RuntimeError as exc:
             raise ArmError(f"moveL until contact: {exc}") from None
 
     def actual_joints(self) -> NDArray[np.float64]:
-        q = np.asarray(self._receive.getActualQ(), np.float64)
+        try:
+            q = np.asarray(self._receive.getActualQ(), np.float64)
+        except RuntimeError as exc:
+            raise ArmError(f"ur-rtde://{self.host}: getActualQ: {exc}") from None
         if q.shape != (6,):
             raise ArmError(f"ur-rtde://{self.host}: getActualQ gave {q.tolist()} (no state received yet?)")
         return q

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +24,14 @@ from robot.hardware import PathArm
 from robot.link_clearance import LinkClearance
 
 log = logging.getLogger(__name__)
+
+R = TypeVar("R")
+
+
+class CellFault(RuntimeError):
+    """The controller failed a move the planner passed (a lost connection, a protective stop, a move it did not
+    complete): not a trial's failure but the cell's — the run stops with the arms stopped, the trial unjudged.
+    Deliberately not an :class:`ArmError`, which the chains take as a motion the trial could not make."""
 
 
 class CheckedArm(SimPathArm):
@@ -55,43 +64,64 @@ class CheckedArm(SimPathArm):
         self._trail: list[tuple[bool, NDArray[np.float64], NDArray[np.float64]]] = []
 
     def mark(self) -> None:
-        """Forget the moves made so far: :meth:`retrace` goes back no further than here."""
+        """Forget the moves made so far: :meth:`go_home` goes back no further than here."""
         self._trail.clear()
 
-    def retrace(self) -> None:
-        """Go back the way the arm came since :meth:`mark`, move by move (a line back along its line, a joint move
-        back by joints), each checked as any move: how an arm stopped half way into a bin gets out of it."""
-        while self._trail:
-            line, q, T = self._trail.pop()
-            if line:
-                self._line_to(T)
-            else:
-                self._joints_to(q)
+    def go_home(self, home_joints: NDArray[np.float64]) -> None:
+        """Home by a checked joint move; where the planner refuses it (an arm stopped half way into a bin), back the
+        way the arm came since :meth:`mark`, one move at a time (a line back along its line, a joint move back by
+        joints, each checked), trying home again after each step: no further back than it must. ``ArmError`` when
+        even the way back gives out."""
+        while True:
+            try:
+                self._joints_to(np.asarray(home_joints, np.float64))
+            except ArmError as refused:
+                if not self._trail:
+                    raise ArmError(f"{self.model.name} cannot go home by itself: {refused}") from refused
+                line, q, T = self._trail.pop()
+                log.info("%s: home refused (%s); one move back", self.model.name, refused)
+                if line:
+                    self._line_to(T)
+                else:
+                    self._joints_to(q)
+                continue
+            self.mark()
+            return
+
+    def _real(self, move: Callable[..., object], *args: object) -> object:
+        """A move on the controller; whatever it fails with is the cell's fault (:class:`CellFault`)."""
+        try:
+            return move(*args)
+        except (ArmError, RuntimeError, OSError) as e:
+            raise CellFault(f"{self.model.name}: {e}") from e
 
     def _sync(self) -> None:
         """The planner starts from where the controller says the arm is (an operator may have jogged it)."""
-        q = np.asarray(self.real.actual_joints(), np.float64)
+        q = np.asarray(self._real(self.real.actual_joints), np.float64)
         if q.shape != (6,) or not within_limits(q, model=self.model):
-            raise ArmError(f"{self.model.name}: the controller reports joints {q.tolist()} outside the limits")
+            raise CellFault(f"{self.model.name}: the controller reports joints {q.tolist()} outside the limits")
         self._joints = q
-
-    def _before(self, line: bool) -> None:
-        self._sync()
-        self._trail.append((line, self._joints.copy(), super().actual_tcp_pose()))
 
     def _moved(self) -> None:
         self._sync()
         if self.after_move is not None:
             self.after_move()
 
+    def _step(self, line: bool, make: Callable[[], R]) -> R:
+        """Make a move, noting where it started as a step of the way back (a move the planner refused is none)."""
+        self._sync()
+        before = (line, self._joints.copy(), SimPathArm.actual_tcp_pose(self))
+        out = make()
+        self._trail.append(before)
+        return out
+
     def move_joints(self, joints: NDArray[np.float64]) -> None:
-        self._before(False)
-        self._joints_to(joints)
+        self._step(False, lambda: self._joints_to(joints))
 
     def _joints_to(self, joints: NDArray[np.float64]) -> None:
         self._sync()
         self.plan_joints(joints)
-        self.real.move_joints(np.asarray(joints, np.float64))
+        self._real(self.real.move_joints, np.asarray(joints, np.float64))
         self._moved()
 
     def move_pose(self, T_base_flange: NDArray[np.float64]) -> None:
@@ -104,35 +134,41 @@ class CheckedArm(SimPathArm):
         self.move_joints(result.joints)
 
     def move_linear(self, T_base_flange: NDArray[np.float64]) -> None:
-        self._before(True)
-        self._line_to(T_base_flange)
+        self._step(True, lambda: self._line_to(T_base_flange))
 
     def _line_to(self, T_base_flange: NDArray[np.float64]) -> None:
         self._sync()
         self.plan_linear(T_base_flange)
-        self.real.move_linear(np.asarray(T_base_flange, np.float64))
+        self._real(self.real.move_linear, np.asarray(T_base_flange, np.float64))
         self._moved()
 
     def move_path(self, poses: Sequence[NDArray[np.float64]]) -> None:
         self._sync()
         self.plan_path(poses)
         for T in poses:  # line by line: each a step of the way back
-            self._before(True)
-            self.real.move_linear(np.asarray(T, np.float64))
-            self._moved()
+
+            def line(T: NDArray[np.float64] = T) -> None:
+                self._real(self.real.move_linear, np.asarray(T, np.float64))
+                self._moved()
+
+            self._step(True, line)
 
     def move_until_contact(self, T_base_flange: NDArray[np.float64], speed_mm_s: float = CONTACT_SPEED_MM_S) -> bool:
         """The whole line checked here, then the controller's slow line watched by its own contact detection."""
         if not speed_mm_s > 0:
             raise ValueError(f"speed_mm_s: must be > 0, got {speed_mm_s}")
-        self._before(True)
+        self._sync()
         self.plan_path([T_base_flange])
-        touched = self.real.move_until_contact(np.asarray(T_base_flange, np.float64), speed_mm_s)
-        self._moved()
-        return touched
+
+        def descend() -> bool:
+            touched = bool(self._real(self.real.move_until_contact, np.asarray(T_base_flange, np.float64), speed_mm_s))
+            self._moved()
+            return touched
+
+        return self._step(True, descend)
 
     def actual_joints(self) -> NDArray[np.float64]:
-        return np.asarray(self.real.actual_joints(), np.float64)
+        return np.asarray(self._real(self.real.actual_joints), np.float64)
 
     def actual_tcp_pose(self) -> NDArray[np.float64]:
         self._sync()

@@ -23,7 +23,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from capture.hardware import RGBD, Camera, Intrinsics
+from capture.hardware import RGBD, Camera, FrameDropped, Intrinsics
 from capture.kinematics import UR3, UR5
 from robot.cell_boxes import static_boxes
 from robot.chain_cell import ChainGripper, HasSlug
@@ -172,6 +172,14 @@ class RealCell:
         for callback in self._after:
             callback()
 
+    def stop(self) -> None:
+        """Stop both arms where they are (an interrupted trial: nothing moves on)."""
+        for arm in (self.ur5, self.ur3):
+            try:
+                arm.stop()
+            except Exception as e:  # stopping one arm must not keep the other moving
+                log.error("%s: stop: %s", arm.model.name, e)
+
     # --- the tools' poses ---------------------------------------------------------------------------------------
     def _arm_tool(self, tool: str) -> tuple[CheckedArm, NDArray[np.float64]]:
         if tool == "gripper":
@@ -221,7 +229,14 @@ class CellCameras:
         return self._current().intrinsics
 
     def capture(self) -> RGBD:
-        return self._current().capture()
+        """A frame of the current camera; one dropped frame is taken again, a second is the camera's fault
+        (:class:`capture.hardware.FrameDropped`: the run stops)."""
+        camera = self._current()
+        try:
+            return camera.capture()
+        except FrameDropped as e:
+            log.warning("camera: %s; once more", e)
+            return camera.capture()
 
     def close(self) -> None:
         for camera, _ in self.views:

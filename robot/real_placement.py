@@ -20,7 +20,7 @@ from robot.cell_spec import CellDescription
 from robot.grasps import ProductGeometry
 from robot.hardware import ToolError
 from robot.operator import Operator, PlaceQuestion
-from robot.perception import Perceiver
+from robot.perception import Perceiver, Perception
 from robot.real_cell import CellCameras, RealCell, SignalEvidence
 from robot.sim_placement import SimPlacementCell
 
@@ -61,15 +61,27 @@ class RealPlacementCell(SimPlacementCell):
             )
         return self.cameras.views[1][1].copy()
 
+    def _object_pixel(self, perception: Perception) -> tuple[int, int]:
+        """Where the trial's object is in the image: a real cell does not track its objects, so the centre of the
+        product's best brand-name mask where one is seen, else where the operator laid the object (the benchmark's
+        stored pose, projected: right for the first pick of a scene, a guess after others moved it)."""
+        brands = self._brands(perception)
+        if brands:
+            rows, cols = np.nonzero(brands[0].mask)
+            return round(float(cols.mean())), round(float(rows.mean()))
+        return self._pixel_of(self.instance)
+
     def place_confirmed(self) -> bool:
         """The operator's word: in the designated bin, brand name out."""
         self.confirmed = self.operator.confirm_place(self.question)
         return self.confirmed
 
     def tidy(self) -> None:
-        """After a trial: the vacuum off, the gripper open where it still holds something, both arms home by
-        checked moves. A move the planner refuses (an arm left where no checked path leads home) raises
-        :class:`capture.hardware.ArmError` for the operator: a real arm is not put anywhere."""
+        """After a trial the machine ended: the vacuum off, the gripper open where it still holds something (the
+        object is where the trial left it, as in the simulation), both arms home by checked moves — an arm the
+        planner will not send straight home goes back the way it came until it can
+        (:meth:`robot.real_arm.CheckedArm.go_home`); :class:`capture.hardware.ArmError` where even that gives
+        out, for the operator: a real arm is not put anywhere."""
         cell = self.real_cell
         if cell.suction.vacuum:
             cell.suction.vacuum_off()
@@ -81,18 +93,8 @@ class RealPlacementCell(SimPlacementCell):
         cell.after_moves(None)
         for arm, home in ((cell.ur3, cell.layout.ur3_home_joints), (cell.ur5, cell.layout.ur5_home_joints)):
             target = np.asarray(home, np.float64)
-            if np.allclose(arm.actual_joints(), target, atol=1e-3):
-                continue
-            try:
-                arm.move_joints(target)
-            except ArmError as e:
-                # stopped half way (in a bin, over a tote): back the way it came, then home
-                log.info("tidy: %s: %s; retracing its moves", arm.model.name, e)
+            if not np.allclose(arm.actual_joints(), target, atol=1e-3):
                 try:
-                    arm.retrace()
-                    arm.move_joints(target)
-                except ArmError as e2:
-                    raise ArmError(
-                        f"{arm.model.name} cannot go home by itself ({e2}): jog it clear, then re-run"
-                    ) from e2
-            arm.mark()
+                    arm.go_home(target)
+                except ArmError as e:
+                    raise ArmError(f"{e}: jog it clear, then run the same command again") from e

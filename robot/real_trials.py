@@ -18,7 +18,7 @@ from dataclasses import replace
 from robot.cell_scene import CellObject
 from robot.cell_spec import CellDescription
 from robot.grasps import ProductGeometry
-from robot.operator import InTote, LayOut, Operator, PlaceQuestion
+from robot.operator import InTote, LayOut, Operator, OperatorStopped, PlaceQuestion
 from robot.perception import Perceiver
 from robot.placement_fsm import Limits, TrialContext, run_machine
 from robot.real_cell import CellCameras, Laid, RealCell
@@ -30,6 +30,15 @@ from robot.trial_record import Method, Stage, TrialRecord
 log = logging.getLogger(__name__)
 
 PerceiverFor = Callable[[Mapping[int, str]], Perceiver]  # the scene's products by instance → the perceiver
+
+
+class StoppedAfter(OperatorStopped):
+    """The operator stopped the run at a trial's place question: the trial (``record``, its place unconfirmed) is
+    to be stored — it was made and is not run again — and then the run stops."""
+
+    def __init__(self, record: TrialRecord, why: str) -> None:
+        super().__init__(why)
+        self.record = record
 
 
 def run_real_trial(
@@ -45,7 +54,9 @@ def run_real_trial(
     limits: Limits | None = None,
 ) -> TrialRecord:
     """Run ``spec`` on the scene as the cell holds it now: the record, pick outcomes from the tools' signals, the
-    place from the operator's answer."""
+    place from the operator's answer. An interruption (Ctrl-C, :class:`robot.real_arm.CellFault`, no camera frame)
+    stops both arms and propagates, the trial unjudged; the operator stopping at the place question raises
+    :class:`StoppedAfter` with the trial's record."""
     started = time.perf_counter()
     t0 = cell.time_s
     slug = cell.products[spec.instance].slug
@@ -53,17 +64,33 @@ def run_real_trial(
     real = RealPlacementCell(cell, cameras, perceiver, catalog, description, question, operator, keyframes)
     ctx = TrialContext(real, spec.method, limits or Limits())
     seconds: dict[str, float] = {}
+    unconfirmed: OperatorStopped | None = None
     try:
         transitions = run_machine(ctx, seconds)
+    except OperatorStopped as stopped:
+        if real.confirmed is not None or "place" not in ctx.entered:
+            cell.stop()
+            raise
+        # the trial was made, only its place not confirmed: stored so, never run again, and the run stops
+        cell.stop()
+        transitions, unconfirmed = [], stopped
+    except BaseException:
+        # interrupted (Ctrl-C, a controller fault, a camera that gives no frame): nothing moves on, nothing is
+        # judged; the operator sees to the cell and the re-run continues
+        cell.stop()
+        raise
+    else:
+        real.tidy()
     finally:
         cameras.T_world_cam = cameras.views[0][1].copy()  # the next item is looked for in the tote again
-        real.tidy()
     confirmed = bool(real.confirmed)
     outcomes = stage_outcomes(spec.method, ctx.entered, real.evidence, confirmed)
     placed = bool(outcomes[Stage.place])
     judged = None if real.confirmed is None or confirmed else "the operator saw it elsewhere or brand in"
+    if unconfirmed is not None:
+        judged = f"place: not confirmed ({unconfirmed})"
     seconds["total"] = time.perf_counter() - started
-    return TrialRecord(
+    record = TrialRecord(
         spec.method,
         spec.scene,
         spec.instance,
@@ -85,6 +112,9 @@ def run_real_trial(
         failure=None if placed else failure(ctx.failure, judged, lost(real.evidence, ctx.entered, t0)),
         keyframes=dict(real.evidence.keyframes),
     )
+    if unconfirmed is not None:
+        raise StoppedAfter(record, str(unconfirmed))
+    return record
 
 
 def run_real_scene(
@@ -97,15 +127,19 @@ def run_real_scene(
     catalog: Mapping[str, ProductGeometry],
     operator: Operator,
     *,
-    skip: frozenset[tuple[int, bool]] = frozenset(),
+    done: Mapping[tuple[int, bool], bool] | None = None,
     retry: bool = True,
     keyframes: bool = True,
     limits: Limits | None = None,
 ) -> Iterator[TrialRecord]:
-    """Clear one scene on the real cell: the operator lays it out, ``specs`` (one first attempt per object) are
-    tried top-most first, then the failed ones the operator still sees in the tote are retried; each record is
-    yielded as its trial ends (store it then: a real trial is not replayed). ``skip``: (instance, retry) of trials
-    already stored (a resumed run: the operator lays out only what is left)."""
+    """Clear one scene on the real cell: the operator lays it out (every object, as the benchmark stores the
+    scene: a brand-down object the baseline does not try is still part of the clutter), ``specs`` (one first
+    attempt per object) are tried top-most first, then the failed ones the operator still sees in the tote are
+    retried; each record is yielded as its trial ends (store it then: a real trial is not replayed).
+
+    ``done``: the trials already stored, (instance, retry) → placed (a resumed run): the operator lays out the scene
+    less what those placed, only the missing trials run, and a failed first attempt without a retry is retried."""
+    done = dict(done or {})
     by_instance = {s.instance: s for s in specs}
     if len(by_instance) != len(specs) or any(s.retry for s in specs):
         raise ValueError("specs: one first attempt per object expected")
@@ -113,34 +147,43 @@ def run_real_scene(
     for spec in specs:
         if spec.instance not in slugs:
             raise ValueError(f"specs: no object {spec.instance} in scene {spec.scene!r}")
-        if spec.method is Method.baseline and spec.brand_facing == "down" and (spec.instance, False) not in skip:
-            yield not_attempted(spec, slugs[spec.instance])
-    todo = [
-        s
-        for s in specs
-        if (s.instance, False) not in skip and not (s.method is Method.baseline and s.brand_facing == "down")
-    ]
+
+    def untried(spec: TrialSpec) -> bool:
+        return spec.method is Method.baseline and spec.brand_facing == "down"
+
+    todo = [s for s in specs if (s.instance, False) not in done and not untried(s)]
     height = {o.instance: float(o.T_world_obj[2, 3]) for o in objects}
     todo.sort(key=lambda s: (-round(height[s.instance], 1), s.instance))
-    scene = specs[0].scene if specs else ""
-    left = [o for o in objects if o.instance in {s.instance for s in todo}]
-    if not left:
+    failed = [i for (i, again), placed in sorted(done.items()) if not again and not placed and (i, True) not in done]
+    failed = [i for i in failed if not untried(by_instance[i])]
+    for spec in specs:
+        if untried(spec) and (spec.instance, False) not in done:
+            yield not_attempted(spec, slugs[spec.instance])
+    if not todo and not (retry and failed):
         return
+    scene = specs[0].scene
+    placed_before = {i for (i, _), placed in done.items() if placed}
+    left = [o for o in objects if o.instance not in placed_before]
     operator.lay_out(LayOut(scene, tuple((o.instance, o.product.slug) for o in left)))
     cell.lay_out({o.instance: Laid(o.product.slug, o.T_world_obj.copy()) for o in left})
     perceiver = perceiver_for(slugs)
-    failed: list[int] = []
-    for spec in todo:
-        record = run_real_trial(
-            cell, cameras, perceiver, spec, description, catalog, operator, keyframes=keyframes, limits=limits
-        )
-        if not record.succeeded:
-            failed.append(spec.instance)
+
+    def trial(spec: TrialSpec) -> Iterator[TrialRecord]:
+        try:
+            record = run_real_trial(
+                cell, cameras, perceiver, spec, description, catalog, operator, keyframes=keyframes, limits=limits
+            )
+        except StoppedAfter as stopped:
+            yield stopped.record  # stored, then the run stops
+            raise OperatorStopped(str(stopped)) from stopped
         yield record
+
+    for spec in todo:
+        for record in trial(spec):
+            if not record.succeeded:
+                failed.append(spec.instance)
+            yield record
     if retry:
         for instance in failed:
             if operator.still_in_tote(InTote(scene, instance, slugs[instance])):
-                again = replace(by_instance[instance], retry=True)
-                yield run_real_trial(
-                    cell, cameras, perceiver, again, description, catalog, operator, keyframes=keyframes, limits=limits
-                )
+                yield from trial(replace(by_instance[instance], retry=True))

@@ -180,12 +180,16 @@ class TrialObject:
         if not objects and any(o.instance is None for o in perception.objects):
             # an object FCN segments objects, not products: the trial points at its object, and the mask that
             # covers the object's centre in the image is the one to pick
-            u, v = self._pixel_of(self.instance)
+            u, v = self._object_pixel(perception)
             objects = [o for o in perception.objects if o.instance is None and _covers(o.mask, u, v)]
         if not objects:
             return Found(None, f"no object of {self.slug} seen")
         best = max(objects, key=lambda o: int(o.mask.sum()))
         return Found(ObjectSeen(best, depth), f"{self.slug} seen ({int(best.mask.sum())} px)")
+
+    def _object_pixel(self, perception: Perception) -> tuple[int, int]:
+        """Where in ``perception``'s image the trial's object is: the simulation knows (its centre, projected)."""
+        return self._pixel_of(self.instance)
 
     def _pixel_of(self, instance: int) -> tuple[int, int]:
         """The pixel (column, row) where the camera sees the centre of ``instance`` now."""

@@ -161,6 +161,7 @@ async def reviewer_user(user: Annotated[User, Depends(current_user, scope="funct
 
 CurrentUser = Annotated[User, Depends(current_user, scope="function")]
 AdminUser = Annotated[User, Depends(admin_user, scope="function")]
+ReviewerUser = Annotated[User, Depends(reviewer_user, scope="function")]
 Reader = Annotated[User | None, Depends(reader, scope="function")]
 
 Offset = Annotated[int, Query(ge=0, description="Items to skip.")]

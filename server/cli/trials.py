@@ -211,12 +211,13 @@ def run(
 def _run_real(request: Any, cell: Path, scheduler: str | None, confirm: Confirm) -> None:
     """``trials run --cell FILE``: the trials on the real cell, one at a time, the operator at this prompt or in the
     browser."""
-    from capture.hardware import ArmError
+    from capture.hardware import ArmError, FrameDropped
     from robot.hardware import BackendUnavailable, ToolError
     from robot.operator import Operator, OperatorStopped, PromptOperator
+    from robot.real_arm import CellFault
     from server.cli.robot import cell_description
     from server.services.operator_questions import BrowserOperator
-    from server.services.trials_real import open_hardware, real_arms, run_real_trials
+    from server.services.trials_real import open_hardware, prepare_real_run, real_arms, run_real_trials
 
     description = cell_description(cell)
     if not real_arms(description):
@@ -235,18 +236,19 @@ def _run_real(request: Any, cell: Path, scheduler: str | None, confirm: Confirm)
     try:
         with db.read_session() as session:
             user = common.admin_user(session)
+        perceiver_for = prepare_real_run(db, common.blobs(s), request, description)  # refused before anything moves
         with open_hardware(description) as hardware:
             operator: Operator = (
                 PromptOperator(input, typer.echo) if confirm is Confirm.prompt else BrowserOperator(db, tell=typer.echo)
             )
             report = run_real_trials(
-                db, common.blobs(s), request, user, description, hardware, operator, progress=progress
+                db, common.blobs(s), request, user, description, hardware, operator, perceiver_for, progress
             )
     except ServiceError as exc:
         raise common.fail(exc.message) from None
     except BackendUnavailable as exc:
         raise common.fail(f"--cell: {exc}") from None
-    except (OperatorStopped, KeyboardInterrupt, ArmError, ToolError) as exc:
+    except (OperatorStopped, KeyboardInterrupt, ArmError, ToolError, CellFault, FrameDropped) as exc:
         why = str(exc) or "interrupted"
         raise common.fail(
             f"stopped ({why}): every finished trial is stored; run the same command to continue"

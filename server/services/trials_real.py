@@ -17,6 +17,9 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
 from capture.backends import open_camera
 from capture.ur_rtde import URRTDEArm
 from robot.backends import open_arm, open_gripper, open_suction
@@ -32,11 +35,11 @@ from robot.sim_layout import SimCellLayout
 from robot.vacuum import RTDEVacuum
 from server.blobs import BlobStore
 from server.db.engine import Database
-from server.db.models import TrialRun, User
+from server.db.models import Trial, TrialRun, User
 from server.services.errors import InvalidInput
 from server.services.robot_cell import cell_catalog, scene_cell_objects
 from server.services.trials_run import Progress, TrialsRequest, TrialsRunReport, plan_jobs
-from server.services.trials_store import finish_run, finished, open_run, store_trial
+from server.services.trials_store import finish_run, open_run, store_trial
 
 log = logging.getLogger(__name__)
 
@@ -95,6 +98,36 @@ def open_hardware(description: CellDescription) -> Iterator[RealHardware]:
         yield RealHardware(cell, cameras, stack.close)
 
 
+def prepare_real_run(
+    db: Database, blobs: BlobStore, request: TrialsRequest, description: CellDescription
+) -> PerceiverFor:
+    """Everything about a real run that can be refused before the hardware is opened (opening it activates the
+    gripper: its fingers move): the request itself, one worker, FCN perception, the benchmark and its scenes, the
+    models; returns the FCN perceiver the run then uses."""
+    request.check()
+    if request.workers != 1:
+        raise InvalidInput("workers", "a real cell runs one trial at a time")
+    if request.perception != "fcn":
+        raise InvalidInput("perception", "a real camera has no ground truth: use 'fcn' with the brand-name model")
+    from server.services.robot_perception import fcn_perceiver
+
+    assert request.model_id is not None  # request.check: fcn perception names its model
+    with db.read_session() as session:
+        plan_jobs(session, request, [b.name for b in description.shelf.bins])
+        fcn: Perceiver = fcn_perceiver(session, blobs, request.model_id, request.object_model_id)
+    return lambda slugs: fcn  # the FCN names products itself
+
+
+def _stored(session: Session, run_id: int) -> dict[tuple[int, int, bool], tuple[bool, bool]]:
+    """Run ``run_id``'s stored trials: (scene id, instance, retry) → (placed, attempted)."""
+    rows = session.execute(
+        select(Trial.scene_id, Trial.instance, Trial.retry, Trial.succeeded, Trial.attempted).where(
+            Trial.run_id == run_id
+        )
+    )
+    return {(sid, i, bool(r)): (bool(ok), bool(tried)) for sid, i, r, ok, tried in rows}
+
+
 def run_real_trials(
     db: Database,
     blobs: BlobStore,
@@ -129,22 +162,22 @@ def run_real_trials(
         )
         run_id = run.id
         jobs = plan_jobs(session, request, bins)
-        done = finished(session, run_id)
+        stored = _stored(session, run_id)
         catalog = {slug: p.geometry for slug, p in cell_catalog(session, blobs).items()}
-        if perceiver_for is None:
-            from server.services.robot_perception import fcn_perceiver
-
-            assert request.model_id is not None
-            fcn: Perceiver = fcn_perceiver(session, blobs, request.model_id, request.object_model_id)
-            perceiver_for = lambda slugs: fcn  # noqa: E731 (the FCN names products itself)
         session.commit()
+    if perceiver_for is None:
+        perceiver_for = prepare_real_run(db, blobs, request, description)
     operator.begin(run_id)
     total = sum(len(j.specs) for j in jobs)
-    counts = {"ran": 0, "placed": 0, "retried": 0, "skipped": sum(1 for key in done if not key[2])}
+    counts = {"ran": 0, "placed": 0, "retried": 0, "skipped": sum(1 for key in stored if not key[2])}
     first_done = counts["skipped"]
     for job in jobs:
-        skip = frozenset((i, r) for scene_id, i, r in done if scene_id == job.scene_id)
-        if all((s.instance, False) in skip for s in job.specs):
+        done = {(i, r): placed for (scene_id, i, r), (placed, _) in stored.items() if scene_id == job.scene_id}
+        unretried = [
+            i for (scene_id, i, r), (placed, tried) in stored.items()
+            if scene_id == job.scene_id and not r and tried and not placed and (i, True) not in done
+        ]  # fmt: skip
+        if all((s.instance, False) in done for s in job.specs) and not (request.retry and unretried):
             continue
         with db.read_session() as session:
             objects = scene_cell_objects(session, blobs, request.benchmark, job.scene)
@@ -158,7 +191,7 @@ def run_real_trials(
             perceiver_for,
             catalog,
             operator,
-            skip=skip,
+            done=done,
             retry=request.retry,
             keyframes=request.keyframes,
         ):

@@ -49,6 +49,7 @@ class Controller:
         self.q = np.asarray(joints, np.float64).copy()
         self.calls: list[tuple[str, list[float]]] = []
         self._progress = -1
+        self.lose_connection_at: int | None = None  # the controller's n-th moveL fails as a lost connection does
 
     # the receive interface
     def getActualQ(self) -> list[float]:  # noqa: N802 (ur-rtde's names)
@@ -74,6 +75,8 @@ class Controller:
 
     def moveL(self, pose: list[float], speed: float, acceleration: float, asynchronous: bool = False) -> bool:  # noqa: N802
         self.calls.append(("moveL", list(pose)))
+        if self.lose_connection_at is not None and sum(k == "moveL" for k, _ in self.calls) >= self.lose_connection_at:
+            raise RuntimeError("RTDE control: the connection to the controller was lost")
         result = nearest_solution(pose_from_vector(pose), self.q, model=self.model)
         assert result.joints is not None, "the controller was sent a line it cannot reach"
         self.q = result.joints
@@ -94,10 +97,10 @@ class Controller:
         return True
 
     def stopJ(self, a: float) -> None:  # noqa: N802
-        pass
+        self.calls.append(("stopJ", [a]))
 
     def stopL(self, a: float) -> None:  # noqa: N802
-        pass
+        self.calls.append(("stopL", [a]))
 
     def disconnect(self) -> None:
         pass

@@ -13,7 +13,10 @@ import pytest
 from capture.hardware import ArmError
 from robot.cell_scene import CellObject, CellProduct
 from robot.cell_spec import default_cell
+from robot.operator import OperatorStopped
 from robot.perception import GroundTruthPerceiver, Perceiver
+from robot.real_arm import CellFault, CheckedArm
+from robot.real_placement import RealPlacementCell
 from robot.real_trials import run_real_scene
 from robot.sim_trial_run import TrialSpec
 from robot.trial_record import Method, Stage, TrialRecord
@@ -138,18 +141,77 @@ def test_a_move_the_planner_refuses_never_reaches_the_controller(rig: Any) -> No
     assert r.ur5.calls == []
 
 
-def test_an_arm_stopped_half_way_retraces_its_moves_back(rig: Any) -> None:
-    """How the trial's tidy gets an arm out of a bin: line back along each line, joints back by joints."""
+def test_an_arm_the_planner_will_not_send_home_goes_back_only_as_far_as_it_must(
+    rig: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """How the trial's tidy gets an arm out of a bin: home refused where it stands, one move back (a line back
+    along its line), home from there; a move the planner refused is no step of the way back."""
     r = rig(None)
     arm = r.cell.ur5
-    start = arm.actual_joints()
+    home = np.asarray(r.cell.layout.ur5_home_joints, np.float64)
     arm.mark()
     T = arm.actual_tcp_pose().copy()
     T[0, 3] += 60.0
     arm.move_pose(T)
     T[2, 3] -= 80.0
     arm.move_linear(T)
+    deep = arm.actual_joints()
+    through = arm.actual_tcp_pose().copy()
+    through[2, 3] = -900.0
+    with pytest.raises(ArmError):  # refused: through the table; no step of the way back
+        arm.move_linear(through)
+    plan = CheckedArm.plan_joints
+
+    def refuse_from_the_deep_point(self: CheckedArm, joints: Any) -> Any:
+        if np.allclose(self._joints, deep) and np.allclose(joints, home):
+            raise ArmError("link 4 would hit the shelf")
+        return plan(self, joints)
+
+    monkeypatch.setattr(CheckedArm, "plan_joints", refuse_from_the_deep_point)
     r.ur5.calls.clear()
-    arm.retrace()
-    assert [k for k, _ in r.ur5.calls] == ["moveL", "moveJ"]
-    np.testing.assert_allclose(r.ur5.q, start, atol=1e-9)
+    arm.go_home(home)
+    assert [k for k, _ in r.ur5.calls] == ["moveL", "moveJ"]  # up the line it came down, then home
+    np.testing.assert_allclose(r.ur5.q, home, atol=1e-9)
+
+
+def test_an_interrupted_trial_stops_the_arms_and_moves_nothing_more(rig: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    r = rig(120.0)
+
+    at: list[int] = []
+
+    def interrupted(self: Any, plan: object) -> None:
+        at.append(len(r.ur5.calls))  # Ctrl-C as the carry to the bin begins
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(RealPlacementCell, "place", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        _run(r, objects, Method.baseline, ["y"])
+    assert at and [k for k, _ in r.ur5.calls[at[0] :]] == ["stopJ"]  # stopped; no way home, no release
+    assert [k for k, _ in r.ur3.calls] == ["stopJ"]
+
+
+def test_a_lost_controller_stops_the_run_unjudged(rig: Any) -> None:
+    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    r = rig(120.0)
+    r.ur5.lose_connection_at = 3
+    with pytest.raises(CellFault, match="connection to the controller was lost"):
+        _run(r, objects, Method.baseline, ["y"])
+    assert r.ur5.calls[-1][0] == "stopJ"
+
+
+def test_an_operator_who_stops_at_the_place_question_keeps_the_trial(rig: Any) -> None:
+    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    r = rig(120.0)
+    operator = ScriptedOperator(r.tote, ["y"], {"s-1": objects})  # then no answer (end of input)
+    specs = [TrialSpec(Method.baseline, "s-1", "single-1", 1, "up", "A1", 0, "fcn")]
+
+    def perceiver_for(slugs: Any) -> Perceiver:
+        return GroundTruthPerceiver(r.tote.ground_truth, dict(slugs))
+
+    records = run_real_scene(r.cell, r.cameras, objects, specs, default_cell(), perceiver_for, GEOMETRY, operator)
+    record = next(records)
+    assert record.outcomes == {Stage.pick: True, Stage.place: False}
+    assert record.failure is not None and record.failure.startswith("place: not confirmed (no answer to: Is demo-iris")
+    with pytest.raises(OperatorStopped):
+        next(records)

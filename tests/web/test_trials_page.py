@@ -123,7 +123,7 @@ def test_the_cells_questions_are_answered_on_the_trials_page(
         place = ask(session, run.id, "place", "single-1-000", 1, "Is demo-iris (object 1) in bin A1, brand out?").id
         taken = ask(session, run.id, "in_tote", "single-1-000", 2, "Does demo-juno still lie in the tote?").id
         session.commit()
-    page = login("anna")
+    page = login("rita")  # a reviewer: answering lets the arms move
     errors: list[str] = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
     page.goto(page.url.rsplit("/", 1)[0] + "/trials?benchmark=bench")

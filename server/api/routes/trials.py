@@ -9,7 +9,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Path, Query, Request, Response
 
 from labeling.vocabulary import Subset
-from server.api.deps import BlobsDep, CurrentUser, Limit, Offset, Reader, SessionDep, SessionRoute
+from server.api.deps import BlobsDep, Limit, Offset, Reader, ReviewerUser, SessionDep, SessionRoute
 from server.schemas.common import INT32_MAX, Page
 from server.schemas.trials import (
     OperatorAnswerIn,
@@ -85,9 +85,10 @@ def answer_question(
     question_id: Annotated[int, Path(ge=1, le=INT32_MAX)],
     body: OperatorAnswerIn,
     session: SessionDep,
-    user: CurrentUser,
+    user: ReviewerUser,
 ) -> OperatorQuestionOut:
-    """Answer a question of a real cell's run (yes / no); the run goes on. 409 if it was answered already."""
+    """Answer a question of a real cell's run (yes / no), as a reviewer or an admin: "the scene is laid out and the
+    cell clear" lets the arms move. The run goes on; 409 if it was answered already."""
     out = questions_svc.answer(session, question_id, body.answer, user)
     session.commit()
     return out

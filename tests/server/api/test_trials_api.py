@@ -124,7 +124,7 @@ def test_a_trials_detail_has_its_log_and_keyframes_that_load(annotator: Api, run
 
 
 def test_the_operators_questions_are_listed_and_answered_once(
-    annotator: Api, anonymous: Api, database: Database, blobs: BlobStore
+    reviewer: Api, annotator: Api, anonymous: Api, database: Database, blobs: BlobStore
 ) -> None:
     from server.services.operator_questions import ask
 
@@ -135,13 +135,15 @@ def test_the_operators_questions_are_listed_and_answered_once(
         session.commit()
     assert anonymous.get("/api/v1/trials/questions").status_code == 401
     assert anonymous.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": True}).status_code == 401
-    listed = annotator.get(f"/api/v1/trials/questions?run={run.id}").json()
+    listed = annotator.get(f"/api/v1/trials/questions?run={run.id}").json()  # anyone who reads sees them
     assert [(q["id"], q["kind"], q["answer"]) for q in listed] == [(qid, "place", None)]
-    bad = annotator.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": "yes"})
+    # only a reviewer or an admin answers: "the cell is clear" lets the arms move
+    assert annotator.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": True}).status_code == 403
+    bad = reviewer.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": "yes"})
     assert bad.status_code == 422 and "answer" in bad.text
-    done = annotator.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": False})
+    done = reviewer.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": False})
     assert done.status_code == 200 and done.json()["answer"] is False
-    again = annotator.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": True})
+    again = reviewer.post(f"/api/v1/trials/questions/{qid}/answer", json={"answer": True})
     assert again.status_code == 409 and "answered already (no)" in again.text
-    assert annotator.get("/api/v1/trials/questions").json() == []
-    assert annotator.post("/api/v1/trials/questions/999999/answer", json={"answer": True}).status_code == 404
+    assert reviewer.get("/api/v1/trials/questions").json() == []
+    assert reviewer.post("/api/v1/trials/questions/999999/answer", json={"answer": True}).status_code == 404

@@ -72,13 +72,37 @@ def test_a_stopped_real_run_keeps_its_trials_and_continues_with_what_is_left(
         report, operator = _run(database, blobs, rig, ["y", "y"])
     assert (report.ran, report.skipped, report.placed) == (1, 2, 1)
     laid = [line for line in operator.said if line.startswith("Lay out")]
-    assert len(laid) == 1 and "single-1-000" in laid[0]  # only what was left was laid out
+    assert len(laid) == 1 and "single-1-000" in laid[0]  # only the scene left was laid out
     trials = _trials(database)
     firsts = [(s, i) for s, i, r, *_ in trials if not r]
     assert firsts == [("clutter-3-000", 1), ("clutter-3-000", 2), ("single-1-000", 1)]
     with database.read_session() as session:
         run = session.scalars(select(TrialRun)).one()
         assert run.finished_at is not None and run.cell == {"name": "paper", "real": True}
+
+
+def test_a_failed_item_left_unretried_by_a_stop_is_retried_by_the_re_run(
+    request: pytest.FixtureRequest, database: Database, blobs: BlobStore
+) -> None:
+    with database.write_session() as session:
+        trial_bench(session, blobs)
+    with real_rig(request.node.nodeid, None) as rig:  # the fingers close on nothing: every grasp fails
+        # clutter-3-000 laid out whole (the brand-down box the baseline does not try is part of the clutter), its
+        # brand-up box fails, and the operator gives no answer to "still in the tote?"
+        with pytest.raises(OperatorStopped):
+            _, operator = _run(database, blobs, rig, ["y"])
+        first = _trials(database)
+        assert [(s, i, r, a) for s, i, r, o, a in first] == [
+            ("clutter-3-000", 1, False, True), ("clutter-3-000", 2, False, False)
+        ]  # fmt: skip
+        report, operator = _run(database, blobs, rig, ["y", "y", "y", "n"])
+    laid = [line for line in operator.said if line.startswith("Lay out")]
+    assert "demo-juno (object 1), demo-iris (object 2)" in laid[0] and "single-1-000" in laid[1]
+    assert (report.ran, report.retried) == (1, 1)
+    trials = _trials(database)
+    assert [(s, i, r) for s, i, r, *_ in trials] == [
+        ("clutter-3-000", 1, False), ("clutter-3-000", 1, True), ("clutter-3-000", 2, False), ("single-1-000", 1, False)
+    ]  # fmt: skip
 
 
 def test_a_real_run_without_a_perceiver_needs_the_fcn(
