@@ -18,7 +18,7 @@ import logging
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +27,7 @@ from capture.hardware import RGBD, Camera, FrameDropped, Intrinsics
 from capture.kinematics import UR3, UR5
 from robot.cell_boxes import static_boxes
 from robot.chain_cell import ChainGripper, HasSlug
-from robot.hardware import PathArm, Suction, ToolError
+from robot.hardware import GripperError, PathArm, Suction, ToolError
 from robot.link_clearance import LinkClearance
 from robot.place_check import HoldMonitor, StageWatches
 from robot.real_arm import CheckedArm
@@ -36,6 +36,7 @@ from robot.suction_signal import SuctionSignal, SuctionThresholds
 
 log = logging.getLogger(__name__)
 
+R = TypeVar("R")
 TOOLS = ("gripper", "suction")
 SAME_VIEW_MM = 1.0  # a camera pose this close to a camera's own is that camera's view
 
@@ -85,6 +86,45 @@ class CellSuction:
         return bool(self.cup.well_attached)
 
 
+class CellGripper:
+    """The gripper as the chains use it (:class:`robot.chain_cell.ChainGripper`): the chains activate it before every
+    grasp, which the simulation's takes at once but the Robotiq's reset-and-activate takes seconds, fingers moving;
+    so it is activated once, and again only after it refused a command (a fault the activation clears)."""
+
+    def __init__(self, gripper: ChainGripper) -> None:
+        self.inner = gripper
+        self._active = False
+
+    def activate(self) -> None:
+        if not self._active:
+            self.inner.activate()
+            self._active = True
+
+    def _checked(self, command: Callable[[], R]) -> R:
+        try:
+            return command()
+        except GripperError:
+            self._active = False
+            raise
+
+    def open(self, speed: float = 1.0, force: float = 0.5) -> None:
+        self._checked(lambda: self.inner.open(speed, force))
+
+    def close(self, speed: float = 1.0, force: float = 0.5) -> bool:
+        return self._checked(lambda: self.inner.close(speed, force))
+
+    def move_to_mm(self, opening_mm: float, speed: float = 1.0, force: float = 0.5) -> object:
+        return self._checked(lambda: self.inner.move_to_mm(opening_mm, speed, force))
+
+    @property
+    def object_detected(self) -> bool:
+        return bool(self.inner.object_detected)
+
+    @property
+    def opening_mm(self) -> float:
+        return float(self.inner.opening_mm)
+
+
 @dataclass(frozen=True)
 class Laid:
     """An object of the scene as the operator laid it out: its product and its ``T_world_obj`` (mm)."""
@@ -132,7 +172,7 @@ class RealCell:
             clearance=LinkClearance(UR3, layout.T_world_ur3_base, boxes),
             after_move=self._moved,
         )
-        self.gripper = gripper
+        self.gripper = CellGripper(gripper)
         self.suction = suction
         self.laid: dict[int, Laid] = {}
 

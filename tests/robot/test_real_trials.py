@@ -13,9 +13,11 @@ import pytest
 from capture.hardware import ArmError
 from robot.cell_scene import CellObject, CellProduct
 from robot.cell_spec import default_cell
+from robot.hardware import GripperError
 from robot.operator import OperatorStopped
 from robot.perception import GroundTruthPerceiver, Perceiver
 from robot.real_arm import CellFault, CheckedArm
+from robot.real_cell import CellGripper
 from robot.real_placement import RealPlacementCell
 from robot.real_trials import run_real_scene
 from robot.sim_trial_run import TrialSpec
@@ -215,3 +217,39 @@ def test_an_operator_who_stops_at_the_place_question_keeps_the_trial(rig: Any) -
     assert record.failure is not None and record.failure.startswith("place: not confirmed (no answer to: Is demo-iris")
     with pytest.raises(OperatorStopped):
         next(records)
+
+
+def test_the_gripper_is_activated_once_and_again_only_after_a_refusal() -> None:
+    """The chains activate before every grasp; the Robotiq's reset-and-activate moves the fingers for seconds."""
+
+    class Counting:
+        activations = 0
+        refuse = False
+        object_detected = False
+        opening_mm = 140.0
+
+        def activate(self) -> None:
+            self.activations += 1
+
+        def open(self, speed: float = 1.0, force: float = 0.5) -> None:
+            if self.refuse:
+                raise GripperError("fault 7: not activated")
+
+        def close(self, speed: float = 1.0, force: float = 0.5) -> bool:
+            return False
+
+        def move_to_mm(self, opening_mm: float, speed: float = 1.0, force: float = 0.5) -> int:
+            return 0
+
+    inner = Counting()
+    gripper = CellGripper(inner)
+    for _ in range(3):
+        gripper.activate()
+        gripper.open()
+    assert inner.activations == 1
+    inner.refuse = True
+    with pytest.raises(GripperError):
+        gripper.open()
+    inner.refuse = False
+    gripper.activate()
+    assert inner.activations == 2
