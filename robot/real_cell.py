@@ -30,7 +30,7 @@ from robot.chain_cell import ChainGripper, HasSlug
 from robot.hardware import GripperError, PathArm, Suction, ToolError
 from robot.link_clearance import LinkClearance
 from robot.place_check import HoldMonitor, StageWatches
-from robot.real_arm import CheckedArm
+from robot.real_arm import CellFault, CheckedArm
 from robot.sim_model import SimCellLayout
 from robot.suction_signal import SuctionSignal, SuctionThresholds
 
@@ -63,10 +63,17 @@ class CellSuction:
         self.cup.signal.thresholds = self._thresholds.get(slug or "", self._default)
 
     def vacuum_on(self) -> None:
-        self.cup.vacuum_on()
+        self._valve(self.cup.vacuum_on)
 
     def vacuum_off(self) -> None:
-        self.cup.vacuum_off()
+        self._valve(self.cup.vacuum_off)
+
+    def _valve(self, switch: Callable[[], None]) -> None:
+        """A valve write the controller did not take is the cell's fault (the IO connection), not the trial's."""
+        try:
+            switch()
+        except ToolError as e:
+            raise CellFault(f"vacuum: {e}") from e
 
     @property
     def vacuum(self) -> bool:

@@ -62,13 +62,17 @@ class RealPlacementCell(SimPlacementCell):
         return self.cameras.views[1][1].copy()
 
     def _object_pixel(self, perception: Perception) -> tuple[int, int]:
-        """Where the trial's object is in the image: a real cell does not track its objects, so the centre of the
-        product's best brand-name mask where one is seen, else where the operator laid the object (the benchmark's
-        stored pose, projected: right for the first pick of a scene, a guess after others moved it)."""
-        brands = self._brands(perception)
-        if brands:
-            rows, cols = np.nonzero(brands[0].mask)
-            return round(float(cols.mean())), round(float(rows.mean()))
+        """Where the trial's object is in the image: a real cell does not track its objects, so in the clear tote
+        the largest object mask's centre, in the clutter the centre of the product's best brand-name mask where one
+        is seen, else where the operator laid the object (the benchmark's stored pose, projected: right for the
+        first pick of a scene, a guess after others moved it)."""
+        masks = [b.mask for b in self._brands(perception)]
+        if self.where == "uncluttered":  # set down alone in the clear tote: the largest object there is it
+            masks = sorted((o.mask for o in perception.objects), key=lambda m: -int(np.count_nonzero(m)))
+        for mask in masks:
+            rows, cols = np.nonzero(mask)
+            if len(rows):
+                return round(float(cols.mean())), round(float(rows.mean()))
         return self._pixel_of(self.instance)
 
     def place_confirmed(self) -> bool:

@@ -33,8 +33,8 @@ PerceiverFor = Callable[[Mapping[int, str]], Perceiver]  # the scene's products 
 
 
 class StoppedAfter(OperatorStopped):
-    """The operator stopped the run at a trial's place question: the trial (``record``, its place unconfirmed) is
-    to be stored — it was made and is not run again — and then the run stops."""
+    """The run stops after a trial that was made — at its place question (its place unconfirmed), or while the
+    cell was tidied after it: the trial (``record``) is to be stored, it is not run again, and then the run stops."""
 
     def __init__(self, record: TrialRecord, why: str) -> None:
         super().__init__(why)
@@ -79,8 +79,6 @@ def run_real_trial(
         # judged; the operator sees to the cell and the re-run continues
         cell.stop()
         raise
-    else:
-        real.tidy()
     finally:
         cameras.T_world_cam = cameras.views[0][1].copy()  # the next item is looked for in the tote again
     confirmed = bool(real.confirmed)
@@ -114,6 +112,12 @@ def run_real_trial(
     )
     if unconfirmed is not None:
         raise StoppedAfter(record, str(unconfirmed))
+    try:
+        real.tidy()
+    except BaseException as e:
+        # the trial was made and is judged: stored, then the run stops (an arm that cannot go home, a fault)
+        cell.stop()
+        raise StoppedAfter(record, f"after the trial: {e}") from e
     return record
 
 
@@ -185,5 +189,9 @@ def run_real_scene(
             yield record
     if retry:
         for instance in failed:
+            again = replace(by_instance[instance], retry=True)
             if operator.still_in_tote(InTote(scene, instance, slugs[instance])):
-                yield from trial(replace(by_instance[instance], retry=True))
+                yield from trial(again)
+            else:  # stored as such: a re-run does not ask again
+                declined = not_attempted(again, slugs[instance])
+                yield replace(declined, failure="not retried: the operator saw it no longer in the tote")

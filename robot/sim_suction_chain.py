@@ -141,9 +141,10 @@ class SuctionChain(TrialObject):
             if up is not None and np.linalg.norm(up.pose.T_world_brand[:3, 3] - plan.T_world_tcp[:3, 3]) <= reach:
                 self._T_tcp_brand = np.linalg.inv(plan.T_world_tcp) @ up.pose.T_world_brand
             self.evidence.keyframe("grasp")
-            # a first pick already held to its release (the object set down, picked up again from the clear tote
-            # for another presentation) stays judged as it was: "First Pick" is the pick out of the clutter
-            if not (self.where == "uncluttered" and self.evidence.stage_held("first_pick")):
+            # "First Pick" is the pick out of the clutter: one from the clear tote (the object set down there and
+            # picked up again for another presentation) leaves it judged as it was
+            self._picked_from = self.where
+            if self.where != "uncluttered":
                 self.evidence.start("first_pick")
             cell.ur3.move_linear(cell.flange_for("suction", plan.T_world_lift_tcp))
             cell.wait(0.3)
@@ -169,10 +170,11 @@ class SuctionChain(TrialObject):
                 cell.ur3.move_joints(np.asarray(cell.layout.ur3_home_joints, np.float64))
         except ArmError as e:
             raise MotionFailed(str(e)) from e
-        # the next try looks at the clutter again (where the object fell), or at the clear tote it lies in
-        if self.where != "uncluttered":
-            self.camera.T_world_cam = self.fixed_T_world_cam.copy()
-            self.where = "cluttered"
+        # the next try looks where the object was picked from: it is still there, or fell back there most likely
+        self.where = self._picked_from
+        self.camera.T_world_cam = (
+            self.uncluttered_view() if self.where == "uncluttered" else self.fixed_T_world_cam.copy()
+        )
         self._leave_hand_over = None
 
     def presented(self) -> bool:
@@ -192,8 +194,8 @@ class SuctionChain(TrialObject):
             self._presented_held = self.suction_attached()
         if not self._presented_held:
             self._suction_point = None  # it held; the object fell later: no point to avoid next time
-            if self.where == "uncluttered":  # lost on the way to the clear tote: it is not there
-                self.where = "cluttered"
+            if self.where == "uncluttered":  # lost on the way to the clear tote: it fell nearer where it came from
+                self.where = self._picked_from
         return how
 
     def _present(self) -> str:

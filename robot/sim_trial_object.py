@@ -100,6 +100,7 @@ class TrialObject:
             evidence = TrialEvidence(cell, instance, keyframer)
         self.evidence = evidence
         self.where = "cluttered"  # where the object is to be picked from: cluttered, uncluttered, air (held up)
+        self._picked_from = "cluttered"  # the tote of the last suction pick: where an object the cup lost is sought
         self.brand_seen_in_clutter = False
         # and where it was seen facing up enough to stay on top when set down (None: it was not)
         self.brand_up_in_clutter: BrandSeen | None = None

@@ -98,6 +98,11 @@ def open_hardware(description: CellDescription) -> Iterator[RealHardware]:
         yield RealHardware(cell, cameras, stack.close)
 
 
+def real_cell(description: CellDescription) -> dict[str, object]:
+    """What a real run stores as its cell: a simulated run of the same parameters is another cell's."""
+    return {"name": description.name, "real": True}
+
+
 def prepare_real_run(
     db: Database, blobs: BlobStore, request: TrialsRequest, description: CellDescription
 ) -> PerceiverFor:
@@ -115,6 +120,18 @@ def prepare_real_run(
     with db.read_session() as session:
         plan_jobs(session, request, [b.name for b in description.shelf.bins])
         fcn: Perceiver = fcn_perceiver(session, blobs, request.model_id, request.object_model_id)
+    with db.write_session() as session:  # a run of these parameters in another cell is refused; nothing is kept
+        open_run(
+            session,
+            request.benchmark,
+            request.method,
+            request.perception,
+            request.model_id,
+            request.seed,
+            real_cell(description),
+            None,
+        )
+        session.rollback()
     return lambda slugs: fcn  # the FCN names products itself
 
 
@@ -157,7 +174,7 @@ def run_real_trials(
             request.perception,
             request.model_id,
             request.seed,
-            {"name": description.name, "real": True},
+            real_cell(description),
             user,
         )
         run_id = run.id
@@ -200,7 +217,8 @@ def run_real_trials(
                 assert row is not None
                 store_trial(session, blobs, row, job.scene_id, products[record.instance], record)
                 session.commit()  # durable at once: a real trial is not run twice
-            counts["retried" if record.retry else "ran"] += 1
+            counts["ran"] += not record.retry
+            counts["retried"] += record.retry and record.attempted  # a declined retry is stored, not run
             counts["placed"] += record.succeeded
             first_done += not record.retry
             if progress is not None:

@@ -244,7 +244,8 @@ def trials_table(
                 failed = sum(1 for d in first if d.attempted and not d.succeeded)
                 placed = sum(1 for d in again if d.succeeded)
                 name = SUBSET_LABELS[subset] + (f" {label}" if facing else "")
-                retries.append(RetryCount(name, subset, facing, method, failed, len(again), placed))
+                tried = sum(1 for d in again if d.attempted)  # a real cell's operator may decline a retry
+                retries.append(RetryCount(name, subset, facing, method, failed, tried, placed))
         leaves[(subset, facing)] = Row(
             label, subset, facing, False, objects.get((subset, facing), 0), trials, not_attempted, cells
         )

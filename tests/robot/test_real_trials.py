@@ -87,11 +87,13 @@ def test_a_baseline_trial_on_the_real_cell_is_judged_by_the_gripper_and_the_oper
 
 def test_a_grasp_the_gripper_never_feels_gives_up_and_is_not_retried_once_gone(rig: Any) -> None:
     objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
-    (record,), operator = _run(rig(None), objects, Method.baseline, ["y", "n"])  # the fingers close on nothing
+    (record, declined), operator = _run(rig(None), objects, Method.baseline, ["y", "n"])  # fingers close on nothing
     assert record.outcomes == {Stage.pick: False, Stage.place: False}
     assert record.failure == "grasp lost: gave up after 2 grasps"
     assert not any("in bin" in q for q in operator.asked)  # no place to confirm
-    assert "still lie in the cluttered tote" in operator.asked[-1]  # answered no: no retry
+    assert "still lie in the cluttered tote" in operator.asked[-1]  # answered no: no retry, stored as declined
+    assert declined.retry and not declined.attempted and declined.failure is not None
+    assert declined.failure.startswith("not retried")
 
 
 def test_a_place_the_operator_does_not_confirm_fails_the_place_only(rig: Any) -> None:
@@ -217,6 +219,28 @@ def test_an_operator_who_stops_at_the_place_question_keeps_the_trial(rig: Any) -
     assert record.failure is not None and record.failure.startswith("place: not confirmed (no answer to: Is demo-iris")
     with pytest.raises(OperatorStopped):
         next(records)
+
+
+def test_a_trial_whose_tidy_fails_is_kept_and_the_run_stops(rig: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    r = rig(120.0)
+
+    def stuck(self: Any) -> None:
+        raise ArmError("ur5 cannot go home by itself: link 4 would hit the shelf")
+
+    monkeypatch.setattr(RealPlacementCell, "tidy", stuck)
+    operator = ScriptedOperator(r.tote, ["y", "y"], {"s-1": objects})
+    specs = [TrialSpec(Method.baseline, "s-1", "single-1", 1, "up", "A1", 0, "fcn")]
+
+    def perceiver_for(slugs: Any) -> Perceiver:
+        return GroundTruthPerceiver(r.tote.ground_truth, dict(slugs))
+
+    records = run_real_scene(r.cell, r.cameras, objects, specs, default_cell(), perceiver_for, GEOMETRY, operator)
+    record = next(records)
+    assert record.outcomes == {Stage.pick: True, Stage.place: True}  # judged before the tidy: stored, not rerun
+    with pytest.raises(OperatorStopped, match="after the trial: ur5 cannot go home"):
+        next(records)
+    assert r.ur5.calls[-1][0] == "stopJ"
 
 
 def test_the_gripper_is_activated_once_and_again_only_after_a_refusal() -> None:

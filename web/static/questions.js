@@ -24,7 +24,9 @@ async function answer(question, yes) {
     headers: { "content-type": "application/json" },
     body: JSON.stringify({ answer: yes }),
   });
-  if (response.status === 409) {
+  if (response.status === 403) {
+    showError("only a reviewer or an admin answers the cell's questions: they let the arms move");
+  } else if (response.status === 409) {
     const body = await response.json();
     showError(body.detail || `question ${question.id} was answered already`);
   } else if (!response.ok) {

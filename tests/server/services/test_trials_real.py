@@ -96,13 +96,19 @@ def test_a_failed_item_left_unretried_by_a_stop_is_retried_by_the_re_run(
             ("clutter-3-000", 1, False, True), ("clutter-3-000", 2, False, False)
         ]  # fmt: skip
         report, operator = _run(database, blobs, rig, ["y", "y", "y", "n"])
+        third, idle = _run(database, blobs, rig, [])  # all done, the declined retry included: nothing is asked
+    assert (third.ran, third.retried) == (0, 0) and idle.asked == []
     laid = [line for line in operator.said if line.startswith("Lay out")]
     assert "demo-juno (object 1), demo-iris (object 2)" in laid[0] and "single-1-000" in laid[1]
     assert (report.ran, report.retried) == (1, 1)
     trials = _trials(database)
-    assert [(s, i, r) for s, i, r, *_ in trials] == [
-        ("clutter-3-000", 1, False), ("clutter-3-000", 1, True), ("clutter-3-000", 2, False), ("single-1-000", 1, False)
-    ]  # fmt: skip
+    assert [(s, i, r, a) for s, i, r, o, a in trials] == [
+        ("clutter-3-000", 1, False, True),
+        ("clutter-3-000", 1, True, True),
+        ("clutter-3-000", 2, False, False),
+        ("single-1-000", 1, False, True),
+        ("single-1-000", 1, True, False),  # the retry the operator declined: stored, never asked again
+    ]
 
 
 def test_a_real_run_without_a_perceiver_needs_the_fcn(
