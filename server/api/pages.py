@@ -120,6 +120,7 @@ def trials_page(
     settings: SettingsDep,
     benchmark: str | None = None,
     perception: str | None = None,
+    cell: str | None = None,
 ) -> Response:
     """Table III of a benchmark (the newest run's by default) with its intervals, the plot of baseline against
     active place success, and the trials with their state timelines and key frames (drawn by trials.js)."""
@@ -133,12 +134,15 @@ def trials_page(
     if chosen is None:
         return templates.TemplateResponse(request, "trials.html", {**context, "table": None})
     try:
+        if cell not in (None, "sim", "real"):
+            raise InvalidInput("cell", f"'sim' or 'real', got {cell!r}")
         seen = perception or trials_report.default_perception(session, chosen)
-        table = trials_report.to_json(trials_report.trials_table(session, chosen, perception=seen))
+        real = cell == "real"
+        table = trials_report.to_json(trials_report.trials_table(session, chosen, perception=seen, real=real))
     except InvalidInput as exc:
         error = {"user": user, "title": "Unknown choice", "message": exc.message, "back": "/trials"}
         return templates.TemplateResponse(request, "error.html", error, status_code=400)
     retried = [r for r in table["retries"] if r["failed"] or r["retried"]]
-    context |= {"benchmark": chosen, "perception": seen, "table": table, "retried": retried}
+    context |= {"benchmark": chosen, "perception": seen, "table": table, "retried": retried, "cell": cell or "sim"}
     context["table_json"] = page_json(table)
     return templates.TemplateResponse(request, "trials.html", context)

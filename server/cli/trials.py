@@ -62,6 +62,7 @@ def report(
         ReportFormat, typer.Option("--format", help="table: aligned like the paper; json; csv.")
     ] = ReportFormat.table,
     out: Annotated[Path | None, typer.Option(help="Write to this file instead of printing.")] = None,
+    real: Annotated[bool, typer.Option("--real", help="Runs on a real cell (default: the simulated cell's).")] = False,
 ) -> None:
     """Table III: per subset (Clutter-N split into BN-UP and BN-DOWN) the baseline's Pick / Place and the active
     method's First Pick / Second Pick / Place success of first attempts, each with its 95% Wilson interval, from
@@ -71,13 +72,14 @@ def report(
         raise common.fail(f"--seed: a seed ≥ 0, got {seed}")
     with common.session(write=False) as session:
         chosen = perception.value if perception else common.run(default_perception, session, benchmark)
-        table = common.run(trials_table, session, benchmark, perception=chosen, model_id=model_id, seed=seed)
+        table = common.run(trials_table, session, benchmark, perception=chosen, model_id=model_id, seed=seed, real=real)
     if not any(table.runs.values()):
         wanted = ", ".join(
             f"{name} {value}" for name, value in (("model", model_id), ("seed", seed)) if value is not None
         )
+        where = " on a real cell" if real else ""
         raise common.fail(
-            f"no trial run of {benchmark} with {chosen} perception{f' ({wanted})' if wanted else ''}: "
+            f"no trial run of {benchmark} with {chosen} perception{f' ({wanted})' if wanted else ''}{where}: "
             "`textpnp trials run` makes one"
         )
     seeds = {m.value: r.seed for m, r in table.runs.items() if r is not None}

@@ -156,8 +156,19 @@ def default_perception(session: Session, benchmark: str) -> str:
     return newest or DEFAULT_PERCEPTION
 
 
+def is_real(run: TrialRun) -> bool:
+    """Whether ``run`` ran on a real cell (its stored cell says so), not in the simulation."""
+    return bool((run.cell or {}).get("real", False))
+
+
 def _newest_run(
-    session: Session, dataset: Dataset, method: Method, perception: str, model_id: int | None, seed: int | None
+    session: Session,
+    dataset: Dataset,
+    method: Method,
+    perception: str,
+    model_id: int | None,
+    seed: int | None,
+    real: bool = False,
 ) -> TrialRunOut | None:
     stmt = select(TrialRun).where(
         TrialRun.dataset_id == dataset.id, TrialRun.method == method, TrialRun.perception == perception
@@ -166,7 +177,9 @@ def _newest_run(
         stmt = stmt.where(TrialRun.model_id == model_id)
     if seed is not None:
         stmt = stmt.where(TrialRun.seed == seed)
-    run = session.scalars(stmt.order_by(TrialRun.created_at.desc(), TrialRun.id.desc()).limit(1)).first()
+    # a real cell's runs and the simulation's never share a table (the cell is JSON: chosen here, not in SQL)
+    candidates = session.scalars(stmt.order_by(TrialRun.created_at.desc(), TrialRun.id.desc()))
+    run = next((r for r in candidates if is_real(r) == real), None)
     if run is None:
         return None
     count = session.scalar(select(func.count(Trial.id)).where(Trial.run_id == run.id)) or 0
@@ -203,11 +216,18 @@ def _leaves() -> list[tuple[Subset, BrandFacing | None]]:
 
 
 def trials_table(
-    session: Session, benchmark: str, *, perception: str, model_id: int | None = None, seed: int | None = None
+    session: Session,
+    benchmark: str,
+    *,
+    perception: str,
+    model_id: int | None = None,
+    seed: int | None = None,
+    real: bool = False,
 ) -> TrialsTable:
     """Table III of benchmark dataset ``benchmark`` from the newest run per method with ``perception`` (and
-    ``model_id``, ``seed`` when given). A rate counts first attempts only (``retry`` False): successes / the
-    row's trials; the retries of failed items are counted in :attr:`TrialsTable.retries`, not in the rates."""
+    ``model_id``, ``seed`` when given) in the simulated cell, or on a real cell with ``real``. A rate counts first
+    attempts only (``retry`` False): successes / the row's trials; the retries of failed items are counted in
+    :attr:`TrialsTable.retries`, not in the rates."""
     if perception not in PERCEPTIONS:
         raise InvalidInput("perception", f"one of {', '.join(PERCEPTIONS)}, got {perception!r}")
     dataset = benchmark_dataset(session, benchmark)
@@ -224,7 +244,7 @@ def trials_table(
         objects[(subset, None)] = objects.get((subset, None), 0) + n
         if facing is not None:
             objects[(subset, facing)] = objects.get((subset, facing), 0) + n
-    runs = {m: _newest_run(session, dataset, m, perception, model_id, seed) for m in Method}
+    runs = {m: _newest_run(session, dataset, m, perception, model_id, seed, real) for m in Method}
     stored = {m: _stored(session, run.id) if run else [] for m, run in runs.items()}
     leaves: dict[tuple[Subset, BrandFacing | None], Row] = {}
     retries: list[RetryCount] = []

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from playwright.sync_api import Browser
+from playwright.sync_api import Browser, expect
 
 from server.blobs import BlobStore
 from server.db.engine import Database
@@ -133,7 +133,7 @@ def test_the_cells_questions_are_answered_on_the_trials_page(
     assert "in bin A1, brand out?" in questions.nth(0).inner_text()
     page.screenshot(path=str(screenshots / "trials-questions.png"))
     page.click(f"button[data-question='{place}'][data-testid=answer-yes]")
-    page.wait_for_function("document.querySelectorAll('[data-testid=question]').length === 1")
+    expect(questions).to_have_count(1)
     # someone at another screen answers the other one, while this page still shows it (its list held back)
     stale = page.evaluate("fetch('/api/v1/trials/questions').then(r => r.text())")
     page.route("**/api/v1/trials/questions", lambda route: route.fulfill(body=stale, content_type="application/json"))
@@ -147,4 +147,12 @@ def test_the_cells_questions_are_answered_on_the_trials_page(
         rows = {q.id: q for q in session.scalars(select(OperatorQuestion))}
     assert rows[place].answer is True and rows[place].answered_by_id is not None
     assert rows[taken].answer is True and rows[taken].answered_by_id is None  # not overwritten by the late "no"
+    # the real cell's runs have a table of their own: the simulated one is the default
+    assert page.locator("[data-testid=cell-choice]").input_value() == "sim"
+    assert "seed 100" not in page.locator("[data-testid=runs]").inner_text()
+    page.unroute("**/api/v1/trials/questions")
+    page.select_option("[data-testid=cell-choice]", "real")
+    page.wait_for_url("**cell=real**")
+    assert "baseline: run" in page.locator("[data-testid=runs]").inner_text()
+    assert "seed 100" in page.locator("[data-testid=runs]").inner_text()
     assert errors == []

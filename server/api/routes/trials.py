@@ -40,12 +40,13 @@ def report(
     ] = None,
     model_id: Annotated[Id | None, Query(description="Only runs with this brand-name model.")] = None,
     seed: Annotated[int | None, Query(ge=0, le=INT32_MAX, description="Only runs with this seed.")] = None,
+    real: Annotated[bool, Query(description="Runs on a real cell instead of the simulated one.")] = False,
 ) -> TrialsTableOut:
     """Table III: per subset (Clutter-N split into BN-UP / BN-DOWN) the baseline's and the active method's
     success rates of first attempts with 95% Wilson intervals, from the newest matching run of each method;
     ``null`` cells are the paper's ``-``. Retries are counted apart."""
     chosen = perception or report_svc.default_perception(session, benchmark)
-    table = report_svc.trials_table(session, benchmark, perception=chosen, model_id=model_id, seed=seed)
+    table = report_svc.trials_table(session, benchmark, perception=chosen, model_id=model_id, seed=seed, real=real)
     return TrialsTableOut.model_validate(report_svc.to_json(table))
 
 

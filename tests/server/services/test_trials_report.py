@@ -248,3 +248,23 @@ def test_a_run_not_yet_done_says_which_rows_are_incomplete(database: Database, b
     text = format_table(table)
     assert f"baseline run {run.id}: 1 of 2 Single-1 trial(s) stored" in text
     assert "Duplicated-2 trial(s)" not in text  # not begun: its cells say '-' already
+
+
+def test_a_real_cells_runs_have_a_table_of_their_own(database: Database, blobs: BlobStore) -> None:
+    """A real cell's run (newer than the simulated ones) never takes a simulated run's place in Table III."""
+    with database.write_session() as session:
+        bench = build_bench(session)
+        fill(session, blobs, bench)
+        real_run = open_run(session, "bench", "baseline", "truth", None, 77, {"name": "cell", "real": True}, None)
+        obj = bench.of(Subset.single_1)[0]
+        store_all(session, blobs, real_run, [(obj, make_record(obj, Method.baseline, (True, False)))])
+        simulated = trials_table(session, "bench", perception="truth")
+        real = trials_table(session, "bench", perception="truth", real=True)
+    sim_run = simulated.runs[Method.baseline]
+    assert sim_run is not None and sim_run.id != real_run.id
+    chosen = real.runs[Method.baseline]
+    assert chosen is not None and chosen.id == real_run.id
+    assert real.runs[Method.active] is None
+    single = next(r for r in real.rows if r.label == "Single-1")
+    place = single.cells[(Method.baseline, Stage.place)]
+    assert place is not None and (place.successes, place.trials) == (0, 1)
