@@ -42,7 +42,7 @@ def test_users_create_bad_input_is_one_line_and_nonzero(textpnp: Run) -> None:
 @pytest.mark.sqlite_only  # what it checks does not depend on the database; the other tests cover PostgreSQL
 def test_db_commands(textpnp: Run) -> None:
     head = migrate.head()
-    assert head == "0009"  # the newest script in migrations/versions
+    assert head == "0010"  # the newest script in migrations/versions
     assert re.search(rf"^{head} \(head is {head}\)", textpnp("db", "current").stdout)
     assert "base (empty)" in textpnp("db", "downgrade", "base").stdout
     assert head in textpnp("db", "upgrade").stdout

@@ -165,7 +165,8 @@ def _cell_file(tmp_path: Path, real: bool) -> Path:
         (False, ["--perception", "fcn", "--model", "1"], "error: --cell: its arms are simulated"),
         (True, [], "error: --perception: a real camera has no ground truth"),
         (True, ["--perception", "fcn", "--model", "1", "--workers", "2"], "error: --cell: a real cell runs one"),
-        (True, ["--perception", "fcn", "--model", "1"], "error: --cell: ur-rtde://127.0.0.9"),
+        # checked before the hardware opens (opening it activates the gripper)
+        (True, ["--perception", "fcn", "--model", "1"], "error: benchmark: no dataset named 'simbench'"),
     ],
 )
 def test_a_real_cell_run_refuses_what_it_cannot_do_in_one_line(
@@ -177,3 +178,15 @@ def test_a_real_cell_run_refuses_what_it_cannot_do_in_one_line(
     )
     assert done.returncode == 1 and "Traceback" not in done.stderr
     assert message in done.stderr, done.stderr
+
+
+def test_a_real_cell_that_cannot_be_reached_is_named(tmp_path: Path) -> None:
+    from robot.cell_file import load_cell
+    from robot.hardware import BackendUnavailable
+    from server.services.trials_real import open_hardware
+
+    with (
+        pytest.raises(BackendUnavailable, match=r"ur-rtde://127\.0\.0\.9"),
+        open_hardware(load_cell(_cell_file(tmp_path, True))),
+    ):
+        pass
