@@ -103,6 +103,20 @@ def real_cell(description: CellDescription) -> dict[str, object]:
     return {"name": description.name, "real": True}
 
 
+def _open_run(session: Session, request: TrialsRequest, description: CellDescription, user: User | None) -> TrialRun:
+    """The real run of ``request`` (found or new; flushed): refused where its parameters ran in another cell."""
+    return open_run(
+        session,
+        request.benchmark,
+        request.method,
+        request.perception,
+        request.model_id,
+        request.seed,
+        real_cell(description),
+        user,
+    )
+
+
 def prepare_real_run(
     db: Database, blobs: BlobStore, request: TrialsRequest, description: CellDescription
 ) -> PerceiverFor:
@@ -121,16 +135,7 @@ def prepare_real_run(
         plan_jobs(session, request, [b.name for b in description.shelf.bins])
         fcn: Perceiver = fcn_perceiver(session, blobs, request.model_id, request.object_model_id)
     with db.write_session() as session:  # a run of these parameters in another cell is refused; nothing is kept
-        open_run(
-            session,
-            request.benchmark,
-            request.method,
-            request.perception,
-            request.model_id,
-            request.seed,
-            real_cell(description),
-            None,
-        )
+        _open_run(session, request, description, None)
         session.rollback()
     return lambda slugs: fcn  # the FCN names products itself
 
@@ -167,17 +172,7 @@ def run_real_trials(
     started = time.perf_counter()
     bins = [b.name for b in description.shelf.bins]
     with db.write_session() as session:
-        run = open_run(
-            session,
-            request.benchmark,
-            request.method,
-            request.perception,
-            request.model_id,
-            request.seed,
-            real_cell(description),
-            user,
-        )
-        run_id = run.id
+        run_id = _open_run(session, request, description, user).id
         jobs = plan_jobs(session, request, bins)
         stored = _stored(session, run_id)
         catalog = {slug: p.geometry for slug, p in cell_catalog(session, blobs).items()}
