@@ -31,6 +31,7 @@ from robot.hardware import GripperError, PathArm, Suction, ToolError
 from robot.link_clearance import LinkClearance
 from robot.place_check import HoldMonitor, StageWatches
 from robot.real_arm import CellFault, CheckedArm
+from robot.robotiq import GripperLinkError
 from robot.sim_model import SimCellLayout
 from robot.suction_signal import SuctionSignal, SuctionThresholds
 
@@ -110,6 +111,8 @@ class CellGripper:
     def _checked(self, command: Callable[[], R]) -> R:
         try:
             return command()
+        except GripperLinkError as e:  # the URCap's socket, not a refusal: the cell's fault
+            raise CellFault(f"gripper: {e}") from e
         except GripperError:
             self._active = False
             raise
@@ -125,11 +128,11 @@ class CellGripper:
 
     @property
     def object_detected(self) -> bool:
-        return bool(self.inner.object_detected)
+        return bool(self._checked(lambda: self.inner.object_detected))
 
     @property
     def opening_mm(self) -> float:
-        return float(self.inner.opening_mm)
+        return float(self._checked(lambda: self.inner.opening_mm))
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,11 @@ STA_ACTIVE = 3
 _ANSWER_BYTES = 64
 
 
+class GripperLinkError(GripperError):
+    """The URCap socket itself failed (no answer, the connection closed, a network error): the cell's fault, not a
+    command the gripper refused."""
+
+
 @dataclass(frozen=True)
 class GripperModel:
     """A Robotiq 2F model's figures (mm, N, mm/s): ``stroke_mm`` between the pads fully open; the grip force and the
@@ -229,15 +234,17 @@ class RobotiqGripper:
                     chunk = self._sock.recv(_ANSWER_BYTES)
                     if not chunk:
                         came = f" (it had sent {answer.decode(errors='replace')!r})" if answer else ""
-                        raise GripperError(f"{self.address}: the gripper closed the connection after {command!r}{came}")
+                        raise GripperLinkError(
+                            f"{self.address}: the gripper closed the connection after {command!r}{came}"
+                        )
                     answer += chunk
                     text = answer.decode("ascii", errors="replace").strip()
                     if b"\n" in answer or not partial(text) or len(answer) > _ANSWER_BYTES:
                         return text
             except TimeoutError:
-                raise GripperError(f"{self.address}: no answer to {command!r} in {self.timeout_s:g} s") from None
+                raise GripperLinkError(f"{self.address}: no answer to {command!r} in {self.timeout_s:g} s") from None
             except OSError as exc:
-                raise GripperError(f"{self.address}: {command!r} failed: {exc}") from None
+                raise GripperLinkError(f"{self.address}: {command!r} failed: {exc}") from None
 
     def _set(self, **registers: int) -> None:
         command = "SET " + " ".join(f"{name} {value}" for name, value in registers.items())

@@ -20,6 +20,7 @@ from robot.real_arm import CellFault, CheckedArm
 from robot.real_cell import CellGripper
 from robot.real_placement import RealPlacementCell
 from robot.real_trials import run_real_scene
+from robot.robotiq import GripperLinkError
 from robot.sim_trial_run import TrialSpec
 from robot.trial_record import Method, Stage, TrialRecord
 from synth.poses import brand_rotation, resting_pose
@@ -277,3 +278,10 @@ def test_the_gripper_is_activated_once_and_again_only_after_a_refusal() -> None:
     inner.refuse = False
     gripper.activate()
     assert inner.activations == 2
+
+    class Unplugged(Counting):
+        def open(self, speed: float = 1.0, force: float = 0.5) -> None:
+            raise GripperLinkError("robotiq://10.0.0.2:63352: the gripper closed the connection after 'GET STA'")
+
+    with pytest.raises(CellFault, match="closed the connection"):  # the socket, not a refusal: the cell's fault
+        CellGripper(Unplugged()).open()
