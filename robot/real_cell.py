@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from capture.hardware import RGBD, Camera, FrameDropped, Intrinsics
-from capture.kinematics import UR3, UR5
+from capture.kinematics import UR3, UR5, URModel
 from robot.cell_boxes import static_boxes
 from robot.chain_cell import ChainGripper, HasSlug
 from robot.hardware import GripperError, PathArm, Suction, ToolError
@@ -166,22 +166,15 @@ class RealCell:
         self._sleep, self._clock = sleep, clock
         self._t0 = clock()
         self._after: list[Callable[[], None]] = []
-        self.ur5 = CheckedArm(
-            ur5,
-            UR5,
-            layout.T_world_ur5_base,
-            min_link_z_mm=floor,
-            clearance=LinkClearance(UR5, layout.T_world_ur5_base, boxes),
-            after_move=self._moved,
-        )
-        self.ur3 = CheckedArm(
-            ur3,
-            UR3,
-            layout.T_world_ur3_base,
-            min_link_z_mm=floor,
-            clearance=LinkClearance(UR3, layout.T_world_ur3_base, boxes),
-            after_move=self._moved,
-        )
+
+        def checked(real: PathArm, model: URModel, T_world_base: NDArray[np.float64]) -> CheckedArm:
+            clearance = LinkClearance(model, T_world_base, boxes)
+            return CheckedArm(
+                real, model, T_world_base, min_link_z_mm=floor, clearance=clearance, after_move=self._moved
+            )
+
+        self.ur5 = checked(ur5, UR5, layout.T_world_ur5_base)
+        self.ur3 = checked(ur3, UR3, layout.T_world_ur3_base)
         self.gripper = CellGripper(gripper)
         self.suction = suction
         self.laid: dict[int, Laid] = {}

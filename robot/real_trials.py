@@ -23,8 +23,8 @@ from robot.perception import Perceiver
 from robot.placement_fsm import Limits, TrialContext, run_machine
 from robot.real_cell import CellCameras, Laid, RealCell
 from robot.real_placement import RealPlacementCell
-from robot.sim_trial_run import TrialSpec, not_attempted
-from robot.trial_outcomes import failure, lost, stage_outcomes
+from robot.sim_trial_run import TrialSpec, attempted_record, not_attempted
+from robot.trial_outcomes import stage_outcomes
 from robot.trial_record import Method, Stage, TrialRecord
 
 log = logging.getLogger(__name__)
@@ -83,32 +83,22 @@ def run_real_trial(
         cameras.T_world_cam = cameras.views[0][1].copy()  # the next item is looked for in the tote again
     confirmed = bool(real.confirmed)
     outcomes = stage_outcomes(spec.method, ctx.entered, real.evidence, confirmed)
-    placed = bool(outcomes[Stage.place])
     judged = None if real.confirmed is None or confirmed else "the operator saw it elsewhere or brand in"
     if unconfirmed is not None:
         judged = f"place: not confirmed ({unconfirmed})"
     seconds["total"] = time.perf_counter() - started
-    record = TrialRecord(
-        spec.method,
-        spec.scene,
-        spec.instance,
+    record = attempted_record(
+        spec,
         slug,
-        spec.subset,
-        spec.brand_facing,
-        spec.bin_name,
-        spec.seed,
-        spec.perception,
-        attempted=True,
-        outcomes=outcomes,
-        retry=spec.retry,
-        transitions=[replace(t, t_s=max(0.0, round(t.t_s - t0, 4))) for t in transitions],
-        traces=real.evidence.traces_json(),
-        seconds={k: round(v, 4) for k, v in seconds.items()},
-        sim_seconds=round(cell.time_s - t0, 3),  # the cell's own clock: wall seconds here
+        ctx,
+        real.evidence,
+        transitions,
+        (t0, cell.time_s),
+        seconds,
+        outcomes,
         final_T_world_obj=None,  # a real cell does not track its objects
-        final_place=spec.bin_name if placed else None,
-        failure=None if placed else failure(ctx.failure, judged, lost(real.evidence, ctx.entered, t0)),
-        keyframes=dict(real.evidence.keyframes),
+        final_place=spec.bin_name if outcomes[Stage.place] else None,
+        judged=judged,
     )
     if unconfirmed is not None:
         raise StoppedAfter(record, str(unconfirmed))

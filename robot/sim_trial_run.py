@@ -23,6 +23,7 @@ import numpy as np
 
 from robot.cell_scene import CellObject, load_scene
 from robot.cell_spec import CellDescription
+from robot.chain_cell import Evidence
 from robot.grasps import ProductGeometry
 from robot.perception import Perceiver
 from robot.place_check import judge_place
@@ -32,7 +33,7 @@ from robot.sim_cell import SimCell
 from robot.sim_evidence import Keyframer
 from robot.sim_placement import SimPlacementCell
 from robot.trial_outcomes import failure, lost, stage_outcomes
-from robot.trial_record import STAGES, Method, Stage, TrialRecord
+from robot.trial_record import STAGES, Method, Stage, Transition, TrialRecord
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +72,49 @@ def not_attempted(spec: TrialSpec, slug: str) -> TrialRecord:
         outcomes={s: None for s in STAGES[spec.method]},
         retry=spec.retry,
         failure="the baseline cannot pick a brand-down object",
+    )
+
+
+def attempted_record(
+    spec: TrialSpec,
+    slug: str,
+    ctx: TrialContext,
+    evidence: Evidence,
+    transitions: Sequence[Transition],
+    clock_s: tuple[float, float],
+    seconds: Mapping[str, float],
+    outcomes: Mapping[Stage, bool | None],
+    *,
+    final_T_world_obj: list[list[float]] | None,
+    final_place: str | None,
+    judged: str | None,
+) -> TrialRecord:
+    """The record of a trial the machine ran (simulated or real): its transitions and the cell's seconds
+    (``clock_s``: the cell's clock at its start and end) from the trial's start, the evidence's traces and key
+    frames, and — where it was not placed — why, the place judge's words (``judged``) beside the machine's."""
+    t0, t_end = clock_s
+    placed = bool(outcomes[Stage.place])
+    return TrialRecord(
+        spec.method,
+        spec.scene,
+        spec.instance,  # the trial's key, even where the tool took another copy of the product
+        slug,
+        spec.subset,
+        spec.brand_facing,
+        spec.bin_name,
+        spec.seed,
+        spec.perception,
+        attempted=True,
+        outcomes=outcomes,
+        retry=spec.retry,
+        transitions=[replace(t, t_s=max(0.0, round(t.t_s - t0, 4))) for t in transitions],
+        traces=evidence.traces_json(),
+        seconds={k: round(v, 4) for k, v in seconds.items()},
+        sim_seconds=round(t_end - t0, 3),  # the cell's own clock: simulated, or wall seconds on a real cell
+        final_T_world_obj=final_T_world_obj,
+        final_place=final_place,
+        failure=None if placed else failure(ctx.failure, judged, lost(evidence, ctx.entered, t0)),
+        keyframes=dict(evidence.keyframes),
     )
 
 
@@ -132,30 +176,20 @@ def run_loaded(
     T_final = cell.object_poses()[sim.instance]
     verdict = sim.verdict or judge_place(T_final, catalog[slug], description, spec.bin_name)
     outcomes = stage_outcomes(spec.method, ctx.entered, sim.evidence, verdict.success)
-    placed = bool(outcomes[Stage.place])
     seconds["total"] = time.perf_counter() - started
     camera.T_world_cam = sim.fixed_T_world_cam.copy()  # the next item is looked for in the tote again
-    return TrialRecord(
-        spec.method,
-        spec.scene,
-        spec.instance,  # the trial's key, even where the tool took another copy of the product
+    return attempted_record(
+        spec,
         slug,
-        spec.subset,
-        spec.brand_facing,
-        spec.bin_name,
-        spec.seed,
-        spec.perception,
-        attempted=True,
-        outcomes=outcomes,
-        retry=spec.retry,
-        transitions=[replace(t, t_s=max(0.0, round(t.t_s - t0, 4))) for t in transitions],
-        traces=sim.evidence.traces_json(),
-        seconds={k: round(v, 4) for k, v in seconds.items()},
-        sim_seconds=round(cell.time_s - t0, 3),
+        ctx,
+        sim.evidence,
+        transitions,
+        (t0, cell.time_s),
+        seconds,
+        outcomes,
         final_T_world_obj=T_final.tolist(),
         final_place=verdict.where,
-        failure=None if placed else failure(ctx.failure, verdict.reason, lost(sim.evidence, ctx.entered, t0)),
-        keyframes=dict(sim.evidence.keyframes),
+        judged=verdict.reason,
     )
 
 
