@@ -29,12 +29,13 @@ from numpy.typing import NDArray
 
 from capture.hardware import ArmError
 from robot.brand_pose import BrandPose
-from robot.grasps import TwoFingerGrasp, plan_two_finger
+from robot.grasps import TwoFingerGrasp, plan_two_finger, translation
 from robot.hardware import GripperError, ToolError
 from robot.link_clearance import box_spheres
 from robot.place_check import judge_place
 from robot.place_route import Route, RouteArm, plan_route, run_carry, run_insert, run_lift, run_pick, run_retreat
 from robot.placement_fsm import Found, MotionFailed
+from robot.present_moves import HAND_OVER_DROP_MM
 from robot.reach import Tote, check_two_finger
 from robot.sim_suction_chain import SuctionChain
 from robot.sim_trial_object import BrandSeen
@@ -133,15 +134,26 @@ class SimPlacementCell(SuctionChain):
         self.evidence.keyframe("lift")
 
     def _hand_over(self) -> None:
-        """The UR5 holds the object the UR3 presented: the cup lets go and the UR3 goes home (straight down off the
-        object first: a cup swinging home from under it would drag it out of the fingers)."""
+        """The UR5 holds the object the UR3 presented: the cup lets go. The UR3 stays where it is until the UR5 has
+        carried the object away (:meth:`_ur3_home`): its way home turns the wrist half round, and the cup on it
+        sweeps up through where the object was, knocking it out of the fingers or the fingers off their grip."""
         cell = self.cell
         cell.suction.vacuum_off()
         self.evidence.stop("first_pick")
         cell.wait(0.2)
-        assert self._leave_hand_over is not None
-        self._leave_hand_over(RouteArm(cell.ur3, cell.layout.T_flange_cup))
+        # the cup straight down off the object first (the first move of its way home): the object lifted off a cup
+        # still pressed into it drags on the lip and turns in the fingers
+        RouteArm(cell.ur3, cell.layout.T_flange_cup).line(
+            cell.T_world_tcp("suction") @ translation((0.0, 0.0, -HAND_OVER_DROP_MM))
+        )
         self.where = "gripper"
+
+    def _ur3_home(self) -> None:
+        """The UR3 home from the hand-over (straight down off where the object was, then home), once nothing it
+        could sweep through is above the cup; nothing when it is not waiting there."""
+        if self._leave_hand_over is not None and self.where != "air":
+            leave, self._leave_hand_over = self._leave_hand_over, None
+            leave(RouteArm(self.cell.ur3, self.cell.layout.T_flange_cup))
 
     def grasp_detected(self) -> bool:
         return bool(self.cell.gripper.object_detected)
@@ -150,6 +162,7 @@ class SimPlacementCell(SuctionChain):
         try:
             self.cell.gripper.open()
             self.cell.ur5.move_joints(np.asarray(self.cell.layout.ur5_home_joints, np.float64))
+            self._ur3_home()  # a hand-over the fingers lost: the object is wherever it fell, not on the cup
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
 
@@ -158,6 +171,7 @@ class SimPlacementCell(SuctionChain):
         arm = RouteArm(self.cell.ur5, self.cell.layout.T_flange_gripper)
         try:
             run_carry(arm, plan.route)
+            self._ur3_home()  # the object is at the shelf now, far from the cup
             # the pick ends at the bin's front: "the gripper held it without a drop until the place"
             self.evidence.stop("pick")
             run_insert(arm, plan.route)
@@ -195,6 +209,8 @@ class SimPlacementCell(SuctionChain):
         if cell.held_by("gripper"):
             with contextlib.suppress(ToolError):
                 cell.gripper.open()
+        with contextlib.suppress(ArmError):
+            self._ur3_home()  # still under a hand-over: its own way home first
         moved = False
         for arm, home in ((cell.ur3, cell.layout.ur3_home_joints), (cell.ur5, cell.layout.ur5_home_joints)):
             target = np.asarray(home, np.float64)

@@ -10,6 +10,7 @@ Units: millimetres, seconds (simulated); ``T_world_*`` in the cell's world frame
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Sequence
 from dataclasses import replace
@@ -55,6 +56,11 @@ CLUTTER_MAX_TILT_DEG = 40.0
 CLUTTER_MAX_CURVATURE = 0.015
 FIT_MARGIN_MM = 5.0  # a set-down's footprint at least this far inside the uncluttered tote's walls
 PRESS_MM = 3.0
+# how the cup comes to a point, in order (pre-suction distance in mm, from straight above rather than along the
+# normal): the UR3 behind the tote's -y wall cannot reach 100 mm out along the normal of some faces near the far
+# wall, and the normal's line of a face that leans toward a wall may cross it below the rim; from above, or from
+# nearer, the same pick may still be made (a scale-0.3 ground-truth run: 10 of 213 active trials refused so)
+SUCTION_APPROACHES: tuple[tuple[float, bool], ...] = ((100.0, False), (100.0, True), (50.0, False), (50.0, True))
 
 
 class SuctionChain(TrialObject):
@@ -92,8 +98,8 @@ class SuctionChain(TrialObject):
             p for p in points if all(np.linalg.norm(p.T_world_point[:3, 3] - f) > spacing for f in self._failed_points)
         ]
         reasons = []
-        for point in fresh or points:
-            poses = suction_poses(point, lift_mm=LIFT_MM, press_mm=PRESS_MM)
+        for point, (pre_mm, from_above) in itertools.product(fresh or points, SUCTION_APPROACHES):
+            poses = suction_poses(point, pre_mm, LIFT_MM, PRESS_MM, from_above=from_above)
             check = check_suction(
                 poses,
                 self.planner.suction,

@@ -372,10 +372,23 @@ class SuctionPoses:
 
 
 def suction_poses(
-    point: SuctionPoint, pre_mm: float = PRE_GRASP_MM, lift_mm: float = 150.0, press_mm: float = 0.0
+    point: SuctionPoint,
+    pre_mm: float = PRE_GRASP_MM,
+    lift_mm: float = 150.0,
+    press_mm: float = 0.0,
+    *,
+    from_above: bool = False,
 ) -> SuctionPoses:
     """TCP poses for a suction pick: z against the normal (into the surface), x along the point's -x so the frame
-    stays right-handed."""
+    stays right-handed. The pre-suction pose lies ``pre_mm`` back along the normal, or, ``from_above``, as far
+    straight above the point (world z) with the cup already along the normal: a face that leans toward a tote wall
+    has its normal's line pass through the wall, and the straight line down from above keeps the lip parallel to
+    the face all the way, so it meets the face all round at once just the same."""
     T = point.T_world_point @ np.diag([-1.0, 1.0, -1.0, 1.0])  # 180° about y: z into the surface
     at = T @ translation((0.0, 0.0, press_mm))
-    return SuctionPoses(at @ translation((0.0, 0.0, -pre_mm - press_mm)), at, translation(WORLD_UP * lift_mm) @ at)
+    pre = (
+        translation(WORLD_UP * (pre_mm + press_mm)) @ at
+        if from_above
+        else at @ translation((0.0, 0.0, -pre_mm - press_mm))
+    )
+    return SuctionPoses(pre, at, translation(WORLD_UP * lift_mm) @ at)

@@ -12,7 +12,18 @@ from numpy.typing import NDArray
 from capture.cell import HOME_JOINTS_RAD, Cell
 from capture.kinematics import IKResult, forward_kinematics, nearest_solution
 from robot.grasps import ShelfBin, TwoFingerGrasp, TwoFingerTool, plan_two_finger, translation
-from robot.reach import ArmMount, Tote, check_reach, check_suction, check_two_finger, sweep_collision
+from robot.pick import CellPlanner
+from robot.reach import (
+    ArmMount,
+    GraspCheck,
+    Tote,
+    check_reach,
+    check_suction,
+    check_two_finger,
+    sweep_collision,
+)
+from robot.sim_cell import SimCell
+from robot.sim_suction_chain import SUCTION_APPROACHES
 from robot.suction_points import SuctionPoint, SuctionTool, suction_poses
 from tests.robot.test_grasps import JUNO, _measured, _product
 from tests.robot.test_perception import Thing, brand_up_box, camera_above
@@ -213,3 +224,25 @@ def test_a_suction_pick_whose_arm_fails_one_way_is_tried_turned_about_the_cup() 
     never = ArmMount(T_WORLD_BASE @ translation((3000.0, 0.0, 0.0)), tool.T_flange_tcp)
     far = check_suction(poses, tool, TOTE, never, HOME_JOINTS_RAD)
     assert not far.ok and far.failure == "reach" and far.turned_deg == 0.0
+
+
+def test_the_ur3_comes_from_above_to_a_far_face_whose_normal_line_meets_the_wall(sim_cell: SimCell) -> None:
+    # a face on the cluttered tote's far (+y) side leaning 20° toward +x +y: out along its normal, the cup's approach
+    # crosses the +y wall below the rim; straight down from above, with the cup already along the normal, it does not
+    planner = CellPlanner.of(sim_cell)
+    a = math.radians(20.0)
+    normal = np.array([math.sin(a) / math.sqrt(2.0), math.sin(a) / math.sqrt(2.0), math.cos(a)])
+    x = np.cross([0.0, 1.0, 0.0], normal)
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(normal, x), normal, [0.0, 120.0, 80.0]
+    point = SuctionPoint((0, 0), T, normal, 0.0, 30.0, 20.0, 1.0)
+
+    def check(pre_mm: float, from_above: bool) -> GraspCheck:
+        poses = suction_poses(point, pre_mm, 150.0, 3.0, from_above=from_above)
+        return check_suction(poses, planner.suction, planner.tote, planner.suction_mount, sim_cell.ur3.actual_joints())
+
+    along = check(100.0, False)
+    assert not along.ok and along.reason is not None and "hits the tote's +y wall" in along.reason
+    first = next(approach for approach in SUCTION_APPROACHES if check(*approach).ok)
+    assert first == (100.0, True)  # the suction chain's second way, after the normal's

@@ -294,3 +294,31 @@ def test_an_object_knocked_off_the_cup_as_it_is_presented_is_sucked_again(
     assert ("check_presented", "perceive_object", "the cup lost the object while presenting it: try 2") in steps
     assert [s for s, _, _ in steps].count("suction_pick") == 2  # sucked again, from the tote it fell back into
     assert record.outcomes[Stage.place] is True, record.failure
+
+
+def test_the_ur3_leaves_a_hand_over_only_once_the_ur5_has_carried_the_object_away(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # a flat box lying brand down: turned cup-up and taken off the cup by the UR5 (Fig. 3c); the UR3's way home
+    # from there turns its wrist half round, and made at once the cup sweeps up through the box in the fingers
+    ur3_home = SimPlacementCell._ur3_home
+    apart_mm: list[float] = []
+
+    def spy(self: SimPlacementCell) -> None:
+        if self._leave_hand_over is not None and self.where != "air":
+            obj = self.cell.object_poses()[self.instance][:3, 3]
+            apart_mm.append(float(np.linalg.norm(obj - self.cell.T_world_tcp("suction")[:3, 3])))
+        ur3_home(self)
+
+    monkeypatch.setattr(SimPlacementCell, "_ur3_home", spy)
+    record = run_trial(
+        cell,
+        [_obj(1, "demo-equinox", "down", 0.0, 0.0, 30.0)],
+        _spec(Method.active, 1, "down"),
+        default_cell(),
+        _truth,
+        GEOMETRY,
+    )
+    assert any("held up cup-up for the UR5" in t.reason for t in record.transitions)
+    assert len(apart_mm) == 1 and apart_mm[0] > 500.0  # the box at the shelf, far from the cup, when the UR3 left
+    assert record.outcomes[Stage.second_pick] is True and record.outcomes[Stage.place] is True, record.failure

@@ -139,6 +139,21 @@ def test_suction_poses_press_into_the_surface_along_the_normal() -> None:
     assert np.linalg.det(poses.T_world_tcp[:3, :3]) == pytest.approx(1.0)
 
 
+def test_a_suction_from_above_comes_straight_down_with_the_cup_along_the_normal() -> None:
+    c, s = math.cos(math.radians(35.0)), math.sin(math.radians(35.0))
+    tilted = _box(R=np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]))
+    camera = CAMERAS[0]
+    scene = render([tilted], camera)
+    point = suction_points(scene.depth_mm, INTR, scene.instance == 1, camera, SuctionParams(max_tilt_deg=40.0))[0]
+    along = suction_poses(point, 100.0, 150.0, 3.0)
+    above = suction_poses(point, 100.0, 150.0, 3.0, from_above=True)
+    np.testing.assert_allclose(above.T_world_tcp, along.T_world_tcp)  # the same pick ...
+    np.testing.assert_allclose(above.T_world_pre_tcp[:3, :3], above.T_world_tcp[:3, :3])
+    # ... come to from 103 mm straight above (the press included), not from out along the leaning normal
+    np.testing.assert_allclose(above.T_world_pre_tcp[:3, 3] - above.T_world_tcp[:3, 3], [0.0, 0.0, 103.0], atol=1e-9)
+    assert np.linalg.norm(along.T_world_pre_tcp[:2, 3] - along.T_world_tcp[:2, 3]) > 50.0
+
+
 def test_closed_form_eigenpairs_agree_with_numpy() -> None:
     rng = np.random.default_rng(4)
     A = rng.normal(size=(500, 3, 3)) * np.array([30.0, 10.0, 0.1])[None, :, None]
