@@ -135,8 +135,8 @@ class SimPlacementCell(SuctionChain):
 
     def _hand_over(self) -> None:
         """The UR5 holds the object the UR3 presented: the cup lets go. The UR3 stays where it is until the UR5 has
-        carried the object away (:meth:`_ur3_home`): its way home turns the wrist half round, and the cup on it
-        sweeps up through where the object was, knocking it out of the fingers or the fingers off their grip."""
+        placed the object (:meth:`_ur3_home`): its way home turns the wrist half round, and the cup on it sweeps up
+        through where the object was, knocking it out of the fingers or the fingers off their grip."""
         cell = self.cell
         cell.suction.vacuum_off()
         self.evidence.stop("first_pick")
@@ -171,7 +171,6 @@ class SimPlacementCell(SuctionChain):
         arm = RouteArm(self.cell.ur5, self.cell.layout.T_flange_gripper)
         try:
             run_carry(arm, plan.route)
-            self._ur3_home()  # the object is at the shelf now, far from the cup
             # the pick ends at the bin's front: "the gripper held it without a drop until the place"
             self.evidence.stop("pick")
             run_insert(arm, plan.route)
@@ -183,6 +182,9 @@ class SimPlacementCell(SuctionChain):
                 log.debug("release: %s", e)
             self.cell.wait(0.2)  # let go before backing off: pads still touching would drag it out
             run_retreat(arm, plan.route, self.cell.layout.ur5_home_joints)
+            # only now, the object let go in its bin: the UR3 going home while the fingers held the object at the
+            # bin's front left it hanging there seconds longer, turning in the fingers
+            self._ur3_home()
             self.cell.wait(0.5)
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e

@@ -296,7 +296,7 @@ def test_an_object_knocked_off_the_cup_as_it_is_presented_is_sucked_again(
     assert record.outcomes[Stage.place] is True, record.failure
 
 
-def test_the_ur3_leaves_a_hand_over_only_once_the_ur5_has_carried_the_object_away(
+def test_the_ur3_leaves_a_hand_over_only_once_the_ur5_has_placed_the_object(
     cell: SimCell, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # a flat box lying brand down: turned cup-up and taken off the cup by the UR5 (Fig. 3c); the UR3's way home
@@ -320,5 +320,5 @@ def test_the_ur3_leaves_a_hand_over_only_once_the_ur5_has_carried_the_object_awa
         GEOMETRY,
     )
     assert any("held up cup-up for the UR5" in t.reason for t in record.transitions)
-    assert len(apart_mm) == 1 and apart_mm[0] > 500.0  # the box at the shelf, far from the cup, when the UR3 left
+    assert len(apart_mm) == 1 and apart_mm[0] > 500.0  # the box in its bin, far from the cup, when the UR3 left
     assert record.outcomes[Stage.second_pick] is True and record.outcomes[Stage.place] is True, record.failure
