@@ -18,6 +18,7 @@ import logging
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -58,6 +59,18 @@ class TrialSpec:
 
 def not_attempted(spec: TrialSpec, slug: str) -> TrialRecord:
     """The record of a trial the method cannot try (the paper's ``-``)."""
+    return _record(
+        spec,
+        slug,
+        attempted=False,
+        outcomes={s: None for s in STAGES[spec.method]},
+        failure="the baseline cannot pick a brand-down object",
+    )
+
+
+def _record(spec: TrialSpec, slug: str, **fields: Any) -> TrialRecord:
+    """A record keyed as ``spec`` (its method, scene, object, subset, bin, seed, perception, retry) with
+    ``fields``; the object's instance is the trial's key, even where the tool took another copy of the product."""
     return TrialRecord(
         spec.method,
         spec.scene,
@@ -68,10 +81,8 @@ def not_attempted(spec: TrialSpec, slug: str) -> TrialRecord:
         spec.bin_name,
         spec.seed,
         spec.perception,
-        attempted=False,
-        outcomes={s: None for s in STAGES[spec.method]},
         retry=spec.retry,
-        failure="the baseline cannot pick a brand-down object",
+        **fields,
     )
 
 
@@ -94,19 +105,11 @@ def attempted_record(
     frames, and — where it was not placed — why, the place judge's words (``judged``) beside the machine's."""
     t0, t_end = clock_s
     placed = bool(outcomes[Stage.place])
-    return TrialRecord(
-        spec.method,
-        spec.scene,
-        spec.instance,  # the trial's key, even where the tool took another copy of the product
+    return _record(
+        spec,
         slug,
-        spec.subset,
-        spec.brand_facing,
-        spec.bin_name,
-        spec.seed,
-        spec.perception,
         attempted=True,
         outcomes=outcomes,
-        retry=spec.retry,
         transitions=[replace(t, t_s=max(0.0, round(t.t_s - t0, 4))) for t in transitions],
         traces=evidence.traces_json(),
         seconds={k: round(v, 4) for k, v in seconds.items()},
