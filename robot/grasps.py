@@ -1,4 +1,4 @@
-"""The two-finger grasp from a brand name's pose, and the place in a shelf bin with the brand name facing out.
+"""The two-finger grasp from a brand name's pose (its place in a shelf bin: :mod:`robot.shelf_bins`).
 
 The paper (Sec. V-1): "we assume that the transforms from the brandname poses to grasp poses are known for each
 object and its brandname", so ``T_world_grasp = T_world_brand @ T_brand_grasp``, with the product's own
@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +30,9 @@ from robot.brand_pose import BrandPose, check_pose
 from robot.robotiq import ROBOTIQ_2F_140
 from synth.poses import brand_axes, brand_centre
 from synth.products import grasp_offset
+
+if TYPE_CHECKING:
+    from robot.shelf_bins import PlacePlan
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])
 PRE_GRASP_MM = 100.0
@@ -49,7 +52,7 @@ def translation(v: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]
     return T
 
 
-def _unit(v: NDArray[np.float64], field_name: str) -> NDArray[np.float64]:
+def unit_vector(v: NDArray[np.float64], field_name: str) -> NDArray[np.float64]:
     v = np.asarray(v, np.float64).reshape(3)
     n = float(np.linalg.norm(v))
     if not math.isfinite(n) or n < 1e-9:
@@ -206,40 +209,6 @@ class TwoFingerTool:
         )
 
 
-@dataclass(frozen=True)
-class ShelfBin:
-    """A shelf bin (mm, world frame): the centre of its floor, the horizontal unit direction ``opening_world`` out of
-    its open front, and its inner ``width`` (across the opening), ``depth`` (along it) and ``height``. The object
-    is released with its lowest point (or the lower finger's) ``release_mm`` above the floor and its brand face
-    ``front_inset_mm`` behind the opening; ``roll_deg`` turns it about the opening's axis (0: the text upright, 90:
-    the text reading upward, a product too wide for the fingers stood on its side so they close level)."""
-
-    floor_centre_world: tuple[float, float, float]
-    opening_world: tuple[float, float, float]
-    inner_size_mm: tuple[float, float, float]
-    front_inset_mm: float = 15.0
-    release_mm: float = 5.0
-    roll_deg: float = 0.0
-
-    def __post_init__(self) -> None:
-        o = _unit(np.asarray(self.opening_world, np.float64), "opening_world")
-        if abs(float(o @ WORLD_UP)) > 1e-6:
-            raise ValueError(f"opening_world: must be horizontal (no z component), got {list(self.opening_world)}")
-        if len(self.inner_size_mm) != 3 or min(self.inner_size_mm) <= 0:
-            raise ValueError(f"inner_size_mm: three positive lengths, got {self.inner_size_mm}")
-
-
-@dataclass(frozen=True, eq=False)
-class PlacePlan:
-    """Where the object goes in the bin: ``T_world_obj`` and ``T_world_brand`` once placed (the brand's normal along
-    the opening, its reading direction horizontal, text up), the TCP at the release and ``PRE_GRASP_MM`` back."""
-
-    T_world_obj: NDArray[np.float64]
-    T_world_brand: NDArray[np.float64]
-    T_world_tcp: NDArray[np.float64]
-    T_world_pre_tcp: NDArray[np.float64]
-
-
 @dataclass(frozen=True, eq=False)
 class TwoFingerGrasp:
     """A planned two-finger grasp (mm, world frame; TCP poses as in the module's frames): the brand pose it comes
@@ -304,12 +273,12 @@ def plan_two_finger(
     brand: BrandPose,
     product: ProductGeometry,
     tool: TwoFingerTool | None = None,
-    shelf_bin: ShelfBin | None = None,
     finger_axis: str | None = None,
     pre_mm: float = PRE_GRASP_MM,
     lift_mm: float = LIFT_MM,
 ) -> GraspPlan:
-    """The two-finger grasp of ``product`` from its brand pose, with the place in ``shelf_bin`` where given.
+    """The two-finger grasp of ``product`` from its brand pose (with the place in a bin:
+    :func:`robot.shelf_bins.plan_grasp_into_bin`).
 
     The fingers close along the grasp frame's ``finger_axis`` (``"x"`` or ``"y"``; None: the one across which the
     product is narrower). The TCP is the grasp frame's origin moved along that axis to the middle of the product
@@ -362,12 +331,6 @@ def plan_two_finger(
     T_world_grasp = brand.T_world_brand @ T_brand_grasp
     T_world_tcp = T_world_grasp @ T_grasp_tcp
     approach = T_world_tcp[:3, 2].copy()
-    place = None
-    if shelf_bin is not None:
-        placed = _place(product, T_obj_tcp, width, tool, shelf_bin, pre_mm)
-        if isinstance(placed, str):
-            return GraspPlan(None, placed)
-        place = placed
     return GraspPlan(
         TwoFingerGrasp(
             product.slug,
@@ -381,67 +344,5 @@ def plan_two_finger(
             axis,
             width,
             opening,
-            place,
         )
-    )
-
-
-def placed_brand_rotation(opening_world: NDArray[np.float64], roll_deg: float = 0.0) -> NDArray[np.float64]:
-    """``R_world_brand`` facing out of a bin: z along the opening, y (text up) world up, x = y × z horizontal
-    (left to right for someone looking into the bin); ``roll_deg`` turns x and y about z (counter-clockwise seen
-    from the front)."""
-    z = _unit(opening_world, "opening_world")
-    x = np.cross(WORLD_UP, z)
-    c, s = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
-    return np.stack([c * x + s * WORLD_UP, -s * x + c * WORLD_UP, z], axis=1)
-
-
-def _place(
-    product: ProductGeometry,
-    T_obj_tcp: NDArray[np.float64],
-    width_mm: float,
-    tool: TwoFingerTool,
-    shelf_bin: ShelfBin,
-    pre_mm: float,
-) -> PlacePlan | str:
-    """The release pose in the bin, or the reason the product does not fit."""
-    o = _unit(np.asarray(shelf_bin.opening_world, np.float64), "opening_world")
-    R_world_brand = placed_brand_rotation(o, shelf_bin.roll_deg)
-    T_obj_brand = product.obj_to_brand()
-    R_world_obj = R_world_brand @ T_obj_brand[:3, :3].T
-    lateral = R_world_brand[:, 0]
-
-    def reach(d_world: NDArray[np.float64]) -> float:
-        return product.support_mm(R_world_obj.T @ d_world)
-
-    # the closed fingers, with the object at the origin: the lowest of their corners may lie under the object
-    T_obj0_tcp = np.eye(4)
-    T_obj0_tcp[:3, :3] = R_world_obj
-    T_obj0_tcp = T_obj0_tcp @ T_obj_tcp
-    fingers = np.concatenate([p.points_tcp() for p in tool.parts(width_mm)[:2]])
-    finger_low = float((fingers @ T_obj0_tcp[:3, :3].T + T_obj0_tcp[:3, 3])[:, 2].min())
-    low = min(-reach(-WORLD_UP), finger_low)
-    width, depth, height = shelf_bin.inner_size_mm
-    front = float(R_world_obj @ T_obj_brand[:3, 3] @ o)  # the brand face's offset from the centre along o
-    along = front + reach(-o)
-    across = reach(lateral) + reach(-lateral)
-    tall = reach(WORLD_UP) - low + shelf_bin.release_mm
-    if along > depth - shelf_bin.front_inset_mm or across > width or tall > height:
-        return (
-            f"does not fit the bin: {product.slug} placed brand out takes {across:.0f} × {along:.0f} × {tall:.0f} mm "
-            f"(across × deep × high) of the bin's {width:.0f} × {depth - shelf_bin.front_inset_mm:.0f} × "
-            f"{height:.0f} mm"
-        )
-    floor = np.asarray(shelf_bin.floor_centre_world, np.float64)
-    centre = (
-        floor
-        + o * (depth / 2 - shelf_bin.front_inset_mm - front)
-        + lateral * (reach(-lateral) - reach(lateral)) / 2
-        + WORLD_UP * (shelf_bin.release_mm - low)
-    )
-    T_world_obj = np.eye(4)
-    T_world_obj[:3, :3], T_world_obj[:3, 3] = R_world_obj, centre
-    T_world_tcp = T_world_obj @ T_obj_tcp
-    return PlacePlan(
-        T_world_obj, T_world_obj @ T_obj_brand, T_world_tcp, T_world_tcp @ translation((0.0, 0.0, -pre_mm))
     )

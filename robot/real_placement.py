@@ -22,6 +22,7 @@ from robot.hardware import ToolError
 from robot.operator import Operator, PlaceQuestion
 from robot.perception import Perceiver, Perception
 from robot.real_cell import CellCameras, RealCell, SignalEvidence
+from robot.shelf_bins import BinContents
 from robot.sim_placement import SimPlacementCell
 
 log = logging.getLogger(__name__)
@@ -41,6 +42,7 @@ class RealPlacementCell(SimPlacementCell):
         question: PlaceQuestion,
         operator: Operator,
         keyframes: bool = True,
+        bins: BinContents | None = None,
     ) -> None:
         self.real_cell, self.cameras = cell, cameras
         self.operator, self.question = operator, question
@@ -49,7 +51,15 @@ class RealPlacementCell(SimPlacementCell):
         cell.ur5.mark()
         cell.ur3.mark()
         super().__init__(
-            cell, cameras, perceiver, catalog, description, question.instance, question.bin_name, evidence=evidence
+            cell,
+            cameras,
+            perceiver,
+            catalog,
+            description,
+            question.instance,
+            question.bin_name,
+            evidence=evidence,
+            bins=bins,
         )
 
     def uncluttered_view(self) -> NDArray[np.float64]:

@@ -23,6 +23,7 @@ from robot.perception import Perceiver
 from robot.placement_fsm import Limits, TrialContext, run_machine
 from robot.real_cell import CellCameras, Laid, RealCell
 from robot.real_placement import RealPlacementCell
+from robot.shelf_bins import BinContents
 from robot.sim_trial_run import TrialSpec, attempted_record, not_attempted
 from robot.trial_outcomes import stage_outcomes
 from robot.trial_record import Method, Stage, TrialRecord
@@ -52,16 +53,18 @@ def run_real_trial(
     *,
     keyframes: bool = True,
     limits: Limits | None = None,
+    bins: BinContents | None = None,
 ) -> TrialRecord:
     """Run ``spec`` on the scene as the cell holds it now: the record, pick outcomes from the tools' signals, the
-    place from the operator's answer. An interruption (Ctrl-C, :class:`robot.real_arm.CellFault`, no camera frame)
-    stops both arms and propagates, the trial unjudged; the operator stopping at the place question raises
-    :class:`StoppedAfter` with the trial's record."""
+    place from the operator's answer; ``bins``: what the run has put in the shelf's bins (None: they are empty).
+    An interruption (Ctrl-C, :class:`robot.real_arm.CellFault`, no camera frame) stops both arms and propagates,
+    the trial unjudged; the operator stopping at the place question raises :class:`StoppedAfter` with the trial's
+    record."""
     started = time.perf_counter()
     t0 = cell.time_s
     slug = cell.products[spec.instance].slug
     question = PlaceQuestion(spec.scene, spec.instance, slug, spec.bin_name, spec.retry)
-    real = RealPlacementCell(cell, cameras, perceiver, catalog, description, question, operator, keyframes)
+    real = RealPlacementCell(cell, cameras, perceiver, catalog, description, question, operator, keyframes, bins)
     ctx = TrialContext(real, spec.method, limits or Limits())
     seconds: dict[str, float] = {}
     unconfirmed: OperatorStopped | None = None
@@ -161,11 +164,22 @@ def run_real_scene(
     operator.lay_out(LayOut(scene, tuple((o.instance, o.product.slug) for o in left)))
     cell.lay_out({o.instance: Laid(o.product.slug, o.T_world_obj.copy()) for o in left})
     perceiver = perceiver_for(slugs)
+    # what this call puts in the bins (a resumed run does not know where the objects placed before it lie)
+    bins = BinContents()
 
     def trial(spec: TrialSpec) -> Iterator[TrialRecord]:
         try:
             record = run_real_trial(
-                cell, cameras, perceiver, spec, description, catalog, operator, keyframes=keyframes, limits=limits
+                cell,
+                cameras,
+                perceiver,
+                spec,
+                description,
+                catalog,
+                operator,
+                keyframes=keyframes,
+                limits=limits,
+                bins=bins,
             )
         except StoppedAfter as stopped:
             yield stopped.record  # stored, then the run stops

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from capture.hardware import ArmError
 from robot.brand_pose import BrandPose
-from robot.grasps import TwoFingerGrasp, plan_two_finger, translation
+from robot.grasps import TwoFingerGrasp, translation
 from robot.hardware import GripperError, ToolError
 from robot.link_clearance import box_spheres
 from robot.place_check import judge_place
@@ -37,6 +37,7 @@ from robot.place_route import Route, RouteArm, plan_route, run_carry, run_insert
 from robot.placement_fsm import Found, MotionFailed
 from robot.present_moves import HAND_OVER_DROP_MM
 from robot.reach import Tote, check_two_finger
+from robot.shelf_bins import plan_grasp_into_bin
 from robot.sim_suction_chain import SuctionChain
 from robot.sim_trial_object import BrandSeen
 
@@ -75,7 +76,7 @@ class SimPlacementCell(SuctionChain):
         # product stood on its side (too wide for the stroke the other way); a vertical pinch is the last resort
         for axis, roll in (("x", 0.0), ("y", 90.0), (None, 0.0)):
             shelf_bin = replace(self.shelf_bin, roll_deg=roll)
-            plan = plan_two_finger(pose, product, tool, shelf_bin, finger_axis=axis)
+            plan = plan_grasp_into_bin(pose, product, tool, shelf_bin, finger_axis=axis)
             if plan.grasp is None:
                 reasons.append(plan.reason or "no grasp")
                 continue
@@ -181,6 +182,8 @@ class SimPlacementCell(SuctionChain):
                 # is judged from where the product lies
                 log.debug("release: %s", e)
             self.cell.wait(0.2)  # let go before backing off: pads still touching would drag it out
+            assert plan.grasp.place is not None
+            self.bins.add(self.bin_name, plan.grasp.place.footprint)
             run_retreat(arm, plan.route, self.cell.layout.ur5_home_joints)
             # only now, the object let go in its bin: the UR3 going home while the fingers held the object at the
             # bin's front left it hanging there seconds longer, turning in the fingers

@@ -19,12 +19,13 @@ from numpy.typing import NDArray
 from robot.brand_pose import BrandPose, BrandPoseError, brand_pose
 from robot.cell_spec import CellDescription
 from robot.chain_cell import ChainCamera, ChainCell, Evidence
-from robot.grasps import ProductGeometry, ShelfBin
+from robot.grasps import ProductGeometry
 from robot.perception import BrandDetection, ObjectDetection, Perceiver, Perception
 from robot.pick import CellPlanner
 from robot.place_check import PlaceVerdict
 from robot.placement_fsm import Found
 from robot.present_moves import Moves
+from robot.shelf_bins import BinContents, ShelfBin
 from robot.sim_cell import SimCell
 from robot.sim_evidence import Keyframer, TrialEvidence
 
@@ -54,7 +55,8 @@ class TrialObject:
     renders the moments "perceive", "grasp", "lift", "place". With a perceiver that cannot tell instances apart (the
     FCN) the trial's object becomes the instance of the same product the gripper or cup actually holds. ``evidence``:
     what judges the trial (default: the simulation's physics, :class:`robot.sim_evidence.TrialEvidence`; a real
-    cell's tool signals, :class:`robot.real_cell.SignalEvidence`)."""
+    cell's tool signals, :class:`robot.real_cell.SignalEvidence`). ``bins``: what the run has put in the shelf's bins
+    so far (None: they are empty); the object is placed clear of it, and added to it once released."""
 
     def __init__(
         self,
@@ -67,6 +69,7 @@ class TrialObject:
         bin_name: str,
         keyframer: Keyframer | None = None,
         evidence: Evidence | None = None,
+        bins: BinContents | None = None,
     ) -> None:
         if instance not in cell.products:
             raise ValueError(f"instance: no object {instance} in the cell (objects: {sorted(cell.products)})")
@@ -81,17 +84,18 @@ class TrialObject:
             raise ValueError(f"catalog: no geometry for {self.slug!r}")
         self.bin_name = bin_name
         self.bin = description.shelf.bin(bin_name)
+        self.bins = BinContents() if bins is None else bins
         depth, width, height = self.bin.inner_mm
         # set down against the bin's back wall: a tall, thin product that tips as it is let go leans on the wall
         # and still shows its brand name, where one set down at the front falls flat
-        n = catalog[self.slug].obj_to_brand()[:3, 2]
-        extent = catalog[self.slug].support_mm(n) + catalog[self.slug].support_mm(-n)
         self.shelf_bin = ShelfBin(
             tuple(float(v) for v in self.bin.pose.T[:3, 3]),  # type: ignore[arg-type]
             tuple(float(v) for v in self.bin.opening),  # type: ignore[arg-type]
             (width, depth, height),
-            front_inset_mm=max(FRONT_INSET_MM, depth - extent - BACK_WALL_GAP_MM),
+            front_inset_mm=FRONT_INSET_MM,
             release_mm=RELEASE_ABOVE_FLOOR_MM,
+            back_gap_mm=BACK_WALL_GAP_MM,
+            taken=self.bins.taken(bin_name),
         )
         self.planner = CellPlanner.of(cell)
         if evidence is None:

@@ -29,6 +29,7 @@ from robot.grasps import ProductGeometry
 from robot.perception import Perceiver
 from robot.place_check import judge_place
 from robot.placement_fsm import Limits, TrialContext, run_machine
+from robot.shelf_bins import BinContents
 from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
 from robot.sim_evidence import Keyframer
@@ -165,13 +166,17 @@ def run_loaded(
     keyframer: Keyframer | None = None,
     limits: Limits | None = None,
     started: float | None = None,
+    bins: BinContents | None = None,
 ) -> TrialRecord:
-    """Run ``spec`` on the scene as ``cell`` holds it now (a task runs its items one after another this way)."""
+    """Run ``spec`` on the scene as ``cell`` holds it now (a task runs its items one after another this way);
+    ``bins``: what the run has put in the shelf's bins so far (None: they are empty), added to."""
     started = time.perf_counter() if started is None else started
     t0 = cell.time_s
     slug = cell.products[spec.instance].slug
     cell.clear_watches()
-    sim = SimPlacementCell(cell, camera, perceiver, catalog, description, spec.instance, spec.bin_name, keyframer)
+    sim = SimPlacementCell(
+        cell, camera, perceiver, catalog, description, spec.instance, spec.bin_name, keyframer, bins=bins
+    )
     ctx = TrialContext(sim, spec.method, limits or Limits())
     seconds: dict[str, float] = {"load": time.perf_counter() - started}
     transitions = run_machine(ctx, seconds)
@@ -233,6 +238,7 @@ def run_scene(
     try:
         slugs = {o.instance: o.product.slug for o in objects}
         perceiver = perceiver_for(camera, slugs)
+        bins = BinContents()  # the scene's objects share the shelf's bins
         failed: list[int] = []
         for spec in specs:
             if spec.method is Method.baseline and spec.brand_facing == "down":
@@ -242,7 +248,7 @@ def run_scene(
             instance = _top_first(cell, remaining)[0]
             remaining.remove(instance)
             record = run_loaded(
-                cell, camera, perceiver, by_instance[instance], description, catalog, keyframer, limits, started
+                cell, camera, perceiver, by_instance[instance], description, catalog, keyframer, limits, started, bins
             )
             started = time.perf_counter()
             if not record.succeeded:
@@ -251,6 +257,6 @@ def run_scene(
         if retry:
             for instance in _top_first(cell, [i for i in failed if _in_tote(cell, i)]):
                 again = replace(by_instance[instance], retry=True)
-                yield run_loaded(cell, camera, perceiver, again, description, catalog, keyframer, limits)
+                yield run_loaded(cell, camera, perceiver, again, description, catalog, keyframer, limits, bins=bins)
     finally:
         camera.close()

@@ -18,6 +18,7 @@ from sqlalchemy import select
 
 from robot.cell_scene import load_scene
 from robot.place_check import judge_place
+from robot.shelf_bins import BinContents
 from robot.sim_trial_run import TrialSpec, brand_facing_now, run_loaded
 from robot.task_file import TaskFileError, load_task, location_report, resolve
 from robot.trial_record import Method, TrialRecord
@@ -83,10 +84,11 @@ def run_task(
     records = []
     try:
         perceiver = worker.perceiver_for(camera, {o.instance: o.product.slug for o in objects})
+        contents = BinContents()  # the order's items share the shelf's bins
         for k, (instance, bin_name) in enumerate(lines, start=1):
             facing = brand_facing_now(cell, instance, worker.catalog[cell.products[instance].slug])
             spec = TrialSpec(method, order.scene, subset, instance, facing, bin_name, seed, perception)
-            record = run_loaded(cell, camera, perceiver, spec, worker.description, worker.catalog)
+            record = run_loaded(cell, camera, perceiver, spec, worker.description, worker.catalog, bins=contents)
             records.append(record)
             if progress is not None:
                 what = "placed" if record.succeeded else (record.failure or "failed")

@@ -12,7 +12,6 @@ from robot.brand_pose import BrandPose, brand_pose
 from robot.grasps import (
     PRE_GRASP_MM,
     ProductGeometry,
-    ShelfBin,
     TwoFingerTool,
     plan_two_finger,
     translation,
@@ -35,7 +34,6 @@ from tests.robot.test_perception import (
 JUNO = (125.0, 85.0, 65.0)  # width, depth, height: 65 mm across the text fits either stroke
 AURORA = (150.0, 60.0, 95.0)  # 95 mm across the text: fits the 2F-140, too wide for a 2F-85; 150 along it: for neither
 ROBOTIQ_2F_85 = TwoFingerTool(stroke_mm=85.0, finger_width_mm=22.0)  # the cell file's other gripper model
-BIN = ShelfBin(floor_centre_world=(800.0, 0.0, 300.0), opening_world=(-1.0, 0.0, 0.0), inner_size_mm=(300, 250, 200))
 
 
 def _measured(thing: Thing, slug: str, camera: NDArray[np.float64] | None = None) -> BrandPose:
@@ -106,49 +104,6 @@ def test_the_products_own_brand_to_grasp_transform_is_used() -> None:
     assert np.linalg.norm(g.T_world_tcp[:3, 3] - expected) <= 3.0
 
 
-def test_after_the_place_the_brand_name_faces_out_of_the_bin_reading_horizontally() -> None:
-    thing = brand_up_box(JUNO, yaw_deg=30.0, x_mm=20.0, y_mm=10.0)
-    g = plan_two_finger(_measured(thing, "demo-juno"), _product(thing, "demo-juno"), shelf_bin=BIN).grasp
-    assert g is not None and g.place is not None
-    place = g.place
-    opening = np.array(BIN.opening_world)
-    np.testing.assert_allclose(place.T_world_brand[:3, 2], opening, atol=1e-9)  # the normal out of the bin
-    assert abs(place.T_world_brand[2, 0]) < 1e-9  # reading horizontal ...
-    np.testing.assert_allclose(place.T_world_brand[:3, 1], [0.0, 0.0, 1.0], atol=1e-9)  # ... and the text upright
-    # left to right for someone looking into the bin (standing on the opening's side, facing -opening)
-    viewer_right = np.cross(-opening, [0.0, 0.0, 1.0])
-    assert place.T_world_brand[:3, 0] @ viewer_right > 0.999
-    # the object stays rigid in the gripper: pick and place poses relate object and TCP the same way
-    np.testing.assert_allclose(
-        np.linalg.inv(place.T_world_obj) @ place.T_world_tcp, np.linalg.inv(g.T_world_obj) @ g.T_world_tcp, atol=1e-9
-    )
-    # the brand face 15 mm inside the opening, the box standing on its 125 × 85 base above the floor
-    front = BIN.floor_centre_world[0] - BIN.inner_size_mm[1] / 2
-    assert place.T_world_brand[0, 3] == pytest.approx(front + BIN.front_inset_mm)
-    bottom = place.T_world_obj[2, 3] - 65.0 / 2
-    assert BIN.floor_centre_world[2] + BIN.release_mm <= bottom <= BIN.floor_centre_world[2] + 20.0
-    # the gripper enters through the opening, horizontally
-    np.testing.assert_allclose(place.T_world_tcp[:3, 2], -opening, atol=1e-9)
-    np.testing.assert_allclose(place.T_world_pre_tcp[:3, 3], place.T_world_tcp[:3, 3] + PRE_GRASP_MM * opening)
-
-
-def test_a_placed_cylinder_stands_on_its_cap_with_the_label_facing_out() -> None:
-    thing = brand_up_cylinder(radius=36.0, height=120.0, yaw_deg=70.0)
-    bin_y = ShelfBin((0.0, 900.0, 400.0), (0.0, -1.0, 0.0), (300.0, 250.0, 200.0))
-    g = plan_two_finger(_measured(thing, "demo-orbit"), _product(thing, "demo-orbit"), shelf_bin=bin_y).grasp
-    assert g is not None and g.place is not None
-    axis = g.place.T_world_obj[:3, 2]
-    assert abs(axis[2]) > 0.999  # upright
-    np.testing.assert_allclose(g.place.T_world_brand[:3, 2], [0.0, -1.0, 0.0], atol=1e-9)
-
-
-def test_a_bin_too_small_for_the_placed_product_refuses_the_grasp() -> None:
-    thing = brand_up_box(JUNO)
-    low = ShelfBin((800.0, 0.0, 300.0), (-1.0, 0.0, 0.0), (300.0, 250.0, 60.0))
-    plan = plan_two_finger(_measured(thing, "demo-juno"), _product(thing, "demo-juno"), shelf_bin=low)
-    assert not plan.ok and plan.reason is not None and "does not fit the bin" in plan.reason
-
-
 def test_a_product_standing_farther_back_than_the_fingers_reach_is_refused() -> None:
     size = {"width": 120.0, "depth": 160.0, "height": 60.0}  # the grasp 80 mm deep behind the brand name
     thing = Thing("box", size, brand_up_box().T_world_obj, BOX_REGION)
@@ -159,22 +114,6 @@ def test_a_product_standing_farther_back_than_the_fingers_reach_is_refused() -> 
     assert not plan.ok and plan.reason is not None and "too deep" in plan.reason
 
 
-def test_the_flipped_twin_turns_the_gripper_but_places_the_object_alike() -> None:
-    thing = brand_up_box(JUNO, yaw_deg=10.0)
-    g = plan_two_finger(_measured(thing, "demo-juno"), _product(thing, "demo-juno"), shelf_bin=BIN).grasp
-    assert g is not None and g.place is not None
-    twin = g.flipped()
-    assert twin.place is not None
-    np.testing.assert_allclose(twin.T_world_tcp[:3, 3], g.T_world_tcp[:3, 3])
-    np.testing.assert_allclose(twin.T_world_tcp[:3, 2], g.T_world_tcp[:3, 2])
-    np.testing.assert_allclose(twin.T_world_tcp[:3, 1], -g.T_world_tcp[:3, 1])
-    np.testing.assert_allclose(
-        np.linalg.inv(twin.T_world_obj) @ twin.T_world_tcp @ np.linalg.inv(twin.place.T_world_tcp),
-        np.linalg.inv(g.place.T_world_obj),
-        atol=1e-9,
-    )
-
-
 def test_bad_product_or_bin_input_names_the_field() -> None:
     with pytest.raises(ValueError, match="shape"):
         ProductGeometry("x", "sphere", {"radius": 3.0})
@@ -182,8 +121,6 @@ def test_bad_product_or_bin_input_names_the_field() -> None:
         ProductGeometry("x", "box", {"width": 3.0, "height": 4.0})
     with pytest.raises(ValueError, match="T_brand_grasp"):
         ProductGeometry("x", "cylinder", {"radius": 3.0, "height": 4.0}, T_brand_grasp=[[1.0, 0.0], [0.0, 1.0]])
-    with pytest.raises(ValueError, match="opening_world"):
-        ShelfBin((0.0, 0.0, 0.0), (1.0, 0.0, 0.5), (300.0, 250.0, 200.0))
     thing = brand_up_box(JUNO)
     with pytest.raises(ValueError, match="product"):
         plan_two_finger(_measured(thing, "demo-juno"), _product(thing, "demo-aurora"))

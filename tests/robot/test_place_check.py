@@ -9,8 +9,9 @@ import pytest
 from numpy.typing import NDArray
 
 from robot.cell_spec import default_cell
-from robot.grasps import ProductGeometry, placed_brand_rotation
+from robot.grasps import ProductGeometry
 from robot.place_check import FLOOR_TOLERANCE_MM, HoldMonitor, judge_place
+from robot.shelf_bins import placed_brand_rotation
 from synth.products import SPECS, demo_product
 
 CELL = default_cell()

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from capture.cell import HOME_JOINTS_RAD, Cell
 from capture.kinematics import IKResult, forward_kinematics, nearest_solution
-from robot.grasps import ShelfBin, TwoFingerGrasp, TwoFingerTool, plan_two_finger, translation
+from robot.grasps import TwoFingerGrasp, TwoFingerTool, plan_two_finger, translation
 from robot.pick import CellPlanner
 from robot.reach import (
     ArmMount,
@@ -22,6 +22,7 @@ from robot.reach import (
     check_two_finger,
     sweep_collision,
 )
+from robot.shelf_bins import ShelfBin, plan_grasp_into_bin
 from robot.sim_cell import SimCell
 from robot.sim_suction_chain import SUCTION_APPROACHES
 from robot.suction_points import SuctionPoint, SuctionTool, suction_poses
@@ -34,9 +35,12 @@ T_WORLD_BASE: NDArray[np.float64] = np.asarray(np.linalg.inv(Cell().T_base_tote)
 UR5 = ArmMount(T_WORLD_BASE, TOOL.T_flange_tcp)
 
 
-def _grasp(thing: Thing, **kw: object) -> TwoFingerGrasp:
+def _grasp(thing: Thing, shelf_bin: ShelfBin | None = None) -> TwoFingerGrasp:
     camera = camera_above(0.7 * thing.T_world_obj[0, 3], 0.7 * thing.T_world_obj[1, 3])
-    plan = plan_two_finger(_measured(thing, "demo-juno", camera), _product(thing, "demo-juno"), **kw)  # type: ignore[arg-type]
+    brand, product = _measured(thing, "demo-juno", camera), _product(thing, "demo-juno")
+    plan = (
+        plan_two_finger(brand, product) if shelf_bin is None else plan_grasp_into_bin(brand, product, TOOL, shelf_bin)
+    )
     assert plan.grasp is not None, plan.reason
     return plan.grasp
 
@@ -84,7 +88,7 @@ def test_an_unreachable_pose_is_refused_with_the_pose_named() -> None:
 
 def test_an_unreachable_bin_is_refused_at_the_pre_place() -> None:
     shelf = ShelfBin((3000.0, 0.0, 300.0), (-1.0, 0.0, 0.0), (300.0, 250.0, 200.0))
-    grasp = _grasp(brand_up_box(JUNO), shelf_bin=shelf)
+    grasp = _grasp(brand_up_box(JUNO), shelf)
     check = check_two_finger(grasp, TOOL, TOTE, UR5, HOME_JOINTS_RAD)
     assert not check.ok and check.reason is not None and check.reason.startswith("UR5 pre-place: out of reach")
     assert [name for name, _ in check.joints] == ["pre-grasp", "grasp", "lift"]

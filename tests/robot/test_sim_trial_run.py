@@ -230,6 +230,29 @@ def test_the_carry_keeps_the_held_product_clear_of_the_shelf(
         assert record.outcomes[Stage.pick] is False and "lost the object" in (record.failure or "")
 
 
+@pytest.mark.parametrize("slug", ["demo-juno", "demo-rigel"])
+@pytest.mark.parametrize("remembered", [True, False])
+def test_two_copies_share_a_bin_each_placed_clear_of_the_other(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch, slug: str, remembered: bool
+) -> None:
+    # a Duplicated-2 scene's two copies go to the same bin: the second one released where the first stands meets
+    # it, turns in the fingers and ends brand up or inward; placed in front of it, both face out
+    if not remembered:  # every bin empty to the planner, as before it kept what it had put where
+        monkeypatch.setattr("robot.shelf_bins.BinContents.taken", lambda self, name: ())
+    objects = [_obj(1, slug, "up", -90.0, 0.0, 10.0), _obj(2, slug, "up", 90.0, 0.0, -20.0)]
+    specs = [_spec(Method.baseline, o.instance, "up", "A1") for o in objects]
+    records = list(run_scene(cell, objects, specs, default_cell(), _truth, GEOMETRY, seed=3, retry=False))
+    assert [r.outcomes[Stage.pick] for r in records] == [True, True]
+    placed = [r.outcomes[Stage.place] for r in records]
+    assert placed == ([True, True] if remembered else [True, False]), [r.failure for r in records]
+    if not remembered:
+        assert "from the opening" in (records[1].failure or "")  # in the bin, its brand name not facing out
+    else:  # the second stands nearer the opening than the first
+        first, second = (np.asarray(r.final_T_world_obj) for r in records)
+        opening = np.asarray(default_cell().shelf.bin("A1").opening)
+        assert (second[:3, 3] - first[:3, 3]) @ opening > 50.0
+
+
 @pytest.mark.parametrize(
     ("slug", "ur5_takes_along", "expected"),
     [
