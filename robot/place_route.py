@@ -26,6 +26,10 @@ from robot.arms import CONTACT_SPEED_MM_S, SimPathArm
 from robot.grasps import translation
 
 CARRY_Z_MM = (450.0, 350.0, 250.0)  # well above the totes' rims (the joint move happens in front of the shelf)
+# the joint move to a pick ends this high above the pre-grasp, and a line goes down: a joint move's arc to a
+# pre-grasp 100 mm over the uncluttered tote's floor swept the open fingers through the cluttered tote's 150 mm wall
+# beside it, which splayed them past their stroke, and the grasp closed on nothing
+HOVER_Z_MM = 300.0
 BACK_MM = (250.0, 180.0)  # the product's far end stays in front of the shelf until the last line
 FRONT_MM = 150.0
 
@@ -42,6 +46,11 @@ class Route:
     T_world_carry_tcp: NDArray[np.float64]
     T_world_pre_tcp: NDArray[np.float64]
     T_world_place_tcp: NDArray[np.float64]
+
+    @property
+    def T_world_hover_tcp(self) -> NDArray[np.float64]:  # noqa: N802 (frames in names)
+        """Straight above the pre-grasp at :data:`HOVER_Z_MM` (never lower than the pre-grasp)."""
+        return up_to(self.T_world_pregrasp_tcp, HOVER_Z_MM)
 
 
 class RouteArm:
@@ -82,10 +91,8 @@ def up_to(T_world_tcp: NDArray[np.float64], z_mm: float) -> NDArray[np.float64]:
 
 
 def _pick_moves(arm: RouteArm, route: Route) -> None:
-    arm.pose(route.T_world_pregrasp_tcp)
-    arm.line(route.T_world_grasp_tcp)
-    arm.line(route.T_world_lift_tcp)
-    arm.line(route.T_world_up_tcp)
+    run_pick(arm, route)
+    run_lift(arm, route)
 
 
 def plan_route(
@@ -158,8 +165,10 @@ def plan_route(
 
 
 def run_pick(arm: RouteArm, route: Route) -> None:
-    """Pre-grasp, grasp (the caller closes the gripper between this and :func:`run_lift`)."""
-    arm.pose(route.T_world_pregrasp_tcp)
+    """Above the pre-grasp by a joint move, down to it and on to the grasp by lines (the caller closes the gripper
+    between this and :func:`run_lift`)."""
+    arm.pose(route.T_world_hover_tcp)
+    arm.line(route.T_world_pregrasp_tcp)
     arm.line(route.T_world_grasp_tcp)
 
 

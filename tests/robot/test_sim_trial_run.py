@@ -5,6 +5,7 @@ same, routes are tried on a twin before the arm moves."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -228,6 +229,44 @@ def test_the_carry_keeps_the_held_product_clear_of_the_shelf(
         assert record.outcomes == {Stage.pick: True, Stage.place: True}, record.failure
     else:
         assert record.outcomes[Stage.pick] is False and "lost the object" in (record.failure or "")
+
+
+@pytest.mark.parametrize("hover", [True, False])
+def test_the_ur5_comes_down_to_a_pick_from_above_clear_of_the_other_totes_wall(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch, hover: bool
+) -> None:
+    # a generated benchmark's Duplicated-2 scene: two demo-galaxia, the top one set down brand up in the uncluttered
+    # tote with its fingers to close along x; a joint move straight to the pre-grasp (100 mm over that tote's
+    # floor) swept the open fingers through the cluttered tote's +x wall beside it, and the grasp closed on nothing
+    if not hover:
+        monkeypatch.setattr("robot.place_route.HOVER_Z_MM", -1e9)
+    poses = {
+        1: [
+            [-0.97864, -0.00023, -0.20560, -51.73],
+            [0.20560, 0.00003, -0.97864, -30.32],
+            [0.00023, -1.0, 0.00002, 27.45],
+        ],
+        2: [
+            [-0.35787, -0.00083, 0.93377, 13.78],
+            [-0.93377, 0.00018, -0.35787, -41.90],
+            [0.00013, -1.0, -0.00083, 82.37],
+        ],
+    }
+    objects = []
+    for instance, rows in poses.items():
+        T = np.eye(4)
+        T[:3] = rows
+        T[:3, :3] = np.linalg.svd(T[:3, :3])[0] @ np.linalg.svd(T[:3, :3])[2]  # the rounded rotation made orthonormal
+        objects.append(CellObject(instance, CATALOG["demo-galaxia"], T))
+    spec = TrialSpec(Method.active, "s", "duplicated-2", 2, "up", "A1", 0, "truth")
+    top = next(
+        iter(run_scene(cell, objects, [spec, replace(spec, instance=1)], default_cell(), _truth, GEOMETRY, seed=0))
+    )
+    assert top.instance == 2 and top.outcomes[Stage.first_pick] is True
+    if hover:
+        assert top.outcomes == {Stage.first_pick: True, Stage.second_pick: True, Stage.place: True}, top.failure
+    else:
+        assert top.outcomes[Stage.second_pick] is False and "grasp lost" in (top.failure or "")
 
 
 @pytest.mark.parametrize("slug", ["demo-juno", "demo-rigel"])
