@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from capture.kinematics import URModel
+from robot.arms import fk_batch
 from robot.brand_pose import check_pose
 from robot.cell_boxes import CellBox, link_radii_mm
 
@@ -49,6 +50,37 @@ def box_spheres(half_mm: Sequence[float], T_flange_box: NDArray[np.float64]) -> 
     radius = float(np.linalg.norm(cell / 2))
     world = centres @ T[:3, :3].T + T[:3, 3]
     return np.hstack([world, np.full((len(world), 1), radius)])
+
+
+def arm_boxes(
+    name: str,
+    model: URModel,
+    T_world_base: NDArray[np.float64],
+    joints: Sequence[float] | NDArray[np.float64],
+    tool_mm: tuple[float, float],
+) -> list[CellBox]:
+    """An arm standing still at ``joints`` (rad) as boxes (mm, world): each DH link's capsule in the box round it
+    (its radius from :func:`robot.cell_boxes.link_radii_mm`), and the tool, ``tool_mm`` = (length along the
+    flange's z, radius), in the box round that; named "``name`` link i" and "``name`` tool"."""
+    T_base = check_pose(T_world_base, "T_world_base")
+    frames = T_base @ fk_batch(np.asarray(joints, np.float64), model)[0]  # (6, 4, 4): T_world_i
+    origins = np.concatenate([T_base[None, :3, 3], frames[:, :3, 3]])
+    length, radius = tool_mm
+    tip = frames[5, :3, 3] + frames[5, :3, 2] * length
+    segments = [*zip(origins[:-1], origins[1:], link_radii_mm(model), strict=True), (origins[-1], tip, radius)]
+    out = []
+    for k, (a, b, r) in enumerate(segments):
+        axis = b - a
+        span = float(np.linalg.norm(axis))
+        z = axis / span if span > 1e-9 else np.array([0.0, 0.0, 1.0])
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
+        T = np.eye(4)
+        T[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+        T[:3, 3] = (a + b) / 2
+        what = f"link {k + 1}" if k < 6 else "tool"
+        out.append(CellBox(f"{name} {what}", (r, r, span / 2 + r), T))
+    return out
 
 
 @dataclass(frozen=True)
@@ -89,7 +121,6 @@ class LinkClearance:
         if not (math.isfinite(margin_mm) and margin_mm >= 0):
             raise ValueError(f"margin_mm: a finite clearance ≥ 0 mm, got {margin_mm}")
         self.model = model
-        self.boxes = tuple(boxes)
         self._T_world_base = check_pose(T_world_base, "T_world_base")
         # spheres: (link index 0..5, fraction along the link) with the link's radius
         lengths = [math.hypot(a, d) for a, d in zip(model.a_mm, model.d_mm, strict=True)]
@@ -106,6 +137,10 @@ class LinkClearance:
         self._radius = np.array(sphere_r)
         self._margin_mm = margin_mm
         self._payload = np.zeros((0, 3))  # spheres' centres in the flange frame (carrying)
+        self._set_boxes(boxes)
+
+    def _set_boxes(self, boxes: Sequence[CellBox]) -> None:
+        self.boxes = tuple(boxes)
         if self.boxes:
             T_box_world = np.linalg.inv(np.stack([b.T_world_box for b in self.boxes]))
             self._R = T_box_world[:, :3, :3]  # (B, 3, 3)
@@ -114,6 +149,12 @@ class LinkClearance:
             # a sphere further from a box's centre than the box's half diagonal plus its radius cannot touch it
             self._centre = np.stack([b.T_world_box[:3, 3] for b in self.boxes])  # (B, 3)
             self._reach = np.linalg.norm(self._half, axis=1)  # (B,)
+
+    def among(self, boxes: Sequence[CellBox]) -> LinkClearance:
+        """A copy that also checks against ``boxes`` (the other arm where it stands: :func:`arm_boxes`)."""
+        out = copy.copy(self)
+        out._set_boxes((*self.boxes, *boxes))
+        return out
 
     def carrying(self, spheres_flange: NDArray[np.float64]) -> LinkClearance:
         """A copy that also checks ``spheres_flange`` (K, 4: centres in the flange frame and radii, mm; see
@@ -173,4 +214,4 @@ class LinkClearance:
         return LinkHit(k, link, self.boxes[b[worst]].name, float(depth[worst]))
 
 
-__all__ = ["PAYLOAD_LINK", "LinkClearance", "LinkHit", "box_spheres"]
+__all__ = ["PAYLOAD_LINK", "LinkClearance", "LinkHit", "arm_boxes", "box_spheres"]

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from capture.hardware import ArmError
 from capture.kinematics import ik_solutions, joint_distance, nearest_turns
 from robot.arms import CONTACT_SPEED_MM_S, SimPathArm
+from robot.cell_boxes import CellBox
 from robot.grasps import translation
 
 CARRY_Z_MM = (450.0, 350.0, 250.0)  # well above the totes' rims (the joint move happens in front of the shelf)
@@ -46,11 +47,8 @@ class Route:
     T_world_carry_tcp: NDArray[np.float64]
     T_world_pre_tcp: NDArray[np.float64]
     T_world_place_tcp: NDArray[np.float64]
-
-    @property
-    def T_world_hover_tcp(self) -> NDArray[np.float64]:  # noqa: N802 (frames in names)
-        """Straight above the pre-grasp at :data:`HOVER_Z_MM` (never lower than the pre-grasp)."""
-        return up_to(self.T_world_pregrasp_tcp, HOVER_Z_MM)
+    # straight above the pre-grasp at HOVER_Z_MM, where the joint move to the pick ends (None: at the pre-grasp)
+    T_world_hover_tcp: NDArray[np.float64] | None = None
 
 
 class RouteArm:
@@ -108,6 +106,7 @@ def plan_route(
     back_mm: Sequence[float] = BACK_MM,
     front_mm: float = FRONT_MM,
     held_spheres: NDArray[np.float64] | None = None,
+    obstacles: Sequence[CellBox] = (),
 ) -> Route | str:
     """The route from the arm's current joints through the grasp to the release in the bin and home again, or why
     there is none (the last candidate's failure). Carry heights and pre-place distances are tried in the order
@@ -116,17 +115,27 @@ def plan_route(
     ``held_spheres`` (K, 4: centres in the flange frame and radii, mm; :func:`robot.link_clearance.box_spheres`):
     the product in the fingers, kept clear of the cell's boxes along the carry (the joint move's arc can swing it
     through a shelf board the links pass); the straight line into the bin is the bin's to take (the place plan
-    fitted the product inside it)."""
+    fitted the product inside it). ``obstacles``: what else the carry must keep clear of (the other arm where it
+    waits, :func:`robot.link_clearance.arm_boxes`: a carry's arc swept a product through the UR3's cup)."""
     reason = "no route tried"
     carrying = arm.clearance.carrying(held_spheres) if held_spheres is not None and arm.clearance is not None else None
+    if carrying is not None and obstacles:
+        carrying = carrying.among(obstacles)
+    # from above where the arm can come down so (a held-up hand-over or a far pick may not allow it)
+    hovers = (up_to(T_world_pregrasp_tcp, HOVER_Z_MM), None)
     for z in carry_z_mm:
         T_up = up_to(T_world_lift_tcp, z)
-        probe = RouteArm(arm.twin(), T_flange_tcp)
-        start = Route(T_world_pregrasp_tcp, T_world_grasp_tcp, T_world_lift_tcp, T_up, np.zeros(6), T_up, T_up, T_up)
-        try:
-            _pick_moves(probe, start)
-        except ArmError as e:
-            reason = f"pick: {e}"
+        for hover in hovers:
+            probe = RouteArm(arm.twin(), T_flange_tcp)
+            start = Route(
+                T_world_pregrasp_tcp, T_world_grasp_tcp, T_world_lift_tcp, T_up, np.zeros(6), T_up, T_up, T_up, hover
+            )
+            try:
+                _pick_moves(probe, start)
+                break
+            except ArmError as e:
+                reason = f"pick: {e}"
+        else:
             continue
         at_up = probe.arm.actual_joints()
         for back in back_mm:
@@ -148,6 +157,7 @@ def plan_route(
                     T_carry,
                     T_pre,
                     T_world_place_tcp,
+                    hover,
                 )
                 twin = RouteArm(probe.arm.twin(), T_flange_tcp)
                 try:
@@ -165,10 +175,13 @@ def plan_route(
 
 
 def run_pick(arm: RouteArm, route: Route) -> None:
-    """Above the pre-grasp by a joint move, down to it and on to the grasp by lines (the caller closes the gripper
-    between this and :func:`run_lift`)."""
-    arm.pose(route.T_world_hover_tcp)
-    arm.line(route.T_world_pregrasp_tcp)
+    """Above the pre-grasp by a joint move (straight to it without a hover), down to it and on to the grasp by lines
+    (the caller closes the gripper between this and :func:`run_lift`)."""
+    if route.T_world_hover_tcp is None:
+        arm.pose(route.T_world_pregrasp_tcp)
+    else:
+        arm.pose(route.T_world_hover_tcp)
+        arm.line(route.T_world_pregrasp_tcp)
     arm.line(route.T_world_grasp_tcp)
 
 

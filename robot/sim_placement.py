@@ -29,9 +29,10 @@ from numpy.typing import NDArray
 
 from capture.hardware import ArmError
 from robot.brand_pose import BrandPose
+from robot.cell_boxes import CellBox
 from robot.grasps import TwoFingerGrasp, translation
 from robot.hardware import GripperError, ToolError
-from robot.link_clearance import box_spheres
+from robot.link_clearance import arm_boxes, box_spheres
 from robot.place_check import judge_place
 from robot.place_route import Route, RouteArm, plan_route, run_carry, run_insert, run_lift, run_pick, run_retreat
 from robot.placement_fsm import Found, MotionFailed
@@ -45,6 +46,7 @@ log = logging.getLogger(__name__)
 
 RELEASE_GAP_MM = 40.0  # the gripper opens this much wider than the object (a bin wall beside it stays clear)
 GRIP_FORCE = 0.5  # of the gripper's force range
+SUCTION_TOOL_RADIUS_MM = 15.0  # the UR3's shaft and cup, round the flange's axis
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,12 +99,21 @@ class SimPlacementCell(SuctionChain):
                     grasp.place.T_world_tcp,
                     self.cell.layout.ur5_home_joints,
                     held_spheres=box_spheres(product.half_box_mm(), T_flange_obj),
+                    obstacles=self._ur3_boxes(),
                 )
                 if isinstance(route, str):
                     reasons.append(route)
                     continue
                 return Found(GraspPlan(grasp, route), f"grasp across {grasp.width_mm:.0f} mm, bin {self.bin_name}")
         return Found(None, "; ".join(dict.fromkeys(reasons)) or "no grasp")
+
+    def _ur3_boxes(self) -> list[CellBox]:
+        """The UR3 where it stands (at home, or holding up a hand-over), its links and cup as boxes: the UR5's carry
+        keeps the product clear of them (a carry's arc over the cluttered tote swept a product into the cup of the
+        UR3 waiting at home, which knocked it out of the fingers)."""
+        lay = self.cell.layout
+        tool = (lay.suction_tcp_mm, SUCTION_TOOL_RADIUS_MM)
+        return arm_boxes("UR3", self.cell.ur3.model, lay.T_world_ur3_base, self.cell.ur3.actual_joints(), tool)
 
     def grasp(self, plan: object) -> None:
         assert isinstance(plan, GraspPlan)

@@ -3,6 +3,8 @@ millimetres clear is not, and a planned path through a tote wall is refused befo
 
 from __future__ import annotations
 
+import itertools
+
 import mujoco
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from capture import kinematics as K
 from capture.hardware import ArmError
 from robot.arms import SimPathArm, fk_batch
 from robot.cell_boxes import CellBox, link_radii_mm, static_boxes
-from robot.link_clearance import PAYLOAD_LINK, SPHERE_CELL_MM, LinkClearance, box_spheres
+from robot.link_clearance import PAYLOAD_LINK, SPHERE_CELL_MM, LinkClearance, arm_boxes, box_spheres
 from robot.sim_layout import SimCellLayout
 from robot.sim_model import build_mjcf
 
@@ -163,3 +165,31 @@ def test_a_held_product_is_checked_as_a_seventh_link() -> None:
     assert clearance.first_hit(frames) is None  # the arm alone still clear: carrying made a copy
     with pytest.raises(ValueError, match="spheres_flange"):
         clearance.carrying(np.zeros((3, 3)))
+
+
+def test_the_other_arm_is_boxes_round_its_links_and_tool_and_is_checked_among_the_cells() -> None:
+    T_base = np.eye(4)
+    T_base[:3, 3] = (100.0, -300.0, 50.0)
+    boxes = arm_boxes("UR3", K.UR3, T_base, Q, (120.0, 15.0))
+    assert [b.name for b in boxes] == [f"UR3 link {i}" for i in range(1, 7)] + ["UR3 tool"]
+    frames = T_base @ fk_batch(Q, K.UR3)[0]
+    origins = np.concatenate([T_base[None, :3, 3], frames[:, :3, 3]])
+    tip = frames[5, :3, 3] + frames[5, :3, 2] * 120.0
+    ends = [*itertools.pairwise(origins), (origins[-1], tip)]
+    radii = [*link_radii_mm(K.UR3), 15.0]
+    for box, (a, b), r in zip(boxes, ends, radii, strict=True):
+        # each segment's ends lie inside its box, r in from its end faces, and the box is no wider than 2 r
+        for end in (a, b):
+            local = np.linalg.inv(box.T_world_box) @ np.append(end, 1.0)
+            assert np.all(np.abs(local[:3]) <= np.asarray(box.half_mm) + 1e-6)
+            assert abs(local[2]) == pytest.approx(box.half_mm[2] - r, abs=1e-6)
+        assert box.half_mm[:2] == (r, r)
+    # the UR5 with its tool at the UR3's cup: clear of the cell alone, not among the UR3's boxes
+    cup = np.eye(4)
+    cup[:3, 3] = tip
+    clearance = LinkClearance(K.UR5, np.eye(4), [])
+    held = clearance.carrying(box_spheres((20.0, 20.0, 20.0), np.linalg.inv(fk_batch(Q, K.UR5)[0][5]) @ cup))
+    assert held.first_hit(fk_batch(Q, K.UR5)) is None
+    hit = held.among(boxes).first_hit(fk_batch(Q, K.UR5))
+    assert hit is not None and hit.link == PAYLOAD_LINK and hit.box == "UR3 tool"
+    assert held.first_hit(fk_batch(Q, K.UR5)) is None  # among made a copy

@@ -41,6 +41,14 @@ def _obj(instance: int, slug: str, facing: str, x: float, y: float, yaw: float) 
     return CellObject(instance, p, resting_pose(p.shape, dict(p.size_mm), R, x, y))
 
 
+def _pose(rows: Sequence[Sequence[float]]) -> np.ndarray:
+    """A stored pose's top three rows (rounded) as a 4 × 4 pose, the rotation made orthonormal again."""
+    T = np.eye(4)
+    T[:3] = rows
+    T[:3, :3] = np.linalg.svd(T[:3, :3])[0] @ np.linalg.svd(T[:3, :3])[2]
+    return T
+
+
 def _truth(camera: CellCamera, slugs: Mapping[int, str]) -> Perceiver:
     return GroundTruthPerceiver(camera.ground_truth, dict(slugs))
 
@@ -252,12 +260,7 @@ def test_the_ur5_comes_down_to_a_pick_from_above_clear_of_the_other_totes_wall(
             [0.00013, -1.0, -0.00083, 82.37],
         ],
     }
-    objects = []
-    for instance, rows in poses.items():
-        T = np.eye(4)
-        T[:3] = rows
-        T[:3, :3] = np.linalg.svd(T[:3, :3])[0] @ np.linalg.svd(T[:3, :3])[2]  # the rounded rotation made orthonormal
-        objects.append(CellObject(instance, CATALOG["demo-galaxia"], T))
+    objects = [CellObject(instance, CATALOG["demo-galaxia"], _pose(rows)) for instance, rows in poses.items()]
     spec = TrialSpec(Method.active, "s", "duplicated-2", 2, "up", "A1", 0, "truth")
     top = next(
         iter(run_scene(cell, objects, [spec, replace(spec, instance=1)], default_cell(), _truth, GEOMETRY, seed=0))
@@ -267,6 +270,34 @@ def test_the_ur5_comes_down_to_a_pick_from_above_clear_of_the_other_totes_wall(
         assert top.outcomes == {Stage.first_pick: True, Stage.second_pick: True, Stage.place: True}, top.failure
     else:
         assert top.outcomes[Stage.second_pick] is False and "grasp lost" in (top.failure or "")
+
+
+@pytest.mark.parametrize("avoided", [True, False])
+def test_the_carry_keeps_the_product_clear_of_the_ur3_waiting_at_home(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch, avoided: bool
+) -> None:
+    # a generated benchmark's Multiple-2 scene: the demo-quasar, set down in the uncluttered tote and picked again,
+    # is carried to bin B2; the first carry found swings it through the cup of the UR3 waiting at home, which knocks
+    # it out of the fingers, unless the UR3 where it stands is among what the carry keeps clear of
+    if not avoided:
+        monkeypatch.setattr(SimPlacementCell, "_ur3_boxes", lambda self: [])
+    rows = {
+        1: [[0.7143, -0.23303, -0.65991, -110.22], [-0.62737, 0.20467, -0.75135, 8.60], [0.31015, 0.95069, 0.0, 41.95]],
+        2: [[0.9896, 0.0, 0.14384, 107.83], [-0.14384, 0.0, 0.9896, 13.91], [0.0, -1.0, 0.0, 39.97]],
+    }
+    objects = [CellObject(i, CATALOG[slug], _pose(rows[i])) for i, slug in ((1, "demo-quasar"), (2, "demo-cometa"))]
+    specs = [
+        TrialSpec(Method.active, "s", "multiple-2", 1, "up", "B2", 0, "truth"),
+        TrialSpec(Method.active, "s", "multiple-2", 2, "up", "A3", 0, "truth"),
+    ]
+    quasar = next(
+        r for r in run_scene(cell, objects, specs, default_cell(), _truth, GEOMETRY, seed=0) if r.instance == 1
+    )
+    assert quasar.outcomes[Stage.second_pick] is avoided, quasar.failure
+    if avoided:
+        assert quasar.outcomes[Stage.place] is True, quasar.failure
+    else:
+        assert "the gripper lost the object" in (quasar.failure or "")
 
 
 @pytest.mark.parametrize("slug", ["demo-juno", "demo-rigel"])
