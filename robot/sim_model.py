@@ -32,6 +32,11 @@ from synth.views import SR300
 
 MM = 1000.0
 TIMESTEP_S = 0.002
+# MuJoCo's friction is a soft constraint: a product held well below its friction limit still creeps, and over a
+# carry of a few seconds a cylinder pinched across its diameter turned out of the fingers (replayed: 2° then 10° a
+# second, no other contact). The noslip pass after each step removes that creep; slipping where friction is
+# exceeded stays (a 10-scene A/B of the active method on ground truth: 26 → 31 of 44 placed, +5% time).
+NOSLIP_ITERATIONS = 3
 
 # collision bits (contype / conaffinity): the static cell, products, tools. Products touch everything, tools touch
 # products and the static cell, the static cell touches nothing by itself; the arm links have both set to 0.
@@ -315,7 +320,8 @@ def build_mjcf(
     g = layout.gripper  # named in the model (custom text "gripper_model"): robot.sim_tools.SimGripper reads it
     return f"""<mujoco model="textpnp_cell">
 <compiler angle="radian" autolimits="true"/>
-<option timestep="{timestep_s}" integrator="implicitfast" iterations="30" ls_iterations="10">{flags}</option>
+<option timestep="{timestep_s}" integrator="implicitfast" iterations="30" ls_iterations="10"
+ noslip_iterations="{NOSLIP_ITERATIONS}">{flags}</option>
 <visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>
 <default><geom friction="0.6 0.01 0.001" condim="3" solref="0.01 1"/></default>
 <custom><text name="gripper_model" data="{g.name}"/></custom>

@@ -15,7 +15,7 @@ from robot.cell_scene import CellObject, CellProduct, load_scene
 from robot.cell_spec import default_cell
 from robot.hardware import GripperError
 from robot.perception import GroundTruthPerceiver, Perceiver
-from robot.place_route import plan_route
+from robot.place_route import Route, RouteArm, plan_route, run_pick
 from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
 from robot.sim_evidence import DROP_MM, TrialEvidence
@@ -245,9 +245,24 @@ def test_the_ur5_comes_down_to_a_pick_from_above_clear_of_the_other_totes_wall(
 ) -> None:
     # a generated benchmark's Duplicated-2 scene: two demo-galaxia, the top one set down brand up in the uncluttered
     # tote with its fingers to close along x; a joint move straight to the pre-grasp (100 mm over that tote's
-    # floor) swept the open fingers through the cluttered tote's +x wall beside it, and the grasp closed on nothing
+    # floor) swept the open fingers through the cluttered tote's +x wall beside it (which splayed them past their
+    # stroke: the grasp closed on nothing before the noslip pass held them)
     if not hover:
         monkeypatch.setattr("robot.place_route.HOVER_Z_MM", -1e9)
+    touched: set[str] = set()
+
+    def fingers_on_the_cluttered_tote() -> None:
+        m, d = cell.model, cell.data
+        for c in d.contact[: d.ncon]:
+            names = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in (c.geom1, c.geom2)}
+            if any(n.endswith(("_pad", "_link")) for n in names) and any(n.startswith("cluttered_tote") for n in names):
+                touched.update(names)
+
+    def watched_pick(arm: RouteArm, route: Route) -> None:
+        cell.watch(0.01, fingers_on_the_cluttered_tote)
+        run_pick(arm, route)
+
+    monkeypatch.setattr("robot.sim_placement.run_pick", watched_pick)
     poses = {
         1: [
             [-0.97864, -0.00023, -0.20560, -51.73],
@@ -268,8 +283,9 @@ def test_the_ur5_comes_down_to_a_pick_from_above_clear_of_the_other_totes_wall(
     assert top.instance == 2 and top.outcomes[Stage.first_pick] is True
     if hover:
         assert top.outcomes == {Stage.first_pick: True, Stage.second_pick: True, Stage.place: True}, top.failure
+        assert not touched
     else:
-        assert top.outcomes[Stage.second_pick] is False and "grasp lost" in (top.failure or "")
+        assert {"right_pad", "cluttered_tote_1"} <= touched, touched
 
 
 @pytest.mark.parametrize("avoided", [True, False])
@@ -300,27 +316,63 @@ def test_the_carry_keeps_the_product_clear_of_the_ur3_waiting_at_home(
         assert "the gripper lost the object" in (quasar.failure or "")
 
 
+@pytest.mark.parametrize("noslip", [True, False])
+def test_a_cylinder_pinched_across_its_diameter_stays_in_the_fingers_through_the_carry(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch, noslip: bool
+) -> None:
+    # a generated benchmark's Clutter-3 scene: the demo-quasar standing on its cap, set down and picked again across
+    # its 84 mm diameter for bin B2; without the noslip pass the soft friction lets it creep round in the fingers
+    # through the carry (2°, then 10° a second, touching nothing else) until it drops out
+    if not noslip:
+        monkeypatch.setattr("robot.sim_model.NOSLIP_ITERATIONS", 0)
+    rows = {
+        1: [
+            [-0.43573, -0.48842, 0.75603, 51.26],
+            [-0.5033, -0.56416, -0.65454, 46.33],
+            [0.74621, -0.66571, 0.0, 35.95],
+        ],
+        2: [[0.7781, 0.62814, 0.00002, 125.76], [-0.62814, 0.7781, -0.00007, 100.54], [-0.00006, 0.00004, 1.0, 64.97]],
+        3: [[-0.02581, 0.0, -0.99967, -98.31], [0.99967, 0.0, -0.02581, -17.62], [0.0, -1.0, 0.0, 24.97]],
+    }
+    slugs = {1: "demo-orbit", 2: "demo-quasar", 3: "demo-kepler"}
+    objects = [CellObject(i, CATALOG[slugs[i]], _pose(rows[i])) for i in rows]
+    specs = [
+        TrialSpec(Method.active, "s", "clutter-3", i, facing, b, 0, "truth")
+        for i, facing, b in ((1, "down", "A3"), (2, "up", "B2"), (3, "up", "B2"))
+    ]
+    quasar = next(iter(run_scene(cell, objects, specs, default_cell(), _truth, GEOMETRY, seed=0)))
+    assert quasar.instance == 2 and quasar.outcomes[Stage.first_pick] is True
+    if noslip:
+        assert quasar.outcomes == {Stage.first_pick: True, Stage.second_pick: True, Stage.place: True}, quasar.failure
+    else:
+        assert quasar.outcomes[Stage.second_pick] is False and "the gripper lost the object" in (quasar.failure or "")
+
+
 @pytest.mark.parametrize("slug", ["demo-juno", "demo-rigel"])
 @pytest.mark.parametrize("remembered", [True, False])
 def test_two_copies_share_a_bin_each_placed_clear_of_the_other(
     cell: SimCell, monkeypatch: pytest.MonkeyPatch, slug: str, remembered: bool
 ) -> None:
-    # a Duplicated-2 scene's two copies go to the same bin: the second one released where the first stands meets
-    # it, turns in the fingers and ends brand up or inward; placed in front of it, both face out
+    # a Duplicated-2 scene's two copies go to the same bin: the second one, carried to where the first stands, is
+    # driven into it and shoves it (before the noslip pass it turned in the fingers and ended brand up or inward);
+    # placed in front of it, it leaves the first where it was
     if not remembered:  # every bin empty to the planner, as before it kept what it had put where
         monkeypatch.setattr("robot.shelf_bins.BinContents.taken", lambda self, name: ())
     objects = [_obj(1, slug, "up", -90.0, 0.0, 10.0), _obj(2, slug, "up", 90.0, 0.0, -20.0)]
     specs = [_spec(Method.baseline, o.instance, "up", "A1") for o in objects]
-    records = list(run_scene(cell, objects, specs, default_cell(), _truth, GEOMETRY, seed=3, retry=False))
-    assert [r.outcomes[Stage.pick] for r in records] == [True, True]
-    placed = [r.outcomes[Stage.place] for r in records]
-    assert placed == ([True, True] if remembered else [True, False]), [r.failure for r in records]
-    if not remembered:
-        assert "from the opening" in (records[1].failure or "")  # in the bin, its brand name not facing out
-    else:  # the second stands nearer the opening than the first
-        first, second = (np.asarray(r.final_T_world_obj) for r in records)
+    poses = []
+    for record in run_scene(cell, objects, specs, default_cell(), _truth, GEOMETRY, seed=3, retry=False):
+        assert record.outcomes == {Stage.pick: True, Stage.place: True}, record.failure
+        poses.append(cell.object_poses()[1].copy())  # the first copy, after each trial
+    shoved = float(np.linalg.norm(poses[1][:3, 3] - poses[0][:3, 3]))
+    turned = float(np.degrees(np.arccos(np.clip((np.trace(poses[0][:3, :3].T @ poses[1][:3, :3]) - 1) / 2, -1, 1))))
+    if remembered:
+        assert shoved < 1.0 and turned < 1.0, (shoved, turned)
+        second = cell.object_poses()[2]  # in front of the first: nearer the opening
         opening = np.asarray(default_cell().shelf.bin("A1").opening)
-        assert (second[:3, 3] - first[:3, 3]) @ opening > 50.0
+        assert (second[:3, 3] - poses[1][:3, 3]) @ opening > 50.0
+    else:
+        assert shoved > 3.0, (shoved, turned)
 
 
 @pytest.mark.parametrize(
