@@ -58,10 +58,12 @@ def arm_boxes(
     T_world_base: NDArray[np.float64],
     joints: Sequence[float] | NDArray[np.float64],
     tool_mm: tuple[float, float],
+    *,
+    links: bool = True,
 ) -> list[CellBox]:
     """An arm standing still at ``joints`` (rad) as boxes (mm, world): each DH link's capsule in the box round it
-    (its radius from :func:`robot.cell_boxes.link_radii_mm`), and the tool, ``tool_mm`` = (length along the
-    flange's z, radius), in the box round that; named "``name`` link i" and "``name`` tool"."""
+    (its radius from :func:`robot.cell_boxes.link_radii_mm`; ``links=False``: none), and the tool, ``tool_mm`` =
+    (length along the flange's z, radius), in the box round that; named "``name`` link i" and "``name`` tool"."""
     T_base = check_pose(T_world_base, "T_world_base")
     frames = T_base @ fk_batch(np.asarray(joints, np.float64), model)[0]  # (6, 4, 4): T_world_i
     origins = np.concatenate([T_base[None, :3, 3], frames[:, :3, 3]])
@@ -70,6 +72,8 @@ def arm_boxes(
     segments = [*zip(origins[:-1], origins[1:], link_radii_mm(model), strict=True), (origins[-1], tip, radius)]
     out = []
     for k, (a, b, r) in enumerate(segments):
+        if k < 6 and not links:
+            continue
         axis = b - a
         span = float(np.linalg.norm(axis))
         z = axis / span if span > 1e-9 else np.array([0.0, 0.0, 1.0])

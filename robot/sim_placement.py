@@ -46,7 +46,7 @@ log = logging.getLogger(__name__)
 
 RELEASE_GAP_MM = 40.0  # the gripper opens this much wider than the object (a bin wall beside it stays clear)
 GRIP_FORCE = 0.5  # of the gripper's force range
-SUCTION_TOOL_RADIUS_MM = 15.0  # the UR3's shaft and cup, round the flange's axis
+SUCTION_TOOL_RADIUS_MM = 11.0  # the UR3's shaft (8 mm) and the cup's square pad (10.6 mm half-width): its box
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,12 +108,15 @@ class SimPlacementCell(SuctionChain):
         return Found(None, "; ".join(dict.fromkeys(reasons)) or "no grasp")
 
     def _ur3_boxes(self) -> list[CellBox]:
-        """The UR3 where it stands (at home, or holding up a hand-over), its links and cup as boxes: the UR5's carry
-        keeps the product clear of them (a carry's arc over the cluttered tote swept a product into the cup of the
-        UR3 waiting at home, which knocked it out of the fingers)."""
+        """The UR3's cup and shaft where it stands (at home, or under a hand-over) as a box: the UR5's carry keeps
+        the product clear of it (a carry's arc over the cluttered tote swept a product into the cup of the UR3
+        waiting at home, which knocked it out of the fingers). Not its links: the arms' links are drawn, not
+        collided, in the simulation, and their boxes refused baseline carries whose wrists passed the UR3's (12 of the
+        first 580 trials on ground truth at fe40bf7) — on a real cell, park the UR3 clear of the UR5's carries."""
         lay = self.cell.layout
         tool = (lay.suction_tcp_mm, SUCTION_TOOL_RADIUS_MM)
-        return arm_boxes("UR3", self.cell.ur3.model, lay.T_world_ur3_base, self.cell.ur3.actual_joints(), tool)
+        joints = self.cell.ur3.actual_joints()
+        return arm_boxes("UR3", self.cell.ur3.model, lay.T_world_ur3_base, joints, tool, links=False)
 
     def grasp(self, plan: object) -> None:
         assert isinstance(plan, GraspPlan)
