@@ -73,6 +73,7 @@ class SimPlacementCell(SuctionChain):
         product = self.catalog[self.slug]
         mount, tool = self.planner.gripper_mount, self.planner.gripper
         reasons: list[str] = []
+        ur3 = self._ur3_boxes()  # it stands still while the UR5 plans: once for every candidate
         # the fingers must close level at the bin, or the lower one ends under the product and drags it out as
         # it backs off: along the reading direction with the text upright, or across the text's height with the
         # product stood on its side (too wide for the stroke the other way); a vertical pinch is the last resort
@@ -99,7 +100,7 @@ class SimPlacementCell(SuctionChain):
                     grasp.place.T_world_tcp,
                     self.cell.layout.ur5_home_joints,
                     held_spheres=box_spheres(product.half_box_mm(), T_flange_obj),
-                    obstacles=self._ur3_boxes(),
+                    obstacles=ur3,
                 )
                 if isinstance(route, str):
                     reasons.append(route)
