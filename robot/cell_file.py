@@ -14,12 +14,9 @@ Every value is checked on loading; an error is a ValueError whose message starts
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 import tomllib
-from dataclasses import fields, is_dataclass
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +27,7 @@ from numpy.typing import NDArray
 from capture.backends import arm_host, camera_spec
 from capture.hardware import Intrinsics
 from capture.kinematics import MODELS
+from robot.cell_file_write import FORMAT_VERSION, dump_cell, save_cell, save_cell_text
 from robot.cell_spec import (
     ARM_ROLES,
     DEFAULT_HOME_RAD,
@@ -51,7 +49,6 @@ from robot.cell_spec import (
 )
 from robot.robotiq import GRIPPER_MODELS
 
-FORMAT_VERSION = 1
 MAX_ROWS = 26  # bins are named by a row letter
 TOP_KEYS = ("arms", "camera", "name", "shelf", "table_top_z_mm", "tools", "totes", "uncluttered_camera", "version")
 
@@ -386,75 +383,3 @@ def read_cell(path: str | Path) -> tuple[CellDescription, str]:
         return parse_cell(tomllib.loads(text.removeprefix("\ufeff"))), text
     except (tomllib.TOMLDecodeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
-
-
-# --- writing --------------------------------------------------------------------------------------------------------
-
-
-def _v(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)  # a TOML basic string
-    if isinstance(value, Pose):
-        return f"{{ xyz = {_v(value.xyz_mm)}, rpy = {_v(value.rpy_deg)} }}"
-    if isinstance(value, tuple | list):
-        return "[" + ", ".join(_v(v) for v in value) + "]"
-    raise TypeError(f"cannot write {value!r}")
-
-
-def _section(header: str, record: Any, out: list[str]) -> None:
-    """``[header]`` with a record's plain fields, then its records (``Motion``, ``Intrinsics``) as sub-tables."""
-    out += ["", header]
-    nested = []
-    for f in fields(record):
-        value = getattr(record, f.name)
-        if is_dataclass(value) and not isinstance(value, Pose):
-            nested.append((f.name, value))
-        elif value is not None:  # None: the key left out (TOML has no null)
-            out.append(f"{f.name} = {_v(value)}")
-    for name, value in nested:
-        _section(f"{header[:-1]}.{name}]", value, out)
-
-
-def dump_cell(desc: CellDescription) -> str:
-    """The TOML text of a cell description; ``parse_cell(tomllib.loads(dump_cell(d))) == d``."""
-    out = [f"# textpnp cell description (docs/robot-cell.md): {desc.name}", f"version = {FORMAT_VERSION}"]
-    out.append(f"name = {_v(desc.name)}")
-    out.append(f"table_top_z_mm = {_v(desc.table_top_z_mm)}")
-    for role, arm in desc.arms.items():
-        _section(f"[arms.{role}]", arm, out)
-    _section("[camera]", desc.camera, out)
-    if desc.uncluttered_camera is not None:
-        _section("[uncluttered_camera]", desc.uncluttered_camera, out)
-    for role, tote in desc.totes.items():
-        _section(f"[totes.{role}]", tote, out)
-    _section("[shelf]", desc.shelf, out)
-    _section("[tools.gripper]", desc.tools.gripper, out)
-    _section("[tools.suction]", desc.tools.suction, out)
-    return "\n".join(out) + "\n"
-
-
-def save_cell(desc: CellDescription, path: str | Path) -> None:
-    """Write a cell description file: :func:`dump_cell`'s text, by :func:`save_cell_text`."""
-    save_cell_text(dump_cell(desc), path)
-
-
-def save_cell_text(text: str, path: str | Path) -> None:
-    """Write a cell file's text (to a temporary name first, then renamed: a failed write leaves the old one)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
-            out.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        Path(tmp).chmod(0o666 & ~umask)  # mkstemp makes it private; a cell file is an ordinary file
-        Path(tmp).replace(path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

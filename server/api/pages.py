@@ -17,7 +17,7 @@ from server.api.deps import SESSION_COOKIE, SessionDep, SessionRoute, SettingsDe
 from server.api.routes.users import set_session_cookie
 from server.db.models import User
 from server.services import datasets as dataset_svc
-from server.services import trials_report, trials_store
+from server.services import trials_report, trials_report_formats, trials_store, trials_views
 from server.services import users as user_svc
 from server.services.errors import InvalidInput, TooManyRequests, Unauthenticated
 
@@ -127,8 +127,8 @@ def trials_page(
     user = page_user(request, session, settings)
     if user is None and not settings.public_read:
         return to_login(request)
-    runs = trials_store.list_runs(session)
-    benchmarks = trials_store.benchmark_names(session)
+    runs = trials_views.list_runs(session)
+    benchmarks = trials_views.benchmark_names(session)
     context: dict[str, object] = {"user": user, "benchmarks": benchmarks, "perceptions": trials_store.PERCEPTIONS}
     chosen = benchmark or (runs[0].benchmark if runs else benchmarks[0] if benchmarks else None)
     if chosen is None:
@@ -138,7 +138,7 @@ def trials_page(
             raise InvalidInput("cell", f"'sim' or 'real', got {cell!r}")
         seen = perception or trials_report.default_perception(session, chosen)
         real = cell == "real"
-        table = trials_report.to_json(trials_report.trials_table(session, chosen, perception=seen, real=real))
+        table = trials_report_formats.to_json(trials_report.trials_table(session, chosen, perception=seen, real=real))
     except InvalidInput as exc:
         error = {"user": user, "title": "Unknown choice", "message": exc.message, "back": "/trials"}
         return templates.TemplateResponse(request, "error.html", error, status_code=400)

@@ -20,7 +20,8 @@ from robot.trial_record import Method
 from server.blobs import atomic_write
 from server.cli import common
 from server.services.errors import ServiceError
-from server.services.trials_report import default_perception, format_table, to_csv, to_json, trials_table
+from server.services.trials_report import default_perception, trials_table
+from server.services.trials_report_formats import format_table, to_csv, to_json
 
 log = logging.getLogger(__name__)
 

@@ -4,57 +4,24 @@ same, routes are tried on a twin before the arm moves."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 import pytest
 
-from robot.cell_scene import CellObject, CellProduct, load_scene
+from robot.cell_scene import CellObject, load_scene
 from robot.cell_spec import default_cell
 from robot.hardware import GripperError
-from robot.perception import GroundTruthPerceiver, Perceiver
-from robot.place_route import Route, RouteArm, plan_route, run_pick
-from robot.sim_camera import CellCamera
+from robot.place_route import plan_route
 from robot.sim_cell import SimCell
 from robot.sim_evidence import DROP_MM, TrialEvidence
 from robot.sim_placement import SimPlacementCell
 from robot.sim_suction_chain import SuctionChain
 from robot.sim_tools import SimGripper
-from robot.sim_trial_run import TrialSpec, run_scene, run_trial
-from robot.trial_record import Method, Stage
-from synth.poses import brand_rotation, resting_pose
-from synth.products import demo_catalog
-
-CATALOG = {
-    p.slug: CellProduct(p.slug, p.shape, p.size_mm, p.brand_region.as_dict(), p.barcode_region.as_dict(), p.faces)
-    for p in demo_catalog()
-}
-GEOMETRY = {slug: p.geometry for slug, p in CATALOG.items()}
-
-
-def _obj(instance: int, slug: str, facing: str, x: float, y: float, yaw: float) -> CellObject:
-    p = CATALOG[slug]
-    assert p.brand_region is not None
-    R = brand_rotation(p.shape, p.brand_region, facing, yaw)
-    return CellObject(instance, p, resting_pose(p.shape, dict(p.size_mm), R, x, y))
-
-
-def _pose(rows: Sequence[Sequence[float]]) -> np.ndarray:
-    """A stored pose's top three rows (rounded) as a 4 × 4 pose, the rotation made orthonormal again."""
-    T = np.eye(4)
-    T[:3] = rows
-    T[:3, :3] = np.linalg.svd(T[:3, :3])[0] @ np.linalg.svd(T[:3, :3])[2]
-    return T
-
-
-def _truth(camera: CellCamera, slugs: Mapping[int, str]) -> Perceiver:
-    return GroundTruthPerceiver(camera.ground_truth, dict(slugs))
-
-
-def _spec(method: Method, instance: int, facing: str = "up", bin_name: str = "A1") -> TrialSpec:
-    return TrialSpec(method, "s", "clutter-3", instance, facing, bin_name, 0, "truth")
+from robot.sim_trial_run import run_scene, run_trial
+from robot.trial_record import Method, Stage, TrialRecord
+from tests.robot.trial_scenes import GEOMETRY, clutter_spec, resting_object, truth_perceiver
 
 
 @pytest.fixture(scope="module")
@@ -65,19 +32,25 @@ def cell() -> SimCell:
 def _scene(
     cell: SimCell, objects: Sequence[tuple[CellObject, str]], method: Method
 ) -> list[tuple[int, bool, dict[str, bool | None], object]]:
-    specs = [_spec(method, o.instance, facing, ("A1", "B2")[o.instance - 1]) for o, facing in objects]
-    records = run_scene(cell, [o for o, _ in objects], specs, default_cell(), _truth, GEOMETRY, seed=3)
+    specs = [clutter_spec(method, o.instance, facing, ("A1", "B2")[o.instance - 1]) for o, facing in objects]
+    records = run_scene(cell, [o for o, _ in objects], specs, default_cell(), truth_perceiver, GEOMETRY, seed=3)
     return [
         (r.instance, r.retry, r.outcomes_json(), r.final_T_world_obj and np.round(r.final_T_world_obj, 6).tolist())
         for r in records
     ]
 
 
+def _lone_iris_trial(cell: SimCell) -> TrialRecord:
+    """The baseline's trial of one demo-iris lying brand up in the middle of the cluttered tote."""
+    objects = [resting_object(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    return run_trial(cell, objects, clutter_spec(Method.baseline, 1), default_cell(), truth_perceiver, GEOMETRY)
+
+
 def test_a_scene_is_cleared_top_most_first_and_replays_the_same(cell: SimCell) -> None:
     # two boxes lying on their faces: the iris brand down, the juno brand up and (85 mm deep) the higher one
     objects = [
-        (_obj(1, "demo-iris", "down", 80.0, 30.0, 40.0), "down"),
-        (_obj(2, "demo-juno", "up", -90.0, 10.0, -15.0), "up"),
+        (resting_object(1, "demo-iris", "down", 80.0, 30.0, 40.0), "down"),
+        (resting_object(2, "demo-juno", "up", -90.0, 10.0, -15.0), "up"),
     ]
     first = _scene(cell, objects, Method.active)
     assert [i for i, retry, *_ in first if not retry] == [2, 1]  # the top-most first
@@ -89,10 +62,10 @@ def test_a_scene_is_cleared_top_most_first_and_replays_the_same(cell: SimCell) -
 def test_the_baseline_does_not_attempt_a_brand_down_object(cell: SimCell) -> None:
     record = run_trial(
         cell,
-        [_obj(1, "demo-iris", "down", 0.0, 0.0, 0.0)],
-        _spec(Method.baseline, 1, "down"),
+        [resting_object(1, "demo-iris", "down", 0.0, 0.0, 0.0)],
+        clutter_spec(Method.baseline, 1, "down"),
         default_cell(),
-        _truth,
+        truth_perceiver,
         GEOMETRY,
     )
     assert not record.attempted and record.outcomes == {Stage.pick: None, Stage.place: None}
@@ -115,9 +88,7 @@ def test_a_product_knocked_out_of_the_fingers_is_a_failed_pick(cell: SimCell, mo
             self.cell.watch(0.05, shove)
 
     monkeypatch.setattr(TrialEvidence, "start", start_then_shove)
-    record = run_trial(
-        cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.baseline, 1), default_cell(), _truth, GEOMETRY
-    )
+    record = _lone_iris_trial(cell)
     assert shoved, "the shove never ran"
     assert record.outcomes[Stage.pick] is False and record.outcomes[Stage.place] is False
     held = record.traces["held.pick"]
@@ -141,9 +112,7 @@ def test_a_pick_lost_while_the_gripper_still_feels_it_is_named_in_the_failure(
 
     monkeypatch.setattr(TrialEvidence, "start", start_then_shove)
     monkeypatch.setattr(SimPlacementCell, "grasp_detected", lambda self: True)
-    record = run_trial(
-        cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.baseline, 1), default_cell(), _truth, GEOMETRY
-    )
+    record = _lone_iris_trial(cell)
     assert record.outcomes[Stage.pick] is False
     assert record.failure is not None and record.failure.startswith("the gripper lost the object at t = ")
     assert "; then place: " in record.failure
@@ -165,9 +134,7 @@ def test_fingers_still_creeping_at_the_close_timeout_are_judged_by_the_object_si
         raise GripperError(f"fingers did not stop within 2.6 s (opening {self.opening_mm:.1f} mm)")
 
     monkeypatch.setattr(SimGripper, "close", close_then_time_out)
-    record = run_trial(
-        cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.baseline, 1), default_cell(), _truth, GEOMETRY
-    )
+    record = _lone_iris_trial(cell)
     assert timed_out
     assert record.failure is None and record.outcomes == {Stage.pick: True, Stage.place: True}
 
@@ -175,10 +142,12 @@ def test_fingers_still_creeping_at_the_close_timeout_are_judged_by_the_object_si
 def test_an_object_that_shifts_in_the_tool_and_is_held_again_is_no_drop(cell: SimCell) -> None:
     """The drift that counts as a drop is measured from where the tool last held the object: it may turn a little
     in the fingers (a hand-over) and be held again; moving DROP_MM while nothing holds it is a drop."""
-    objects = [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
+    objects = [resting_object(1, "demo-iris", "up", 0.0, 0.0, 20.0)]
     camera = load_scene(cell, objects, np.random.default_rng(0))
     try:
-        sim = SimPlacementCell(cell, camera, _truth(camera, {1: "demo-iris"}), GEOMETRY, default_cell(), 1, "A1")
+        sim = SimPlacementCell(
+            cell, camera, truth_perceiver(camera, {1: "demo-iris"}), GEOMETRY, default_cell(), 1, "A1"
+        )
         adr = int(cell.model.jnt_qposadr[cell.model.body_jntadr[cell.body_of(1)]])
 
         def shift(mm: float) -> None:
@@ -213,168 +182,6 @@ def test_a_place_out_of_reach_is_refused_before_the_arm_moves(cell: SimCell) -> 
     np.testing.assert_array_equal(cell.ur5.actual_joints(), before)
 
 
-@pytest.mark.parametrize("checked", [True, False])
-def test_the_carry_keeps_the_held_product_clear_of_the_shelf(
-    cell: SimCell, monkeypatch: pytest.MonkeyPatch, checked: bool
-) -> None:
-    # a lying cylinder for bin B3, from a generated benchmark's Single-1: the first carry the route planner finds
-    # swings it through a shelf board, which knocks it out of the fingers, unless the product itself is kept clear
-    T = np.eye(4)
-    T[:3, :3] = [[0.9253, -0.3019, 0.2295], [0.2182, -0.0712, -0.9733], [0.3101, 0.9507, 0.0]]
-    T[:3, :3] = np.linalg.svd(T[:3, :3])[0] @ np.linalg.svd(T[:3, :3])[2]  # the rounded rotation made orthonormal
-    T[:3, 3] = (74.12, -24.16, 41.95)
-    if not checked:  # the product covered by one point-sized sphere at the flange: in effect not checked
-        monkeypatch.setattr("robot.sim_placement.box_spheres", lambda half, T_flange: np.array([[0.0, 0.0, 0.0, 1e-3]]))
-    record = run_trial(
-        cell,
-        [CellObject(1, CATALOG["demo-rigel"], T)],
-        TrialSpec(Method.baseline, "s", "single-1", 1, "up", "B3", 0, "truth"),
-        default_cell(),
-        _truth,
-        GEOMETRY,
-    )
-    if checked:
-        assert record.outcomes == {Stage.pick: True, Stage.place: True}, record.failure
-    else:
-        assert record.outcomes[Stage.pick] is False and "lost the object" in (record.failure or "")
-
-
-@pytest.mark.parametrize("hover", [True, False])
-def test_the_ur5_comes_down_to_a_pick_from_above_clear_of_the_other_totes_wall(
-    cell: SimCell, monkeypatch: pytest.MonkeyPatch, hover: bool
-) -> None:
-    # a generated benchmark's Duplicated-2 scene: two demo-galaxia, the top one set down brand up in the uncluttered
-    # tote with its fingers to close along x; a joint move straight to the pre-grasp (100 mm over that tote's
-    # floor) swept the open fingers through the cluttered tote's +x wall beside it (which splayed them past their
-    # stroke: the grasp closed on nothing before the noslip pass held them)
-    if not hover:
-        monkeypatch.setattr("robot.place_route.HOVER_Z_MM", -1e9)
-    touched: set[str] = set()
-
-    def fingers_on_the_cluttered_tote() -> None:
-        m, d = cell.model, cell.data
-        for c in d.contact[: d.ncon]:
-            names = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in (c.geom1, c.geom2)}
-            if any(n.endswith(("_pad", "_link")) for n in names) and any(n.startswith("cluttered_tote") for n in names):
-                touched.update(names)
-
-    def watched_pick(arm: RouteArm, route: Route) -> None:
-        cell.watch(0.01, fingers_on_the_cluttered_tote)
-        run_pick(arm, route)
-
-    monkeypatch.setattr("robot.sim_placement.run_pick", watched_pick)
-    poses = {
-        1: [
-            [-0.97864, -0.00023, -0.20560, -51.73],
-            [0.20560, 0.00003, -0.97864, -30.32],
-            [0.00023, -1.0, 0.00002, 27.45],
-        ],
-        2: [
-            [-0.35787, -0.00083, 0.93377, 13.78],
-            [-0.93377, 0.00018, -0.35787, -41.90],
-            [0.00013, -1.0, -0.00083, 82.37],
-        ],
-    }
-    objects = [CellObject(instance, CATALOG["demo-galaxia"], _pose(rows)) for instance, rows in poses.items()]
-    spec = TrialSpec(Method.active, "s", "duplicated-2", 2, "up", "A1", 0, "truth")
-    top = next(
-        iter(run_scene(cell, objects, [spec, replace(spec, instance=1)], default_cell(), _truth, GEOMETRY, seed=0))
-    )
-    assert top.instance == 2 and top.outcomes[Stage.first_pick] is True
-    if hover:
-        assert top.outcomes == {Stage.first_pick: True, Stage.second_pick: True, Stage.place: True}, top.failure
-        assert not touched
-    else:
-        assert {"right_pad", "cluttered_tote_1"} <= touched, touched
-
-
-@pytest.mark.parametrize("avoided", [True, False])
-def test_the_carry_keeps_the_product_clear_of_the_ur3_waiting_at_home(
-    cell: SimCell, monkeypatch: pytest.MonkeyPatch, avoided: bool
-) -> None:
-    # a generated benchmark's Multiple-2 scene: the demo-quasar, set down in the uncluttered tote and picked again,
-    # is carried to bin B2; the first carry found swings it through the cup of the UR3 waiting at home, which knocks
-    # it out of the fingers, unless the UR3 where it stands is among what the carry keeps clear of
-    if not avoided:
-        monkeypatch.setattr(SimPlacementCell, "_ur3_boxes", lambda self: [])
-    rows = {
-        1: [[0.7143, -0.23303, -0.65991, -110.22], [-0.62737, 0.20467, -0.75135, 8.60], [0.31015, 0.95069, 0.0, 41.95]],
-        2: [[0.9896, 0.0, 0.14384, 107.83], [-0.14384, 0.0, 0.9896, 13.91], [0.0, -1.0, 0.0, 39.97]],
-    }
-    objects = [CellObject(i, CATALOG[slug], _pose(rows[i])) for i, slug in ((1, "demo-quasar"), (2, "demo-cometa"))]
-    specs = [
-        TrialSpec(Method.active, "s", "multiple-2", 1, "up", "B2", 0, "truth"),
-        TrialSpec(Method.active, "s", "multiple-2", 2, "up", "A3", 0, "truth"),
-    ]
-    quasar = next(
-        r for r in run_scene(cell, objects, specs, default_cell(), _truth, GEOMETRY, seed=0) if r.instance == 1
-    )
-    assert quasar.outcomes[Stage.second_pick] is avoided, quasar.failure
-    if avoided:
-        assert quasar.outcomes[Stage.place] is True, quasar.failure
-    else:
-        assert "the gripper lost the object" in (quasar.failure or "")
-
-
-@pytest.mark.parametrize("noslip", [True, False])
-def test_a_cylinder_pinched_across_its_diameter_stays_in_the_fingers_through_the_carry(
-    cell: SimCell, monkeypatch: pytest.MonkeyPatch, noslip: bool
-) -> None:
-    # a generated benchmark's Clutter-3 scene: the demo-quasar standing on its cap, set down and picked again across
-    # its 84 mm diameter for bin B2; without the noslip pass the soft friction lets it creep round in the fingers
-    # through the carry (2°, then 10° a second, touching nothing else) until it drops out
-    if not noslip:
-        monkeypatch.setattr("robot.sim_model.NOSLIP_ITERATIONS", 0)
-    rows = {
-        1: [
-            [-0.43573, -0.48842, 0.75603, 51.26],
-            [-0.5033, -0.56416, -0.65454, 46.33],
-            [0.74621, -0.66571, 0.0, 35.95],
-        ],
-        2: [[0.7781, 0.62814, 0.00002, 125.76], [-0.62814, 0.7781, -0.00007, 100.54], [-0.00006, 0.00004, 1.0, 64.97]],
-        3: [[-0.02581, 0.0, -0.99967, -98.31], [0.99967, 0.0, -0.02581, -17.62], [0.0, -1.0, 0.0, 24.97]],
-    }
-    slugs = {1: "demo-orbit", 2: "demo-quasar", 3: "demo-kepler"}
-    objects = [CellObject(i, CATALOG[slugs[i]], _pose(rows[i])) for i in rows]
-    specs = [
-        TrialSpec(Method.active, "s", "clutter-3", i, facing, b, 0, "truth")
-        for i, facing, b in ((1, "down", "A3"), (2, "up", "B2"), (3, "up", "B2"))
-    ]
-    quasar = next(iter(run_scene(cell, objects, specs, default_cell(), _truth, GEOMETRY, seed=0)))
-    assert quasar.instance == 2 and quasar.outcomes[Stage.first_pick] is True
-    if noslip:
-        assert quasar.outcomes == {Stage.first_pick: True, Stage.second_pick: True, Stage.place: True}, quasar.failure
-    else:
-        assert quasar.outcomes[Stage.second_pick] is False and "the gripper lost the object" in (quasar.failure or "")
-
-
-@pytest.mark.parametrize("slug", ["demo-juno", "demo-rigel"])
-@pytest.mark.parametrize("remembered", [True, False])
-def test_two_copies_share_a_bin_each_placed_clear_of_the_other(
-    cell: SimCell, monkeypatch: pytest.MonkeyPatch, slug: str, remembered: bool
-) -> None:
-    # a Duplicated-2 scene's two copies go to the same bin: the second one, carried to where the first stands, is
-    # driven into it and shoves it (before the noslip pass it turned in the fingers and ended brand up or inward);
-    # placed in front of it, it leaves the first where it was
-    if not remembered:  # every bin empty to the planner, as before it kept what it had put where
-        monkeypatch.setattr("robot.shelf_bins.BinContents.taken", lambda self, name: ())
-    objects = [_obj(1, slug, "up", -90.0, 0.0, 10.0), _obj(2, slug, "up", 90.0, 0.0, -20.0)]
-    specs = [_spec(Method.baseline, o.instance, "up", "A1") for o in objects]
-    poses = []
-    for record in run_scene(cell, objects, specs, default_cell(), _truth, GEOMETRY, seed=3, retry=False):
-        assert record.outcomes == {Stage.pick: True, Stage.place: True}, record.failure
-        poses.append(cell.object_poses()[1].copy())  # the first copy, after each trial
-    shoved = float(np.linalg.norm(poses[1][:3, 3] - poses[0][:3, 3]))
-    turned = float(np.degrees(np.arccos(np.clip((np.trace(poses[0][:3, :3].T @ poses[1][:3, :3]) - 1) / 2, -1, 1))))
-    if remembered:
-        assert shoved < 1.0 and turned < 1.0, (shoved, turned)
-        second = cell.object_poses()[2]  # in front of the first: nearer the opening
-        opening = np.asarray(default_cell().shelf.bin("A1").opening)
-        assert (second[:3, 3] - poses[1][:3, 3]) @ opening > 50.0
-    else:
-        assert shoved > 3.0, (shoved, turned)
-
-
 @pytest.mark.parametrize(
     ("slug", "ur5_takes_along", "expected"),
     [
@@ -387,10 +194,10 @@ def test_a_set_down_heading_fits_the_tote_and_the_ur5_can_grasp_at_it(
     cell: SimCell, slug: str, ur5_takes_along: bool, expected: list[float]
 ) -> None:
     # a box lying brand up, its text (its width) along world x, held by the cup straight down on the brand face
-    objects = [_obj(1, slug, "up", 0.0, 0.0, 0.0)]
+    objects = [resting_object(1, slug, "up", 0.0, 0.0, 0.0)]
     camera = load_scene(cell, objects, np.random.default_rng(0))
     try:
-        sim = SimPlacementCell(cell, camera, _truth(camera, {1: slug}), GEOMETRY, default_cell(), 1, "A1")
+        sim = SimPlacementCell(cell, camera, truth_perceiver(camera, {1: slug}), GEOMETRY, default_cell(), 1, "A1")
         T_world_obj = objects[0].T_world_obj
         T_tcp = np.diag([1.0, -1.0, -1.0, 1.0])  # pointing down, heading world x
         T_tcp[:3, 3] = T_world_obj[:3, 3] + (0.0, 0.0, GEOMETRY[slug].size_mm["depth"] / 2)
@@ -432,7 +239,12 @@ def test_an_object_knocked_off_the_cup_as_it_is_presented_is_sucked_again(
 
     monkeypatch.setattr(SuctionChain, "_present", knock_then_present)
     record = run_trial(
-        cell, [_obj(1, "demo-iris", "up", 0.0, 0.0, 20.0)], _spec(Method.active, 1), default_cell(), _truth, GEOMETRY
+        cell,
+        [resting_object(1, "demo-iris", "up", 0.0, 0.0, 20.0)],
+        clutter_spec(Method.active, 1),
+        default_cell(),
+        truth_perceiver,
+        GEOMETRY,
     )
     assert knocked
     steps = [(t.source, t.target, t.reason) for t in record.transitions]
@@ -458,10 +270,10 @@ def test_the_ur3_leaves_a_hand_over_only_once_the_ur5_has_placed_the_object(
     monkeypatch.setattr(SimPlacementCell, "_ur3_home", spy)
     record = run_trial(
         cell,
-        [_obj(1, "demo-equinox", "down", 0.0, 0.0, 30.0)],
-        _spec(Method.active, 1, "down"),
+        [resting_object(1, "demo-equinox", "down", 0.0, 0.0, 30.0)],
+        clutter_spec(Method.active, 1, "down"),
         default_cell(),
-        _truth,
+        truth_perceiver,
         GEOMETRY,
     )
     assert any("held up cup-up for the UR5" in t.reason for t in record.transitions)

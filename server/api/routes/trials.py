@@ -21,7 +21,8 @@ from server.schemas.trials import (
 )
 from server.services import operator_questions as questions_svc
 from server.services import trials_report as report_svc
-from server.services import trials_store as svc
+from server.services import trials_views as svc
+from server.services.trials_report_formats import to_json
 
 router = APIRouter(prefix="/trials", tags=["trials"], route_class=SessionRoute)
 
@@ -47,7 +48,7 @@ def report(
     ``null`` cells are the paper's ``-``. Retries are counted apart."""
     chosen = perception or report_svc.default_perception(session, benchmark)
     table = report_svc.trials_table(session, benchmark, perception=chosen, model_id=model_id, seed=seed, real=real)
-    return TrialsTableOut.model_validate(report_svc.to_json(table))
+    return TrialsTableOut.model_validate(to_json(table))
 
 
 @router.get("/runs", response_model=list[TrialRunOut])

@@ -19,12 +19,10 @@ from server.services.trials_report import (
     Rate,
     TrialsTable,
     default_perception,
-    format_table,
-    to_csv,
-    to_json,
     trials_table,
     wilson_interval,
 )
+from server.services.trials_report_formats import format_table, to_csv, to_json
 from server.services.trials_store import open_run
 from tests.server.services.test_trials_store import Bench, build_bench, make_record, store_all
 

@@ -29,7 +29,8 @@ from server.services.datasets import create_dataset, delete_dataset
 from server.services.errors import Conflict, InvalidInput
 from server.services.products import create_product
 from server.services.scenes import create_scene
-from server.services.trials_store import finish_run, finished, open_run, store_trial, trial_detail
+from server.services.trials_store import finish_run, finished, open_run, store_trial
+from server.services.trials_views import trial_detail
 
 # per subset, its scenes; per scene, its objects' (product index, brand facing)
 SMALL: Mapping[Subset, Sequence[Sequence[tuple[int, str]]]] = {
