@@ -70,10 +70,6 @@ class SuctionChain(TrialObject):
         """The tote the object is to be picked from now."""
         return self._uncluttered_tote() if self.where == "uncluttered" else self.planner.tote
 
-    def _uncluttered_tote(self) -> Tote:
-        spec = self.cell.layout.uncluttered_tote
-        return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
-
     def set_down_unseen(self) -> bool:
         """The object lies in the uncluttered tote, where the cup set it down (the caller saw no brand name)."""
         return self.where == "uncluttered"

@@ -25,6 +25,7 @@ from robot.pick import CellPlanner
 from robot.place_check import PlaceVerdict
 from robot.placement_fsm import Found
 from robot.present_moves import Moves
+from robot.reach import Tote
 from robot.shelf_bins import BinContents, ShelfBin
 from robot.sim_cell import SimCell
 from robot.sim_evidence import Keyframer, TrialEvidence
@@ -35,6 +36,10 @@ RELEASE_ABOVE_FLOOR_MM = 25.0  # the shelf bin's release height: a tilt of a few
 FRONT_INSET_MM = 15.0  # the brand face at least this far inside the opening
 BACK_WALL_GAP_MM = 8.0  # and the product's back this far from the bin's back wall
 SET_DOWN_MAX_TILT_DEG = 45.0  # a brand face within this of up stays on top when the object is set down
+# where copies cannot be told apart: a brand name this far outside a tote's inner walls (on a box leaning on the rim)
+# may still be on an object in it, and one with over this share of its pixels on the object's mask is the object's
+TOTE_MARGIN_MM = 20.0
+ON_MASK_SHARE = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,24 +148,69 @@ class TrialObject:
         ]
         return sorted(mine, key=lambda b: -b.score)
 
-    def _posed_brand(self, perception: Perception, depth: NDArray[np.uint16]) -> tuple[BrandSeen | None, list[str]]:
-        """The trial object's best-scored brand name whose pose the depth gives, and why the others gave none."""
+    def _posed_brand(
+        self, perception: Perception, depth: NDArray[np.uint16], on: NDArray[np.bool_] | None = None
+    ) -> tuple[BrandSeen | None, list[str]]:
+        """The trial object's best-scored brand name whose pose the depth gives, and why the others gave none.
+
+        A perceiver that cannot tell copies apart (the FCN: no instance) names every copy's brand name with the same
+        product: then only a brand name where the object is counts — inside the tote the object lies in (the other
+        copy may lie in the other tote, both in the camera's view) and, with ``on`` (the object's mask in this
+        image), mostly on that mask."""
         reasons: list[str] = []
         for detection in self._brands(perception):
+            if detection.instance is None and on is not None and not _mostly_on(detection.mask, on):
+                reasons.append(f"a brand name of {self.slug} off the object's mask (another copy)")
+                continue
             try:
                 pose = brand_pose(detection, depth, self.camera.intrinsics, self.camera.T_world_cam)
-                return BrandSeen(detection, pose), reasons
             except BrandPoseError as e:
                 reasons.append(str(e))
+                continue
+            outside = None if detection.instance is not None else self._outside_its_tote(pose)
+            if outside is not None:
+                reasons.append(outside)
+                continue
+            return BrandSeen(detection, pose), reasons
         return None, reasons
 
-    def _brand_up(self, perception: Perception, depth: NDArray[np.uint16]) -> BrandSeen | None:
+    def _tote_now(self) -> Tote | None:
+        """The tote the object lies in now (None: in neither: held up by the cup, or in the fingers)."""
+        if self.where == "uncluttered":
+            return self._uncluttered_tote()
+        return self.planner.tote if self.where == "cluttered" else None
+
+    def _uncluttered_tote(self) -> Tote:
+        spec = self.cell.layout.uncluttered_tote
+        return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
+
+    def _outside_its_tote(self, pose: BrandPose) -> str | None:
+        """Why a brand name at ``pose`` cannot be the object's (it lies outside the object's tote, or, held up, farther
+        from the cup than the object's size reaches), or None."""
+        at = ", ".join(f"{v:.0f}" for v in pose.T_world_brand[:3, 3])
+        if self.where == "air":
+            reach = _diagonal_mm(self.catalog[self.slug]) + TOTE_MARGIN_MM
+            if np.linalg.norm(pose.T_world_brand[:3, 3] - self.cell.T_world_tcp("suction")[:3, 3]) <= reach:
+                return None
+            return f"a brand name of {self.slug} at ({at}) mm, farther than {reach:.0f} mm from the cup (another copy)"
+        tote = self._tote_now()
+        if tote is None:
+            return None
+        x, y = (np.linalg.inv(tote.T_world_tote) @ pose.T_world_brand[:, 3])[:2]
+        half_x, half_y = tote.inner_size_mm[0] / 2 + TOTE_MARGIN_MM, tote.inner_size_mm[1] / 2 + TOTE_MARGIN_MM
+        if abs(x) <= half_x and abs(y) <= half_y:
+            return None
+        return f"a brand name of {self.slug} at ({at}) mm, outside the {self.where} tote (another copy)"
+
+    def _brand_up(
+        self, perception: Perception, depth: NDArray[np.uint16], on: NDArray[np.bool_] | None = None
+    ) -> BrandSeen | None:
         """The trial object's brand name where it is seen with its face's normal within ``SET_DOWN_MAX_TILT_DEG`` of
         world up (else None): set down in a clear tote, a box settles on the face nearest its underside, and within
         45° of up the brand face is the top-most, so it is the one the overhead camera then sees; a brand name seen
         on a side (a box leaning in the pile, seen by the oblique camera) would end on a side, seen edge-on from
         above."""
-        seen, _ = self._posed_brand(perception, depth)
+        seen, _ = self._posed_brand(perception, depth, on)
         up = seen is not None and float(seen.pose.normal_world[2]) >= math.cos(math.radians(SET_DOWN_MAX_TILT_DEG))
         return seen if up else None
 
@@ -179,17 +229,18 @@ class TrialObject:
     def find_object(self) -> Found:
         self.evidence.keyframe("perceive")
         perception, depth = self._look()
-        self.brand_seen_in_clutter = bool(self._brands(perception))
-        self.brand_up_in_clutter = self._brand_up(perception, depth)
         objects = [o for o in perception.objects if o.instance == self.instance]
         if not objects and any(o.instance is None for o in perception.objects):
             # an object FCN segments objects, not products: the trial points at its object, and the mask that
             # covers the object's centre in the image is the one to pick
             u, v = self._object_pixel(perception)
             objects = [o for o in perception.objects if o.instance is None and _covers(o.mask, u, v)]
-        if not objects:
+        best = max(objects, key=lambda o: int(o.mask.sum())) if objects else None
+        on = None if best is None or best.instance is not None else best.mask
+        self.brand_seen_in_clutter = any(on is None or _mostly_on(b.mask, on) for b in self._brands(perception))
+        self.brand_up_in_clutter = self._brand_up(perception, depth, on)
+        if best is None:
             return Found(None, f"no object of {self.slug} seen")
-        best = max(objects, key=lambda o: int(o.mask.sum()))
         return Found(ObjectSeen(best, depth), f"{self.slug} seen ({int(best.mask.sum())} px)")
 
     def _object_pixel(self, perception: Perception) -> tuple[int, int]:
@@ -202,6 +253,20 @@ class TrialObject:
         x, y, z = (np.linalg.inv(self.camera.T_world_cam) @ centre)[:3]
         i = self.camera.intrinsics
         return int(i.fx * x / z + i.cx), int(i.fy * y / z + i.cy)
+
+
+def _diagonal_mm(geometry: ProductGeometry) -> float:
+    """The product's largest extent (mm): its box diagonal, or its cylinder's."""
+    size = geometry.size_mm
+    if geometry.shape == "cylinder":
+        return math.hypot(2 * size["radius"], size["height"])
+    return math.sqrt(size["width"] ** 2 + size["depth"] ** 2 + size["height"] ** 2)
+
+
+def _mostly_on(brand: NDArray[np.bool_], mask: NDArray[np.bool_]) -> bool:
+    """Whether most of a brand name's mask (over ``ON_MASK_SHARE`` of its pixels) lies on an object's mask."""
+    pixels = int(np.count_nonzero(brand))
+    return pixels > 0 and int(np.count_nonzero(brand & mask)) > ON_MASK_SHARE * pixels
 
 
 def _covers(mask: NDArray[np.bool_], u: int, v: int, radius_px: int = 10) -> bool:

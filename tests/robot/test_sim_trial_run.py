@@ -4,21 +4,25 @@ same, routes are tried on a twin before the arm moves."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 import pytest
 
+from capture.hardware import Intrinsics
 from robot.cell_scene import CellObject, load_scene
 from robot.cell_spec import default_cell
 from robot.hardware import GripperError
+from robot.perception import Perceiver, Perception
 from robot.place_route import plan_route
 from robot.sim_cell import SimCell
 from robot.sim_evidence import DROP_MM, TrialEvidence
 from robot.sim_placement import SimPlacementCell
 from robot.sim_suction_chain import SuctionChain
 from robot.sim_tools import SimGripper
+from robot.sim_trial_object import BrandSeen, TrialObject
 from robot.sim_trial_run import run_scene, run_trial
 from robot.trial_record import Method, Stage, TrialRecord
 from tests.robot.trial_scenes import GEOMETRY, clutter_spec, resting_object, truth_perceiver
@@ -279,3 +283,94 @@ def test_the_ur3_leaves_a_hand_over_only_once_the_ur5_has_placed_the_object(
     assert any("held up cup-up for the UR5" in t.reason for t in record.transitions)
     assert len(apart_mm) == 1 and apart_mm[0] > 500.0  # the box in its bin, far from the cup, when the UR3 left
     assert record.outcomes[Stage.second_pick] is True and record.outcomes[Stage.place] is True, record.failure
+
+
+class _CopiesAlike:
+    """The FCN's view of a scene: no instances (copies of a product look alike), and copy ``favoured``'s brand name
+    the most confident."""
+
+    def __init__(self, truth: Perceiver, favoured: int) -> None:
+        self.truth, self.favoured = truth, favoured
+
+    def perceive(self, colour: np.ndarray, depth_mm: np.ndarray, intrinsics: Intrinsics) -> Perception:
+        seen = self.truth.perceive(colour, depth_mm, intrinsics)
+        brands = tuple(
+            dataclasses.replace(b, instance=None, score=0.9 if b.instance == self.favoured else 0.6)
+            for b in seen.brands
+        )
+        objects = tuple(dataclasses.replace(o, instance=None) for o in seen.objects)
+        return Perception(brands, objects)
+
+
+def _brand_xy(found: object) -> np.ndarray:
+    assert isinstance(found, BrandSeen), found
+    return found.pose.T_world_brand[:2, 3]
+
+
+@pytest.mark.parametrize("told_apart", [True, False])
+def test_of_two_copies_the_fcn_cannot_tell_apart_the_second_pick_takes_the_one_in_the_uncluttered_tote(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch, told_apart: bool
+) -> None:
+    # a Duplicated-2 trial with the FCN: its copy set down in the uncluttered tote, the other still in the cluttered
+    # one, both in the view above the uncluttered tote; the other's brand name the more confident. Taken, it planned
+    # a grasp 235 mm beyond the uncluttered tote's wall ("finger +y hits the tote's -x wall"), or at the other's
+    # reading direction ("too wide")
+    if not told_apart:
+        monkeypatch.setattr(TrialObject, "_outside_its_tote", lambda self, pose: None)
+    mine, other = (
+        resting_object(1, "demo-juno", "up", 0.0, 0.0, 0.0),
+        resting_object(2, "demo-juno", "up", 90.0, 0.0, 30.0),
+    )
+    mine.T_world_obj[:2, 3] = (330.0, 0.0)  # the uncluttered tote's centre (the paper cell's; both floors at z = 0)
+    camera = load_scene(cell, [mine, other], np.random.default_rng(0))
+    try:
+        sim = SimPlacementCell(
+            cell,
+            camera,
+            _CopiesAlike(truth_perceiver(camera, {1: "demo-juno", 2: "demo-juno"}), 2),
+            GEOMETRY,
+            default_cell(),
+            1,
+            "A1",
+        )
+        sim.where = "uncluttered"
+        camera.T_world_cam = sim.uncluttered_view()
+        at = _brand_xy(sim.find_brand().item)
+        mine_xy, other_xy = (cell.object_poses()[i][:2, 3] for i in (1, 2))
+        if told_apart:
+            assert np.linalg.norm(at - mine_xy) < 40.0, (at, mine_xy)
+        else:
+            assert np.linalg.norm(at - other_xy) < 40.0, (at, other_xy)
+    finally:
+        camera.close()
+
+
+@pytest.mark.parametrize("told_apart", [True, False])
+def test_of_two_copies_side_by_side_in_the_clutter_the_brand_name_on_the_picked_ones_mask_is_its_own(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch, told_apart: bool
+) -> None:
+    # the first pick of a Duplicated-2 trial with the FCN: the brand name that decides how the object is set down
+    # (turned so that the UR5 can take it) must be on the object the cup takes, not on its copy beside it
+    if not told_apart:
+        monkeypatch.setattr("robot.sim_trial_object._mostly_on", lambda brand, mask: True)
+    objects = [
+        resting_object(1, "demo-juno", "up", -90.0, 0.0, 0.0),
+        resting_object(2, "demo-juno", "up", 90.0, 0.0, 30.0),
+    ]
+    camera = load_scene(cell, objects, np.random.default_rng(0))
+    try:
+        sim = SimPlacementCell(
+            cell,
+            camera,
+            _CopiesAlike(truth_perceiver(camera, {1: "demo-juno", 2: "demo-juno"}), 2),
+            GEOMETRY,
+            default_cell(),
+            1,
+            "A1",
+        )
+        assert sim.find_object().item is not None
+        at = _brand_xy(sim.brand_up_in_clutter)
+        mine_xy, other_xy = (cell.object_poses()[i][:2, 3] for i in (1, 2))
+        assert np.linalg.norm(at - (mine_xy if told_apart else other_xy)) < 40.0, (at, mine_xy, other_xy)
+    finally:
+        camera.close()
