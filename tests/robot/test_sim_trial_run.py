@@ -17,6 +17,7 @@ from robot.cell_spec import default_cell
 from robot.hardware import GripperError
 from robot.perception import Perceiver, Perception
 from robot.place_route import plan_route
+from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
 from robot.sim_evidence import DROP_MM, TrialEvidence
 from robot.sim_placement import SimPlacementCell
@@ -307,40 +308,35 @@ def _brand_xy(found: object) -> np.ndarray:
     return found.pose.T_world_brand[:2, 3]
 
 
+def _two_juno(cell: SimCell, x1_mm: float, x2_mm: float) -> tuple[CellCamera, SimPlacementCell]:
+    """Two demo-juno lying brand up at x1, x2 (world, mm; y 0), the trial's the first, seen by the copy-blind
+    perceiver that favours the second's brand name."""
+    objects = [
+        resting_object(1, "demo-juno", "up", x1_mm, 0.0, 0.0),
+        resting_object(2, "demo-juno", "up", x2_mm, 0.0, 0.0),
+    ]
+    camera = load_scene(cell, objects, np.random.default_rng(0))
+    perceiver = _CopiesAlike(truth_perceiver(camera, {1: "demo-juno", 2: "demo-juno"}), 2)
+    return camera, SimPlacementCell(cell, camera, perceiver, GEOMETRY, default_cell(), 1, "A1")
+
+
 @pytest.mark.parametrize("told_apart", [True, False])
 def test_of_two_copies_the_fcn_cannot_tell_apart_the_second_pick_takes_the_one_in_the_uncluttered_tote(
     cell: SimCell, monkeypatch: pytest.MonkeyPatch, told_apart: bool
 ) -> None:
-    # a Duplicated-2 trial with the FCN: its copy set down in the uncluttered tote, the other still in the cluttered
-    # one, both in the view above the uncluttered tote; the other's brand name the more confident. Taken, it planned
-    # a grasp 235 mm beyond the uncluttered tote's wall ("finger +y hits the tote's -x wall"), or at the other's
-    # reading direction ("too wide")
+    # a Duplicated-2 trial with the FCN: its copy set down in the uncluttered tote (centred at x = 330 mm in the
+    # paper's cell, both totes' floors at z = 0), the other still in the cluttered one, both in the view above the
+    # uncluttered tote; the other's brand name the more confident. Taken, it planned a grasp 235 mm beyond the
+    # uncluttered tote's wall ("finger +y hits the tote's -x wall"), or at the other's reading direction ("too wide")
     if not told_apart:
         monkeypatch.setattr(TrialObject, "_outside_its_tote", lambda self, pose: None)
-    mine, other = (
-        resting_object(1, "demo-juno", "up", 0.0, 0.0, 0.0),
-        resting_object(2, "demo-juno", "up", 90.0, 0.0, 30.0),
-    )
-    mine.T_world_obj[:2, 3] = (330.0, 0.0)  # the uncluttered tote's centre (the paper cell's; both floors at z = 0)
-    camera = load_scene(cell, [mine, other], np.random.default_rng(0))
+    camera, sim = _two_juno(cell, 330.0, 90.0)
     try:
-        sim = SimPlacementCell(
-            cell,
-            camera,
-            _CopiesAlike(truth_perceiver(camera, {1: "demo-juno", 2: "demo-juno"}), 2),
-            GEOMETRY,
-            default_cell(),
-            1,
-            "A1",
-        )
         sim.where = "uncluttered"
         camera.T_world_cam = sim.uncluttered_view()
         at = _brand_xy(sim.find_brand().item)
         mine_xy, other_xy = (cell.object_poses()[i][:2, 3] for i in (1, 2))
-        if told_apart:
-            assert np.linalg.norm(at - mine_xy) < 40.0, (at, mine_xy)
-        else:
-            assert np.linalg.norm(at - other_xy) < 40.0, (at, other_xy)
+        assert np.linalg.norm(at - (mine_xy if told_apart else other_xy)) < 40.0, (at, mine_xy, other_xy)
     finally:
         camera.close()
 
@@ -353,21 +349,8 @@ def test_of_two_copies_side_by_side_in_the_clutter_the_brand_name_on_the_picked_
     # (turned so that the UR5 can take it) must be on the object the cup takes, not on its copy beside it
     if not told_apart:
         monkeypatch.setattr("robot.sim_trial_object._mostly_on", lambda brand, mask: True)
-    objects = [
-        resting_object(1, "demo-juno", "up", -90.0, 0.0, 0.0),
-        resting_object(2, "demo-juno", "up", 90.0, 0.0, 30.0),
-    ]
-    camera = load_scene(cell, objects, np.random.default_rng(0))
+    camera, sim = _two_juno(cell, -90.0, 90.0)
     try:
-        sim = SimPlacementCell(
-            cell,
-            camera,
-            _CopiesAlike(truth_perceiver(camera, {1: "demo-juno", 2: "demo-juno"}), 2),
-            GEOMETRY,
-            default_cell(),
-            1,
-            "A1",
-        )
         assert sim.find_object().item is not None
         at = _brand_xy(sim.brand_up_in_clutter)
         mine_xy, other_xy = (cell.object_poses()[i][:2, 3] for i in (1, 2))
