@@ -203,7 +203,7 @@ class SuctionChain(TrialObject):
     def _present(self) -> str:
         if self.brand_up_in_clutter is not None:
             return f"brand name seen facing up in the clutter: {self._put_down()} in the uncluttered tote"
-        lifted = self._brand_up(*self._look())
+        lifted = self._brand_up(*self._look(), held_up=True)
         if lifted is not None:
             self._T_tcp_brand = np.linalg.inv(self.cell.T_world_tcp("suction")) @ lifted.pose.T_world_brand
             return f"brand name seen facing up once lifted: {self._put_down()} in the uncluttered tote"
@@ -335,7 +335,7 @@ class SuctionChain(TrialObject):
         held = f"held up cup-up for the UR5, {chosen.what}"
         if not self.suction_attached():
             return f"{held}; the cup no longer holds it"
-        if self._brands(self._look()[0]):
+        if self._brand_in_view():
             return held
         for name, candidates in side_view_candidates(cell.T_world_tcp("suction"), T_down, home):
             try:
@@ -348,7 +348,7 @@ class SuctionChain(TrialObject):
             self._leave_hand_over = view.leave
             if not self.suction_attached():
                 return f"{held}, then {view.what}; the cup no longer holds it"
-            if self._brands(self._look()[0]):
+            if self._brand_in_view():
                 return f"{held}, then {view.what} (the brand name on a side)"
         try:
             put = self._put_down(T_down)

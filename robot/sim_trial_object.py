@@ -29,6 +29,7 @@ from robot.reach import Tote
 from robot.shelf_bins import BinContents, ShelfBin
 from robot.sim_cell import SimCell
 from robot.sim_evidence import Keyframer, TrialEvidence
+from robot.sim_layout import ToteSpec
 
 log = logging.getLogger(__name__)
 
@@ -149,14 +150,19 @@ class TrialObject:
         return sorted(mine, key=lambda b: -b.score)
 
     def _posed_brand(
-        self, perception: Perception, depth: NDArray[np.uint16], on: NDArray[np.bool_] | None = None
+        self,
+        perception: Perception,
+        depth: NDArray[np.uint16],
+        on: NDArray[np.bool_] | None = None,
+        held_up: bool = False,
     ) -> tuple[BrandSeen | None, list[str]]:
         """The trial object's best-scored brand name whose pose the depth gives, and why the others gave none.
 
         A perceiver that cannot tell copies apart (the FCN: no instance) names every copy's brand name with the same
         product: then only a brand name where the object is counts — inside the tote the object lies in (the other
         copy may lie in the other tote, both in the camera's view) and, with ``on`` (the object's mask in this
-        image), mostly on that mask."""
+        image), mostly on that mask; ``held_up``: the cup holds the object up (lifted clear of the clutter), so its
+        brand name is near the cup."""
         reasons: list[str] = []
         for detection in self._brands(perception):
             if detection.instance is None and on is not None and not _mostly_on(detection.mask, on):
@@ -167,7 +173,7 @@ class TrialObject:
             except BrandPoseError as e:
                 reasons.append(str(e))
                 continue
-            outside = None if detection.instance is not None else self._outside_its_tote(pose)
+            outside = None if detection.instance is not None else self._outside_its_tote(pose, held_up)
             if outside is not None:
                 reasons.append(outside)
                 continue
@@ -178,17 +184,16 @@ class TrialObject:
         """The tote the object lies in now (None: in neither: held up by the cup, or in the fingers)."""
         if self.where == "uncluttered":
             return self._uncluttered_tote()
-        return self.planner.tote if self.where == "cluttered" else None
+        return _tote(self.cell.layout.cluttered_tote) if self.where == "cluttered" else None
 
     def _uncluttered_tote(self) -> Tote:
-        spec = self.cell.layout.uncluttered_tote
-        return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
+        return _tote(self.cell.layout.uncluttered_tote)
 
-    def _outside_its_tote(self, pose: BrandPose) -> str | None:
-        """Why a brand name at ``pose`` cannot be the object's (it lies outside the object's tote, or, held up, farther
-        from the cup than the object's size reaches), or None."""
+    def _outside_its_tote(self, pose: BrandPose, held_up: bool = False) -> str | None:
+        """Why a brand name at ``pose`` cannot be the object's (it lies outside the object's tote, or, held up by
+        the cup — ``held_up`` or where it is "air" — farther from the cup than the object's size reaches), or None."""
         at = ", ".join(f"{v:.0f}" for v in pose.T_world_brand[:3, 3])
-        if self.where == "air":
+        if held_up or self.where == "air":
             reach = _diagonal_mm(self.catalog[self.slug]) + TOTE_MARGIN_MM
             if np.linalg.norm(pose.T_world_brand[:3, 3] - self.cell.T_world_tcp("suction")[:3, 3]) <= reach:
                 return None
@@ -202,15 +207,28 @@ class TrialObject:
             return None
         return f"a brand name of {self.slug} at ({at}) mm, outside the {self.where} tote (another copy)"
 
+    def _brand_in_view(self) -> bool:
+        """Whether the camera sees the trial object's brand name now (a copy-blind detection only with a pose where
+        its object is: see :meth:`_posed_brand`)."""
+        perception, depth = self._look()
+        mine = self._brands(perception)
+        return any(b.instance is not None for b in mine) or (
+            bool(mine) and self._posed_brand(perception, depth)[0] is not None
+        )
+
     def _brand_up(
-        self, perception: Perception, depth: NDArray[np.uint16], on: NDArray[np.bool_] | None = None
+        self,
+        perception: Perception,
+        depth: NDArray[np.uint16],
+        on: NDArray[np.bool_] | None = None,
+        held_up: bool = False,
     ) -> BrandSeen | None:
         """The trial object's brand name where it is seen with its face's normal within ``SET_DOWN_MAX_TILT_DEG`` of
         world up (else None): set down in a clear tote, a box settles on the face nearest its underside, and within
         45° of up the brand face is the top-most, so it is the one the overhead camera then sees; a brand name seen
         on a side (a box leaning in the pile, seen by the oblique camera) would end on a side, seen edge-on from
         above."""
-        seen, _ = self._posed_brand(perception, depth, on)
+        seen, _ = self._posed_brand(perception, depth, on, held_up)
         up = seen is not None and float(seen.pose.normal_world[2]) >= math.cos(math.radians(SET_DOWN_MAX_TILT_DEG))
         return seen if up else None
 
@@ -253,6 +271,11 @@ class TrialObject:
         x, y, z = (np.linalg.inv(self.camera.T_world_cam) @ centre)[:3]
         i = self.camera.intrinsics
         return int(i.fx * x / z + i.cx), int(i.fy * y / z + i.cy)
+
+
+def _tote(spec: ToteSpec) -> Tote:
+    """The planner's tote of a layout's tote (its pose, yaw and all, and its inner size)."""
+    return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
 
 
 def _diagonal_mm(geometry: ProductGeometry) -> float:

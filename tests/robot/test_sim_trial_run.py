@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from capture.hardware import Intrinsics
+from robot.brand_pose import BrandPose
 from robot.cell_scene import CellObject, load_scene
 from robot.cell_spec import default_cell
 from robot.hardware import GripperError
@@ -329,7 +330,7 @@ def test_of_two_copies_the_fcn_cannot_tell_apart_the_second_pick_takes_the_one_i
     # uncluttered tote; the other's brand name the more confident. Taken, it planned a grasp 235 mm beyond the
     # uncluttered tote's wall ("finger +y hits the tote's -x wall"), or at the other's reading direction ("too wide")
     if not told_apart:
-        monkeypatch.setattr(TrialObject, "_outside_its_tote", lambda self, pose: None)
+        monkeypatch.setattr(TrialObject, "_outside_its_tote", lambda self, pose, held_up=False: None)
     camera, sim = _two_juno(cell, 330.0, 90.0)
     try:
         sim.where = "uncluttered"
@@ -355,5 +356,26 @@ def test_of_two_copies_side_by_side_in_the_clutter_the_brand_name_on_the_picked_
         at = _brand_xy(sim.brand_up_in_clutter)
         mine_xy, other_xy = (cell.object_poses()[i][:2, 3] for i in (1, 2))
         assert np.linalg.norm(at - (mine_xy if told_apart else other_xy)) < 40.0, (at, mine_xy, other_xy)
+    finally:
+        camera.close()
+
+
+def test_held_up_on_the_cup_only_a_brand_name_within_the_products_reach_of_the_cup_is_the_objects(
+    cell: SimCell,
+) -> None:
+    # lifted clear of the clutter (or held up for the UR5), the object hangs on the cup: the copy still lying in
+    # the tote, seen from above too, is farther from the cup than the product's diagonal (demo-juno: 164 mm)
+    camera, sim = _two_juno(cell, -90.0, 90.0)
+    try:
+        near, lying = np.eye(4), np.eye(4)
+        near[:3, 3] = cell.T_world_tcp("suction")[:3, 3] - (0.0, 0.0, 60.0)
+        lying[:3, 3] = cell.object_poses()[2][:3, 3]
+
+        def at(T: np.ndarray) -> BrandPose:
+            return BrandPose("demo-juno", T, 0.5, 1.0, 100)
+
+        assert sim._outside_its_tote(at(near), held_up=True) is None
+        assert "from the cup (another copy)" in (sim._outside_its_tote(at(lying), held_up=True) or "")
+        assert sim._outside_its_tote(at(lying)) is None  # lying in the cluttered tote, where the trial's object is
     finally:
         camera.close()
