@@ -75,8 +75,6 @@ class CellPlanner:
     def of(cls, cell: ChainCell) -> CellPlanner:
         lay = cell.layout
         tote = lay.cluttered_tote
-        T_tote = np.eye(4)
-        T_tote[:3, 3] = tote.centre_mm
         return cls(
             ArmMount(lay.T_world_ur5_base, lay.T_flange_gripper, name="UR5", clearance=cell.ur5.clearance),
             ArmMount(
@@ -92,7 +90,7 @@ class CellPlanner:
                 T_flange_tcp=lay.T_flange_gripper,
             ),
             SuctionTool(cup_radius_mm=lay.cup_radius_mm, T_flange_tcp=lay.T_flange_cup),
-            Tote(T_tote, (float(tote.inner_mm[0]), float(tote.inner_mm[1]), float(tote.inner_mm[2]))),
+            Tote(tote.T_world_tote, (float(tote.inner_mm[0]), float(tote.inner_mm[1]), float(tote.inner_mm[2]))),
             SuctionParams(window_mm=2 * lay.cup_radius_mm),  # the surface the cup's lip must seal on
         )
 

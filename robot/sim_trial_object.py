@@ -29,7 +29,6 @@ from robot.reach import Tote
 from robot.shelf_bins import BinContents, ShelfBin
 from robot.sim_cell import SimCell
 from robot.sim_evidence import Keyframer, TrialEvidence
-from robot.sim_layout import ToteSpec
 
 log = logging.getLogger(__name__)
 
@@ -184,10 +183,11 @@ class TrialObject:
         """The tote the object lies in now (None: in neither: held up by the cup, or in the fingers)."""
         if self.where == "uncluttered":
             return self._uncluttered_tote()
-        return _tote(self.cell.layout.cluttered_tote) if self.where == "cluttered" else None
+        return self.planner.tote if self.where == "cluttered" else None
 
     def _uncluttered_tote(self) -> Tote:
-        return _tote(self.cell.layout.uncluttered_tote)
+        spec = self.cell.layout.uncluttered_tote
+        return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
 
     def _outside_its_tote(self, pose: BrandPose, held_up: bool = False) -> str | None:
         """Why a brand name at ``pose`` cannot be the object's (it lies outside the object's tote, or, held up by
@@ -271,11 +271,6 @@ class TrialObject:
         x, y, z = (np.linalg.inv(self.camera.T_world_cam) @ centre)[:3]
         i = self.camera.intrinsics
         return int(i.fx * x / z + i.cx), int(i.fy * y / z + i.cy)
-
-
-def _tote(spec: ToteSpec) -> Tote:
-    """The planner's tote of a layout's tote (its pose, yaw and all, and its inner size)."""
-    return Tote(spec.T_world_tote, (float(spec.inner_mm[0]), float(spec.inner_mm[1]), float(spec.inner_mm[2])))
 
 
 def _diagonal_mm(geometry: ProductGeometry) -> float:
