@@ -175,9 +175,14 @@ def main() -> None:
         with db.write_session() as session:
             user = session.get(User, user_id)
             assert user is not None
-            report = build_benchmark(session, blobs, name, user, seed=args.seed + 101, scale=args.scale)
+            report = build_benchmark(
+                session, blobs, name, user, seed=args.seed + 101, scale=args.scale, workers=args.workers
+            )
             session.commit()
-        print(f"benchmark.build_s: {time.perf_counter() - t0:.0f} ({report.scenes_written} scenes written)")
+        print(
+            f"benchmark.build_s: {time.perf_counter() - t0:.0f} ({report.scenes_written} scenes written, "
+            f"{report.candidates_rendered} candidates rendered, {args.workers} workers)"
+        )
         for method in methods:
             request = TrialsRequest(
                 name,

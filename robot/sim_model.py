@@ -31,7 +31,11 @@ from synth.physics import DENSITY_KG_M3
 from synth.views import SR300
 
 MM = 1000.0
-TIMESTEP_S = 0.002
+# the physics step: 4 ms keeps the welds (their time constant held at two steps) and the finger drive stable at
+# half the cost of 2 ms; the cell's pick figures (python -m robot.sim_trials --timestep 0.002 / 0.004: boxes and
+# cylinders 100/100 with both, the suction on a lying cylinder's wall 97 → 94 of 100) and a ten-scene replay of
+# the active method on ground truth (34 of 45 → 35 of 41 trials placed, 117 → 98 s) hardly move
+TIMESTEP_S = 0.004
 # MuJoCo's friction is a soft constraint: a product held well below its friction limit still creeps, and over a
 # carry of a few seconds a cylinder pinched across its diameter turned out of the fingers (replayed: 2° then 10° a
 # second, no other contact). The noslip pass after each step removes that creep; slipping where friction is
@@ -290,7 +294,7 @@ def build_mjcf(
     layout: SimCellLayout, products: Sequence[SimProduct], timestep_s: float = TIMESTEP_S, *, sleep: bool = True
 ) -> str:
     """The MJCF (metres) of the cell with ``products`` placed where their ``T_world_obj`` says, stepped every
-    ``timestep_s`` (2 ms; up to 4 ms keeps the welds and the finger drive stable, at half the cost).
+    ``timestep_s`` (4 ms by default, :data:`TIMESTEP_S`; 0.5 to 4 ms).
 
     ``sleep``: MuJoCo's island sleeping, on by default. A product that has come to rest (every speed under the
     option's ``sleep_tolerance``, 1 mm/s) is no longer integrated nor collided until a contact with a moving body,

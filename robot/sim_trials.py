@@ -282,7 +282,7 @@ def main(argv: list[str] | None = None) -> None:
     """``python -m robot.sim_trials [--tries N] [--timestep S]``: one line per figure, ``name: value unit``."""
     parser = argparse.ArgumentParser(prog="python -m robot.sim_trials", description=__doc__.split("\n")[0])
     parser.add_argument("--tries", type=int, default=100, help="tries of each kind (default 100)")
-    parser.add_argument("--timestep", type=float, default=TIMESTEP_S, help="physics step, s (default 0.002)")
+    parser.add_argument("--timestep", type=float, default=TIMESTEP_S, help=f"physics step, s (default {TIMESTEP_S})")
     args = parser.parse_args(argv)
     if args.tries < 1:
         parser.error("--tries: at least 1")

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+from collections import deque
 from collections.abc import Generator
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
 
@@ -200,3 +201,37 @@ def render_scenes(
     finally:
         if executor is None:
             pool.shutdown(cancel_futures=True)
+
+
+def render_scenes_in_order(
+    numbers: list[int], request: GenerateRequest, catalog: list[CatalogProduct], ahead: int | None = None
+) -> Generator[SceneRecord, None, None]:
+    """Render the scenes ``numbers`` and yield them in that order, for a consumer whose choices depend on the order
+    (the benchmark's scene selector) and that may stop early.
+
+    With ``request.workers`` > 1 a process pool renders up to ``ahead`` scenes (default 2 × workers) beyond the one
+    yielded, so at most that many renders are wasted when the consumer stops; closing the generator cancels them.
+    One worker renders in this process, one scene at a time (:func:`render_scenes`).
+    """
+    if request.workers <= 1:
+        yield from render_scenes(numbers, request, catalog)
+        return
+    window = ahead if ahead is not None else 2 * request.workers
+    if window < 1:
+        raise ValueError(f"ahead: at least 1 scene, got {window}")
+    pool = _executor(request.workers)
+    todo = iter(numbers)
+    pending: deque[Future[SceneRecord]] = deque()
+    try:
+        for number in todo:
+            pending.append(pool.submit(render_scene, number, request, catalog))
+            if len(pending) >= window:
+                break
+        while pending:
+            record = pending.popleft().result()
+            for number in todo:  # one more in flight for the one taken
+                pending.append(pool.submit(render_scene, number, request, catalog))
+                break
+            yield record
+    finally:
+        pool.shutdown(cancel_futures=True)

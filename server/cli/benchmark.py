@@ -55,6 +55,7 @@ def build(
         str | None, typer.Option(help="Comma-separated product slugs to draw from (default: every textured one).")
     ] = None,
     scale: Annotated[float, typer.Option(help="Fraction of the paper's scene counts, for quick builds.")] = 1.0,
+    workers: Annotated[int, typer.Option(help="Rendering processes (the same scenes with any number).", min=1)] = 1,
 ) -> None:
     """Generate Single-1, Duplicated-2, Multiple-2 and Clutter-3/5/7 with one overhead view per scene and accepted
     labels, choosing scenes so that each subset's visible brand names come close to the paper's."""
@@ -79,6 +80,7 @@ def build(
                 seed=seed,
                 products=slugs,
                 scale=scale,
+                workers=workers,
                 progress=progress,
             )
     finally:

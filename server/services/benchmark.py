@@ -30,7 +30,7 @@ from synth.benchmark import (
     candidate_number,
     visible_brandnames,
 )
-from synth.generate import render_scenes
+from synth.generate import render_scenes_in_order
 
 Progress = Callable[[int, int, str], None]
 
@@ -77,6 +77,7 @@ def build_benchmark(
     seed: int = 0,
     products: list[str] | None = None,
     scale: float = 1.0,
+    workers: int = 1,
     progress: Progress | None = None,
 ) -> BuildReport:
     """Generate the six subsets into benchmark dataset ``dataset_name`` (created when missing).
@@ -85,9 +86,12 @@ def build_benchmark(
     ``SceneSelector`` so that the subset's visible brand names follow the paper's count (``scale`` × the paper's
     scenes and count, for quick builds). Each kept scene is written in its own transaction with its labels
     accepted; a re-run with the same seed selects the same scenes and writes only those not yet there.
-    ``progress(done, total, subset)`` counts kept scenes.
+    ``workers`` processes render the candidates (a few ahead of the selector, which still takes them in number
+    order: the same scenes with any number of workers). ``progress(done, total, subset)`` counts kept scenes.
     """
     plans = _plans(scale)
+    if workers < 1:
+        raise InvalidInput("workers", f"is the number of rendering processes, at least 1, got {workers}")
     catalog = load_catalog(session, blobs)
     if products:
         unknown = sorted(set(products) - {p.slug for p in catalog})
@@ -114,8 +118,9 @@ def build_benchmark(
             continue
         selector = SceneSelector(plan.scenes, plan.paper_visible_brandnames)
         numbers = [candidate_number(plan, k) for k in range((CANDIDATES_PER_SCENE + 1) * plan.scenes)]
-        # one process, in number order: the selection depends on the candidates' order
-        candidates = render_scenes(numbers, plan.request(dataset_name, seed), catalog)
+        # taken in number order whatever the workers: the selection depends on the candidates' order
+        request = replace(plan.request(dataset_name, seed), workers=workers)
+        candidates = render_scenes_in_order(numbers, request, catalog)
         try:
             for record in candidates:
                 rendered += 1

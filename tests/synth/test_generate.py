@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 
 import pytest
 from sqlalchemy import func, select
@@ -14,6 +15,9 @@ from server.db.enums import DatasetKind
 from server.db.models import Dataset, Label, Product, Scene, SceneObject, User, View
 from server.schemas.datasets import DatasetCreate
 from server.services.datasets import create_dataset
+from server.services.product_assets import install_demo_catalog
+from server.services.synthetic import load_catalog
+from synth.generate import GenerateRequest, render_scenes_in_order
 from tests.conftest import Run
 from tests.synthetic import Rendered
 
@@ -215,3 +219,22 @@ def test_a_refused_label_is_counted_and_the_rest_of_the_scene_written(
     with database.read_session() as session:
         stored = session.scalar(select(func.count()).select_from(Label)) or 0
     assert stored == sum(len(v.labels) for v in scene.views)  # everything but the bowtie
+
+
+def test_in_order_rendering_yields_number_order_whatever_the_workers_and_stops_early(
+    database: Database, blobs: BlobStore
+) -> None:
+    with database.write_session() as session:
+        install_demo_catalog(session, blobs)
+        catalog = load_catalog(session, blobs)
+    one = GenerateRequest("o", 4, 1, 2, augment=False, seed=7)
+    numbers = [5, 2, 9, 1]
+    alone = list(render_scenes_in_order(numbers, one, catalog))
+    pooled = render_scenes_in_order(numbers, replace(one, workers=2), catalog, ahead=2)
+    first = next(pooled)
+    pooled.close()  # the consumer stops early: what was still rendering is cancelled, the pool shut down
+    assert [r.number for r in alone] == numbers
+    assert first.number == 5 and first.views[0].colour_png == alone[0].views[0].colour_png
+    assert [r.number for r in render_scenes_in_order(numbers, replace(one, workers=2), catalog)] == numbers
+    with pytest.raises(ValueError, match="ahead: at least 1"):
+        next(render_scenes_in_order(numbers, replace(one, workers=2), catalog, ahead=0))

@@ -75,5 +75,7 @@ def test_benchmark_errors_name_the_problem(textpnp: Run) -> None:
     assert scale.returncode == 1 and "scale" in scale.stderr
     unknown = textpnp("benchmark", "build", "--dataset", "b", "--products", "nope", check=False)
     assert unknown.returncode == 1 and "products: not textured products of the catalog: nope" in unknown.stderr
+    workers = textpnp("benchmark", "build", "--dataset", "b", "--workers", "0", check=False)
+    assert workers.returncode == 2 and "--workers" in workers.stderr
     missing = textpnp("benchmark", "status", "--dataset", "absent", check=False)
     assert missing.returncode == 1 and "absent" in missing.stderr
