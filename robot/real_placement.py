@@ -73,17 +73,18 @@ class RealPlacementCell(SimPlacementCell):
 
     def _object_pixel(self, perception: Perception) -> tuple[int, int]:
         """Where the trial's object is in the image: a real cell does not track its objects, so in the clear tote
-        the largest object mask's centre, in the clutter the centre of the product's best brand-name mask where one
-        is seen, else where the operator laid the object (the benchmark's stored pose, projected: right for the
-        first pick of a scene, a guess after others moved it)."""
-        masks = [b.mask for b in self._brands(perception)]
+        the largest object mask's centre, in the clutter the centre of the product's brand-name mask nearest where
+        the operator laid the object (the benchmark's stored pose, projected: right for the first pick of a scene,
+        a guess after others moved it), else that place itself. Nearest, not best scored: a brand-name FCN names
+        products, not instances, and of two copies side by side the better seen may be the other one."""
+        laid = self._pixel_of(self.instance)
         if self.where == "uncluttered":  # set down alone in the clear tote: the largest object there is it
             masks = sorted((o.mask for o in perception.objects), key=lambda m: -int(np.count_nonzero(m)))
-        for mask in masks:
-            rows, cols = np.nonzero(mask)
-            if len(rows):
-                return round(float(cols.mean())), round(float(rows.mean()))
-        return self._pixel_of(self.instance)
+            centres = [c for c in map(_centre, masks) if c is not None]
+        else:
+            found = [c for c in (_centre(b.mask) for b in self._brands(perception)) if c is not None]
+            centres = sorted(found, key=lambda c: (c[0] - laid[0]) ** 2 + (c[1] - laid[1]) ** 2)
+        return centres[0] if centres else laid
 
     def place_confirmed(self) -> bool:
         """The operator's word: in the designated bin, brand name out."""
@@ -112,3 +113,9 @@ class RealPlacementCell(SimPlacementCell):
                     arm.go_home(target)
                 except ArmError as e:
                     raise ArmError(f"{e}: jog it clear, then run the same command again") from e
+
+
+def _centre(mask: NDArray[np.bool_]) -> tuple[int, int] | None:
+    """The mean pixel (column, row) of ``mask``; None for an empty one."""
+    rows, cols = np.nonzero(mask)
+    return (round(float(cols.mean())), round(float(rows.mean()))) if len(rows) else None

@@ -4,8 +4,9 @@ RTDE vacuum IO as peer processes, a camera that sees the scene laid out, an oper
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import Any
+import dataclasses
+from collections.abc import Generator, Iterator
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -15,12 +16,13 @@ from robot.cell_scene import CellObject, CellProduct
 from robot.cell_spec import default_cell
 from robot.hardware import GripperError
 from robot.operator import OperatorStopped
-from robot.perception import GroundTruthPerceiver, Perceiver
+from robot.perception import GroundTruthPerceiver, Perceiver, Perception
 from robot.real_arm import CellFault, CheckedArm
 from robot.real_cell import CellGripper
 from robot.real_placement import RealPlacementCell
 from robot.real_trials import run_real_scene
 from robot.robotiq import GripperLinkError
+from robot.sim_layout import SimCellLayout
 from robot.sim_trial_run import TrialSpec
 from robot.trial_record import Method, Stage, TrialRecord
 from synth.poses import brand_rotation, resting_pose
@@ -285,3 +287,47 @@ def test_the_gripper_is_activated_once_and_again_only_after_a_refusal() -> None:
 
     with pytest.raises(CellFault, match="closed the connection"):  # the socket, not a refusal: the cell's fault
         CellGripper(Unplugged()).open()
+
+
+class _CopiesAlike:
+    """A brand-name and object FCN's view: no instances (copies of a product look alike), and copy ``favoured``'s
+    brand name the most confident."""
+
+    def __init__(self, truth: Perceiver, favoured: int) -> None:
+        self.truth, self.favoured = truth, favoured
+
+    def perceive(self, colour: np.ndarray, depth_mm: np.ndarray, intrinsics: Any) -> Perception:
+        seen = self.truth.perceive(colour, depth_mm, intrinsics)
+        brands = tuple(
+            dataclasses.replace(b, instance=None, score=0.9 if b.instance == self.favoured else 0.6)
+            for b in seen.brands
+        )
+        return Perception(brands, tuple(dataclasses.replace(o, instance=None) for o in seen.objects))
+
+
+@pytest.mark.parametrize("favoured", [1, 2])
+def test_of_two_copies_side_by_side_the_cup_goes_for_the_trials_copy_whichever_the_fcn_favours(
+    two_cameras: Rig, favoured: int
+) -> None:
+    # a real cell does not track its objects: in the clutter it takes the object mask under the trial's copy's
+    # brand name, and of two copies the better seen may be the other one; the one nearest where the operator laid
+    # the trial's object is its own
+    objects = [_obj(1, "demo-juno", "up", -90.0, 0.0, 0.0), _obj(2, "demo-juno", "up", 90.0, 0.0, 0.0)]
+    operator = ScriptedOperator(two_cameras.tote, ["y", "n"], {"s-1": objects})
+
+    def perceiver_for(slugs: Any) -> Perceiver:
+        truth = GroundTruthPerceiver(lambda: two_cameras.cameras.current.ground_truth(), dict(slugs))  # type: ignore[attr-defined]
+        return _CopiesAlike(truth, favoured)
+
+    specs = [TrialSpec(Method.active, "s-1", "duplicated-2", o.instance, "up", "A1", 0, "fcn") for o in objects]
+    records = run_real_scene(
+        two_cameras.cell, two_cameras.cameras, objects, specs, default_cell(), perceiver_for, GEOMETRY, operator
+    )
+    first = next(records)
+    cast(Generator[TrialRecord, None, None], records).close()  # the first trial only
+    assert first.instance == 1 and first.outcomes[Stage.first_pick] is True, first.failure
+    lines = [pose for kind, pose in two_cameras.ur3.calls if kind == "moveL"]
+    press = lines[0]  # the cup down onto the object: the UR3's first line (its end, base frame, m)
+    T_world_ur3 = SimCellLayout.from_cell(default_cell()).T_world_ur3_base
+    x_world = float((T_world_ur3 @ np.array([press[0] * 1000.0, press[1] * 1000.0, press[2] * 1000.0, 1.0]))[0])
+    assert -160.0 < x_world < -20.0, x_world  # on the first copy (centred at x = -90 mm), not the second (+90)
