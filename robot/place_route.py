@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from capture.hardware import ArmError
 from capture.kinematics import ik_solutions, joint_distance, nearest_turns
-from robot.arms import CONTACT_SPEED_MM_S, SimPathArm
+from robot.arms import CONTACT_SPEED_MM_S, SimPathArm, nearest_solution
 from robot.cell_boxes import CellBox
 from robot.grasps import translation
 
@@ -70,6 +70,14 @@ class RouteArm:
 
     def joints(self, q: NDArray[np.float64]) -> None:
         self.arm.move_joints(q)
+
+    def pose_like(self, T_world_tcp: NDArray[np.float64], reference: NDArray[np.float64]) -> None:
+        """A joint move to the TCP pose ``T_world_tcp`` (world, mm) in the arm's configuration nearest the joints
+        ``reference`` (rad; e.g. home's, elbow up), not the one nearest where it stands (:meth:`pose`)."""
+        result = nearest_solution(self.flange(T_world_tcp), np.asarray(reference, np.float64), model=self.arm.model)
+        if result.joints is None:
+            raise ArmError(f"{self.arm.model.name} target pose: {result.reason}")
+        self.arm.move_joints(result.joints)
 
     def until_contact(self, T_world_tcp: NDArray[np.float64], speed_mm_s: float = CONTACT_SPEED_MM_S) -> bool:
         """A slow straight line toward ``T_world_tcp`` (TCP, world, mm), stopped where the tool meets resistance;

@@ -66,6 +66,9 @@ class PlacementCell(Protocol):
     def presented(self) -> bool: ...
     # the object lies where the cup set it down, free of the clutter (the UR3 may pick it up again from there)
     def set_down_unseen(self) -> bool: ...
+    # the cup holds the object up for the UR5 (turned cup-up, or a side shown)
+    def held_up(self) -> bool: ...
+    def set_down_held(self) -> str: ...  # the object held up set down in the uncluttered tote instead; how
 
 
 @dataclass(frozen=True)
@@ -150,7 +153,18 @@ def _perceive(ctx: TrialContext) -> Next:
 
 
 def _plan(ctx: TrialContext) -> Next:
-    return _planning(ctx, ctx.cell.plan_grasp(ctx.seen), "plan", "pick")
+    """The grasp from the brand name's pose; in the active method, an object the cup holds up that the UR5 cannot
+    take there (turned on a side, too wide across the fingers that way, or out of its reach) is set down in the
+    uncluttered tote instead, to be seen and grasped from there (within the presentations' limit)."""
+    found = ctx.cell.plan_grasp(ctx.seen)
+    if (
+        found.item is None
+        and ctx.method is Method.active
+        and ctx.presentations < ctx.limits.presentations
+        and ctx.cell.held_up()
+    ):
+        return Next("set_down", f"{found.reason}: not from the cup, set it down")
+    return _planning(ctx, found, "plan", "pick")
 
 
 def _pick(ctx: TrialContext) -> Next:
@@ -227,6 +241,15 @@ def _present(ctx: TrialContext) -> Next:
     return Next("check_presented", how)
 
 
+def _set_down(ctx: TrialContext) -> Next:
+    ctx.presentations += 1
+    try:
+        how = ctx.cell.set_down_held()
+    except MotionFailed as e:
+        return ctx.fail(f"motion: {e}")
+    return Next("check_presented", how)
+
+
 def _check_presented(ctx: TrialContext) -> Next:
     """The cup may lose the object on the way (a side view holds it sideways, a turn swings it): then it is back
     in the clutter, or wherever it fell, and the suction pick starts again from perception, as after a suction
@@ -256,6 +279,7 @@ def placement_machine(method: Method) -> StateMachine[TrialContext]:
         State[TrialContext]("check_suction", _check_suction),
         State[TrialContext]("present", _present),
         State[TrialContext]("check_presented", _check_presented),
+        State[TrialContext]("set_down", _set_down),
     ]
     return StateMachine(suction + two_finger, "perceive_object", (PLACED, FAILED))
 

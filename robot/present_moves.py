@@ -126,6 +126,16 @@ def _back_off_home(up: NDArray[np.float64], home_joints: NDArray[np.float64]) ->
     return leave
 
 
+def fold_home(arm: RouteArm, home_joints: NDArray[np.float64]) -> None:
+    """Home (``home_joints``, rad) in two joint moves: the arm folded where it points first (shoulder lift, elbow
+    and wrist 1 as at home; the base and the last two wrist joints as they are), which lifts the upper arm clear
+    of whatever lies in front of the base, then turned home."""
+    q = np.asarray(arm.arm.actual_joints(), np.float64).copy()
+    q[1:4] = np.asarray(home_joints, np.float64)[1:4]
+    arm.joints(q)
+    arm.joints(home_joints)
+
+
 def _turn(high: NDArray[np.float64], turned: Sequence[NDArray[np.float64]], up: NDArray[np.float64]) -> Moves:
     """Straight to ``high``, through the ``turned`` poses (straight lines; a single pose: a joint move), straight
     to ``up``."""
@@ -232,7 +242,31 @@ def put_down_candidates(
     from the one it was held at (:func:`set_down_tcp`): an object as long as the tote is wide meets its rim unless
     turned along the tote, and the UR5's fingers need room beside it (see
     :meth:`robot.sim_suction_chain.SuctionChain.set_down_turns`). ``before_descent`` (None: nothing) is called
-    over the spot, before the descent: where a cell asks its sensors how the carry went."""
+    over the spot, before the descent: where a cell asks its sensors how the carry went.
+
+    Each candidate's joint move takes the arm over the spot in the configuration nearest where it stands, and home
+    from there; after them all, the same candidates again reaching it elbow up (the configuration nearest home's)
+    and going home folded first (:func:`fold_home`): from a turned presentation the nearest configuration may be
+    elbow down, and the joint move over dips the upper arm into the cluttered tote's near wall (in a full FCN run,
+    43 objects held up for the UR5 whose brand name no view showed could not be set down for another look)."""
+    for folded in (False, True):
+        yield from _put_downs(
+            T_world_lift_tcp, spots_mm, touch_above_floor_mm, home_joints, carry_z_mm, turns_deg, before_descent, folded
+        )
+
+
+def _put_downs(
+    T_world_lift_tcp: NDArray[np.float64],
+    spots_mm: Sequence[Sequence[float]],
+    touch_above_floor_mm: float,
+    home_joints: NDArray[np.float64],
+    carry_z_mm: Sequence[float],
+    turns_deg: Sequence[float],
+    before_descent: Callable[[], None] | None,
+    folded: bool,
+) -> Iterator[Presentation]:
+    """:func:`put_down_candidates`' candidates, over the spot as the arm stands or (``folded``) elbow up, and home
+    straight or folded first."""
     for turn_deg in turns_deg:
         turn = f", turned {turn_deg:+.0f}°" if turn_deg else ""
         for spot in spots_mm:
@@ -247,16 +281,23 @@ def put_down_candidates(
                 def approach(arm: RouteArm, lifted: NDArray[np.float64] = lifted, above: NDArray[np.float64] = above,
                              deepest: NDArray[np.float64] = deepest) -> None:  # fmt: skip
                     arm.line(lifted)
-                    arm.pose(above)
+                    if folded:
+                        arm.pose_like(above, home_joints)
+                    else:
+                        arm.pose(above)
                     if before_descent is not None:
                         before_descent()
                     arm.until_contact(deepest, SET_DOWN_SPEED_MM_S)
 
                 def leave(arm: RouteArm, above: NDArray[np.float64] = above) -> None:
                     arm.line(above)
-                    arm.joints(home_joints)
+                    if folded:
+                        fold_home(arm, home_joints)
+                    else:
+                        arm.joints(home_joints)
 
-                what = f"set down at ({x:.0f}, {y:.0f}) mm{turn}, carried at z = {z:.0f} mm"
+                home = ", elbow up" if folded else ""
+                what = f"set down at ({x:.0f}, {y:.0f}) mm{turn}, carried at z = {z:.0f} mm{home}"
                 yield Presentation(approach, leave, what)
 
 

@@ -74,6 +74,24 @@ class SuctionChain(TrialObject):
         """The object lies in the uncluttered tote, where the cup set it down (the caller saw no brand name)."""
         return self.where == "uncluttered"
 
+    def held_up(self) -> bool:
+        """The cup holds the object up for the UR5 (turned cup-up, or a side shown)."""
+        return self.where == "air"
+
+    def set_down_held(self) -> str:
+        """The object the cup holds up (the UR5 cannot take it there) set down in the uncluttered tote, turned back
+        cup-down as at the lift first (Fig. 3b after 3c); how."""
+        assert self._T_down is not None, "set_down_held: nothing is held up"
+        self._presented_held = True
+        try:
+            how = self._put_down(self._T_down)
+        except NoPresentation as e:
+            raise MotionFailed(f"not set down: {e}") from e
+        except (ArmError, ToolError) as e:
+            raise MotionFailed(str(e)) from e
+        self._leave_hand_over = None
+        return f"set down instead: {how} in the uncluttered tote"
+
     def plan_suction(self, seen: object) -> Found:
         assert isinstance(seen, ObjectSeen)
         points = suction_points(
@@ -321,6 +339,7 @@ class SuctionChain(TrialObject):
         home = np.asarray(cell.layout.ur3_home_joints, np.float64)
         arm = RouteArm(cell.ur3, cell.layout.T_flange_cup)
         T_down = cell.T_world_tcp("suction")
+        self._T_down = T_down.copy()
         self.camera.T_world_cam = self.fixed_T_world_cam.copy()
         self.where = "air"
         try:

@@ -119,6 +119,7 @@ class TrialObject:
         self._width_mm = 0.0
         self._suction_height_mm = 0.0
         self._leave_hand_over: Moves | None = None
+        self._T_down: NDArray[np.float64] | None = None  # the cup pointing down as at the lift, before a turn-up
         self._suction_point: NDArray[np.float64] | None = None  # the planned suction point (world, mm)
         # the line along which the cup holds a curved surface, in the cup's frame (None: a flat face)
         self._hold_axis_tcp: NDArray[np.float64] | None = None

@@ -31,7 +31,11 @@ class ScriptedCell:
         fail_motion: str | None = None,
         presented: Sequence[bool] = (True,),
         set_down: bool = False,
+        plan: Sequence[bool] = (True,),
+        held_up: bool = False,
     ) -> None:
+        self._plan = _script(plan)
+        self._held_up = held_up  # presentations hold the object up for the UR5 (until it is set down)
         self._grasp = _script(grasp)
         self._presented = _script(presented)
         self._suction = _script(suction)
@@ -57,7 +61,7 @@ class ScriptedCell:
 
     def plan_grasp(self, seen: object) -> Found:
         self._do("plan_grasp")
-        return Found(("grasp", seen), "planned")
+        return Found(("grasp", seen), "planned") if next(self._plan) else Found(None, "too wide across the fingers")
 
     def grasp(self, plan: object) -> None:
         self._do("grasp")
@@ -100,6 +104,14 @@ class ScriptedCell:
 
     def presented(self) -> bool:
         return next(self._presented)
+
+    def held_up(self) -> bool:
+        return self._held_up
+
+    def set_down_held(self) -> str:
+        self._do("set_down_held")
+        self._held_up = False
+        return "set down in the uncluttered tote"
 
 
 def _run(cell: ScriptedCell, method: Method, limits: Limits | None = None) -> tuple[TrialContext, list[str]]:
@@ -254,3 +266,24 @@ def test_enter_and_exit_run_around_every_execution() -> None:
     ]
     StateMachine(states, "a", ("end",)).run(calls, lambda: 0.0)
     assert calls == ["enter a", "exit a", "enter b", "exit b"]
+
+
+def test_an_object_held_up_the_ur5_cannot_grasp_is_set_down_and_grasped_from_the_clear_tote() -> None:
+    cell = ScriptedCell(plan=(False, True), held_up=True)
+    ctx, path = _run(cell, Method.active)
+    assert path[5:] == [
+        "check_presented>perceive", "perceive>plan", "plan>set_down", "set_down>check_presented",
+        "check_presented>perceive", "perceive>plan", "plan>pick", "pick>check_grasp", "check_grasp>place",
+        "place>check_place", f"check_place>{PLACED}",
+    ]  # fmt: skip
+    assert cell.log.count("set_down_held") == 1 and ctx.presentations == 2 and ctx.failure is None
+
+
+def test_a_grasp_never_planned_fails_once_the_presentations_are_spent_and_the_baseline_never_sets_down() -> None:
+    held = ScriptedCell(plan=(False,), held_up=True)
+    ctx, path = _run(held, Method.active, Limits(presentations=2))
+    assert path.count("plan>set_down") == 1 and path[-1] == f"plan>{FAILED}"
+    assert ctx.failure == "plan: too wide across the fingers"
+    alone = ScriptedCell(plan=(False,), held_up=True)
+    ctx, path = _run(alone, Method.baseline)
+    assert path == ["perceive>plan", f"plan>{FAILED}"] and "set_down_held" not in alone.log

@@ -8,7 +8,7 @@ const METHOD_COLOURS = { baseline: "#98a2b3", active: "#2f6fed" };
 // the states of robot/placement_fsm.py (others get a colour from their name)
 const STATE_COLOURS = {
   perceive_object: "#9e77ed", plan_suction: "#36bffa", suction_pick: "#f79009", check_suction: "#fdb022",
-  present: "#ee46bc", check_presented: "#f670c7", perceive: "#7f56d9", plan: "#0ba5ec", pick: "#dc6803",
+  present: "#ee46bc", check_presented: "#f670c7", set_down: "#c11574", perceive: "#7f56d9", plan: "#0ba5ec", pick: "#dc6803",
   check_grasp: "#fec84b", place: "#12b76a", check_place: "#6ce9a6", placed: "#067647", failed: "#d92d20",
 };
 const PALETTE = ["#4e79a7", "#f28e2b", "#59a14f", "#b07aa1", "#76b7b2", "#edc948", "#ff9da7", "#9c755f"];
