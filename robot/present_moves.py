@@ -249,9 +249,16 @@ def put_down_candidates(
     and going home folded first (:func:`fold_home`): from a turned presentation the nearest configuration may be
     elbow down, and the joint move over dips the upper arm into the cluttered tote's near wall (in a full FCN run,
     43 objects held up for the UR5 whose brand name no view showed could not be set down for another look)."""
-    for folded in (False, True):
+    for elbow_up in (False, True):
         yield from _put_downs(
-            T_world_lift_tcp, spots_mm, touch_above_floor_mm, home_joints, carry_z_mm, turns_deg, before_descent, folded
+            T_world_lift_tcp,
+            spots_mm,
+            touch_above_floor_mm,
+            home_joints,
+            carry_z_mm,
+            turns_deg,
+            before_descent,
+            elbow_up,
         )
 
 
@@ -263,10 +270,10 @@ def _put_downs(
     carry_z_mm: Sequence[float],
     turns_deg: Sequence[float],
     before_descent: Callable[[], None] | None,
-    folded: bool,
+    elbow_up: bool,
 ) -> Iterator[Presentation]:
-    """:func:`put_down_candidates`' candidates, over the spot as the arm stands or (``folded``) elbow up, and home
-    straight or folded first."""
+    """:func:`put_down_candidates`' candidates: over the spot in the configuration nearest where the arm stands and
+    straight home, or (``elbow_up``) in the one nearest home's and home folded first."""
     for turn_deg in turns_deg:
         turn = f", turned {turn_deg:+.0f}°" if turn_deg else ""
         for spot in spots_mm:
@@ -281,7 +288,7 @@ def _put_downs(
                 def approach(arm: RouteArm, lifted: NDArray[np.float64] = lifted, above: NDArray[np.float64] = above,
                              deepest: NDArray[np.float64] = deepest) -> None:  # fmt: skip
                     arm.line(lifted)
-                    if folded:
+                    if elbow_up:
                         arm.pose_like(above, home_joints)
                     else:
                         arm.pose(above)
@@ -291,13 +298,13 @@ def _put_downs(
 
                 def leave(arm: RouteArm, above: NDArray[np.float64] = above) -> None:
                     arm.line(above)
-                    if folded:
+                    if elbow_up:
                         fold_home(arm, home_joints)
                     else:
                         arm.joints(home_joints)
 
-                home = ", elbow up" if folded else ""
-                what = f"set down at ({x:.0f}, {y:.0f}) mm{turn}, carried at z = {z:.0f} mm{home}"
+                how = ", elbow up" if elbow_up else ""
+                what = f"set down at ({x:.0f}, {y:.0f}) mm{turn}, carried at z = {z:.0f} mm{how}"
                 yield Presentation(approach, leave, what)
 
 

@@ -5,15 +5,19 @@ other."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import replace
+from typing import Any
 
 import mujoco
 import numpy as np
 import pytest
 
+from robot import present_moves
 from robot.cell_scene import CellObject
 from robot.cell_spec import default_cell
 from robot.place_route import Route, RouteArm, run_pick
+from robot.present_moves import Presentation
 from robot.sim_cell import SimCell
 from robot.sim_placement import SimPlacementCell
 from robot.sim_trial_run import TrialSpec, run_scene, run_trial
@@ -201,3 +205,34 @@ def test_two_copies_share_a_bin_each_placed_clear_of_the_other(
         assert (second[:3, 3] - poses[1][:3, 3]) @ opening > 50.0
     else:
         assert shoved > 3.0, (shoved, turned)
+
+
+@pytest.mark.parametrize("elbow_up", [True, False])
+def test_a_set_down_after_the_views_reaches_over_the_clear_tote_elbow_up(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch, elbow_up: bool
+) -> None:
+    # a generated benchmark's Clutter-3 object: demo-juno lying brand down, turned cup-up and its sides shown with
+    # no brand name seen (the cup covers it), then to be set down for another look; from the turned presentation
+    # the configuration nearest the arm's is elbow down, and its joint move over the uncluttered tote dips the
+    # upper arm into the cluttered tote's near wall: every candidate refused, the object left held up unseen
+    if not elbow_up:
+        monkeypatch.setattr("robot.present_moves.put_down_candidates", _without_elbow_up)
+    rows = [[0.9632, 0.26878, 0.0, -82.65], [-0.26878, 0.9632, 0.0, -86.29], [0.0, 0.0, 1.0, 32.47]]
+    objects = [CellObject(3, CATALOG["demo-juno"], stored_pose(rows))]
+    spec = TrialSpec(Method.active, "s", "clutter-3", 3, "down", "B1", 0, "truth")
+    record = run_trial(cell, objects, spec, default_cell(), truth_perceiver, GEOMETRY)
+    shown = next(t.reason for t in record.transitions if t.source == "present")
+    assert "no side showed the brand name" in shown, shown
+    if elbow_up:
+        assert "elbow up in the uncluttered tote" in shown, shown
+        assert record.outcomes == {Stage.first_pick: True, Stage.second_pick: True, Stage.place: True}, record.failure
+    else:
+        assert "in the uncluttered tote" not in shown and record.failure == "perceive: no brand name of demo-juno seen"
+
+
+_PUT_DOWN_CANDIDATES = present_moves.put_down_candidates
+
+
+def _without_elbow_up(*args: Any, **kwargs: Any) -> Iterator[Presentation]:
+    """The set-down candidates as before the elbow-up ones: only those over the spot as the arm stands."""
+    return (c for c in _PUT_DOWN_CANDIDATES(*args, **kwargs) if not c.what.endswith("elbow up"))
