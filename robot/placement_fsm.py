@@ -232,22 +232,22 @@ def _check_suction(ctx: TrialContext) -> Next:
     return _suck_again(ctx, "not attached", f"suction never attached: gave up after {ctx.suction_tries} tries")
 
 
-def _present(ctx: TrialContext) -> Next:
+def _presenting(ctx: TrialContext, move: Callable[[], str]) -> Next:
+    """A presentation (counted against the limit) by ``move``, which says how it went."""
     ctx.presentations += 1
     try:
-        how = ctx.cell.present()
+        how = move()
     except MotionFailed as e:
         return ctx.fail(f"motion: {e}")
     return Next("check_presented", how)
+
+
+def _present(ctx: TrialContext) -> Next:
+    return _presenting(ctx, ctx.cell.present)
 
 
 def _set_down(ctx: TrialContext) -> Next:
-    ctx.presentations += 1
-    try:
-        how = ctx.cell.set_down_held()
-    except MotionFailed as e:
-        return ctx.fail(f"motion: {e}")
-    return Next("check_presented", how)
+    return _presenting(ctx, ctx.cell.set_down_held)
 
 
 def _check_presented(ctx: TrialContext) -> Next:

@@ -4,7 +4,6 @@ RTDE vacuum IO as peer processes, a camera that sees the scene laid out, an oper
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Generator, Iterator
 from typing import Any, cast
 
@@ -16,7 +15,7 @@ from robot.cell_scene import CellObject, CellProduct
 from robot.cell_spec import default_cell
 from robot.hardware import GripperError
 from robot.operator import OperatorStopped
-from robot.perception import GroundTruthPerceiver, Perceiver, Perception
+from robot.perception import GroundTruthPerceiver, Perceiver
 from robot.real_arm import CellFault, CheckedArm
 from robot.real_cell import CellGripper
 from robot.real_placement import RealPlacementCell
@@ -28,6 +27,7 @@ from robot.trial_record import Method, Stage, TrialRecord
 from synth.poses import brand_rotation, resting_pose
 from synth.products import demo_catalog
 from tests.robot.real_rig import Rig, ScriptedOperator, real_rig
+from tests.robot.trial_scenes import CopiesAlike
 
 CATALOG = {
     p.slug: CellProduct(p.slug, p.shape, p.size_mm, p.brand_region.as_dict(), p.barcode_region.as_dict(), p.faces)
@@ -289,22 +289,6 @@ def test_the_gripper_is_activated_once_and_again_only_after_a_refusal() -> None:
         CellGripper(Unplugged()).open()
 
 
-class _CopiesAlike:
-    """A brand-name and object FCN's view: no instances (copies of a product look alike), and copy ``favoured``'s
-    brand name the most confident."""
-
-    def __init__(self, truth: Perceiver, favoured: int) -> None:
-        self.truth, self.favoured = truth, favoured
-
-    def perceive(self, colour: np.ndarray, depth_mm: np.ndarray, intrinsics: Any) -> Perception:
-        seen = self.truth.perceive(colour, depth_mm, intrinsics)
-        brands = tuple(
-            dataclasses.replace(b, instance=None, score=0.9 if b.instance == self.favoured else 0.6)
-            for b in seen.brands
-        )
-        return Perception(brands, tuple(dataclasses.replace(o, instance=None) for o in seen.objects))
-
-
 @pytest.mark.parametrize("favoured", [1, 2])
 def test_of_two_copies_side_by_side_the_cup_goes_for_the_trials_copy_whichever_the_fcn_favours(
     two_cameras: Rig, favoured: int
@@ -317,7 +301,7 @@ def test_of_two_copies_side_by_side_the_cup_goes_for_the_trials_copy_whichever_t
 
     def perceiver_for(slugs: Any) -> Perceiver:
         truth = GroundTruthPerceiver(lambda: two_cameras.cameras.current.ground_truth(), dict(slugs))  # type: ignore[attr-defined]
-        return _CopiesAlike(truth, favoured)
+        return CopiesAlike(truth, favoured)
 
     specs = [TrialSpec(Method.active, "s-1", "duplicated-2", o.instance, "up", "A1", 0, "fcn") for o in objects]
     records = run_real_scene(

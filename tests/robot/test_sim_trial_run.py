@@ -4,19 +4,16 @@ same, routes are tried on a twin before the arm moves."""
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 import pytest
 
-from capture.hardware import Intrinsics
 from robot.brand_pose import BrandPose
 from robot.cell_scene import CellObject, load_scene
 from robot.cell_spec import default_cell
 from robot.hardware import GripperError
-from robot.perception import Perceiver, Perception
 from robot.place_route import plan_route
 from robot.sim_camera import CellCamera
 from robot.sim_cell import SimCell
@@ -27,7 +24,7 @@ from robot.sim_tools import SimGripper
 from robot.sim_trial_object import BrandSeen, TrialObject
 from robot.sim_trial_run import run_scene, run_trial
 from robot.trial_record import Method, Stage, TrialRecord
-from tests.robot.trial_scenes import GEOMETRY, clutter_spec, resting_object, truth_perceiver
+from tests.robot.trial_scenes import GEOMETRY, CopiesAlike, clutter_spec, resting_object, truth_perceiver
 
 
 @pytest.fixture(scope="module")
@@ -287,23 +284,6 @@ def test_the_ur3_leaves_a_hand_over_only_once_the_ur5_has_placed_the_object(
     assert record.outcomes[Stage.second_pick] is True and record.outcomes[Stage.place] is True, record.failure
 
 
-class _CopiesAlike:
-    """The FCN's view of a scene: no instances (copies of a product look alike), and copy ``favoured``'s brand name
-    the most confident."""
-
-    def __init__(self, truth: Perceiver, favoured: int) -> None:
-        self.truth, self.favoured = truth, favoured
-
-    def perceive(self, colour: np.ndarray, depth_mm: np.ndarray, intrinsics: Intrinsics) -> Perception:
-        seen = self.truth.perceive(colour, depth_mm, intrinsics)
-        brands = tuple(
-            dataclasses.replace(b, instance=None, score=0.9 if b.instance == self.favoured else 0.6)
-            for b in seen.brands
-        )
-        objects = tuple(dataclasses.replace(o, instance=None) for o in seen.objects)
-        return Perception(brands, objects)
-
-
 def _brand_xy(found: object) -> np.ndarray:
     assert isinstance(found, BrandSeen), found
     return found.pose.T_world_brand[:2, 3]
@@ -317,7 +297,7 @@ def _two_juno(cell: SimCell, x1_mm: float, x2_mm: float) -> tuple[CellCamera, Si
         resting_object(2, "demo-juno", "up", x2_mm, 0.0, 0.0),
     ]
     camera = load_scene(cell, objects, np.random.default_rng(0))
-    perceiver = _CopiesAlike(truth_perceiver(camera, {1: "demo-juno", 2: "demo-juno"}), 2)
+    perceiver = CopiesAlike(truth_perceiver(camera, {1: "demo-juno", 2: "demo-juno"}), 2)
     return camera, SimPlacementCell(cell, camera, perceiver, GEOMETRY, default_cell(), 1, "A1")
 
 

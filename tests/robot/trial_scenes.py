@@ -3,12 +3,14 @@ with their brand name facing up or down, stored poses read back, ground-truth_pe
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from capture.hardware import Intrinsics
 from robot.cell_scene import CellObject, CellProduct
-from robot.perception import GroundTruthPerceiver, Perceiver
+from robot.perception import GroundTruthPerceiver, Perceiver, Perception
 from robot.sim_camera import CellCamera
 from robot.sim_trial_run import TrialSpec
 from robot.trial_record import Method
@@ -43,3 +45,19 @@ def truth_perceiver(camera: CellCamera, slugs: Mapping[int, str]) -> Perceiver:
 
 def clutter_spec(method: Method, instance: int, facing: str = "up", bin_name: str = "A1") -> TrialSpec:
     return TrialSpec(method, "s", "clutter-3", instance, facing, bin_name, 0, "truth")
+
+
+class CopiesAlike:
+    """A brand-name and object FCN's view of a scene: no instances (copies of a product look alike), and copy
+    ``favoured``'s brand name the most confident."""
+
+    def __init__(self, truth: Perceiver, favoured: int) -> None:
+        self.truth, self.favoured = truth, favoured
+
+    def perceive(self, colour: np.ndarray, depth_mm: np.ndarray, intrinsics: Intrinsics) -> Perception:
+        seen = self.truth.perceive(colour, depth_mm, intrinsics)
+        brands = tuple(
+            dataclasses.replace(b, instance=None, score=0.9 if b.instance == self.favoured else 0.6)
+            for b in seen.brands
+        )
+        return Perception(brands, tuple(dataclasses.replace(o, instance=None) for o in seen.objects))
