@@ -72,12 +72,15 @@ class RouteArm:
         self.arm.move_joints(q)
 
     def pose_like(self, T_world_tcp: NDArray[np.float64], reference: NDArray[np.float64]) -> None:
-        """A joint move to the TCP pose ``T_world_tcp`` (world, mm) in the arm's configuration nearest the joints
-        ``reference`` (rad; e.g. home's, elbow up), not the one nearest where it stands (:meth:`pose`)."""
+        """A joint move to the TCP pose ``T_world_tcp`` (world, mm) in the arm's configuration (shoulder, elbow and
+        wrist branch) nearest the joints ``reference`` (rad; e.g. home's, elbow up), not the one nearest where it
+        stands (:meth:`pose`); each joint then at the whole turn nearest where it stands, so that no joint spins a
+        full turn on the way."""
         result = nearest_solution(self.flange(T_world_tcp), np.asarray(reference, np.float64), model=self.arm.model)
         if result.joints is None:
             raise ArmError(f"{self.arm.model.name} target pose: {result.reason}")
-        self.arm.move_joints(result.joints)
+        near = nearest_turns(result.joints, np.asarray(self.arm.actual_joints(), np.float64), model=self.arm.model)
+        self.arm.move_joints(result.joints if near is None else near)
 
     def until_contact(self, T_world_tcp: NDArray[np.float64], speed_mm_s: float = CONTACT_SPEED_MM_S) -> bool:
         """A slow straight line toward ``T_world_tcp`` (TCP, world, mm), stopped where the tool meets resistance;

@@ -319,8 +319,9 @@ def set_down_after_turn_candidates(
 ) -> Iterator[Presentation]:
     """Fig. 3b after a turned presentation showed nothing: a joint move back to the cup pointing down as at the lift
     (``T_world_down``, so the object hangs as it lay) at a turn point, then the put-down of
-    :func:`put_down_candidates` from there (``turns_deg``, ``before_descent``: as there). The cup covered part of
-    the face it holds: set down and let go, that face is seen again."""
+    :func:`put_down_candidates` from there (``turns_deg``, ``before_descent``: as there; its elbow-up candidates
+    after its others, turn point by turn point). The cup covered part of the face it holds: set down and let go,
+    that face is seen again."""
     for xyz in turn_at_mm:
         back = cup_down_like(T_world_down, xyz)
         where = ", ".join(f"{v:.0f}" for v in xyz)

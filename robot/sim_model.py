@@ -34,7 +34,7 @@ MM = 1000.0
 # the physics step: 4 ms keeps the welds (their time constant held at two steps) and the finger drive stable at
 # half the cost of 2 ms; the cell's pick figures (python -m robot.sim_trials --timestep 0.002 / 0.004: boxes and
 # cylinders 100/100 with both, the suction on a lying cylinder's wall 97 → 94 of 100) and a ten-scene replay of
-# the active method on ground truth (34 of 45 → 35 of 41 trials placed, 117 → 98 s) hardly move
+# the active method on ground truth (34 of 45 → 35 of 41 trials placed, retries included, 117 → 98 s) hardly move
 TIMESTEP_S = 0.004
 # MuJoCo's friction is a soft constraint: a product held well below its friction limit still creeps, and over a
 # carry of a few seconds a cylinder pinched across its diameter turned out of the fingers (replayed: 2° then 10° a

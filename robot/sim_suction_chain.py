@@ -90,6 +90,7 @@ class SuctionChain(TrialObject):
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
         self._leave_hand_over = None
+        self._after_presenting()
         return f"set down instead: {how} in the uncluttered tote"
 
     def plan_suction(self, seen: object) -> Found:
@@ -210,13 +211,17 @@ class SuctionChain(TrialObject):
             how = self._present()
         except (ArmError, ToolError) as e:
             raise MotionFailed(str(e)) from e
+        self._after_presenting()
+        return how
+
+    def _after_presenting(self) -> None:
+        """Whether the cup held the object through the presentation just made, and where a lost one is sought."""
         if self.where == "air":  # held up for the UR5: the cup must still hold it now
             self._presented_held = self.suction_attached()
         if not self._presented_held:
             self._suction_point = None  # it held; the object fell later: no point to avoid next time
             if self.where == "uncluttered":  # lost on the way to the clear tote: it fell nearer where it came from
                 self.where = self._picked_from
-        return how
 
     def _present(self) -> str:
         if self.brand_up_in_clutter is not None:

@@ -210,7 +210,8 @@ def render_scenes_in_order(
     (the benchmark's scene selector) and that may stop early.
 
     With ``request.workers`` > 1 a process pool renders up to ``ahead`` scenes (default 2 × workers) beyond the one
-    yielded, so at most that many renders are wasted when the consumer stops; closing the generator cancels them.
+    yielded, so at most that many renders are wasted when the consumer stops; closing the generator cancels those
+    not started and waits for those rendering.
     One worker renders in this process, one scene at a time (:func:`render_scenes`).
     """
     if request.workers <= 1:
